@@ -1,0 +1,220 @@
+//! `ksi`: the umbrella command of the KSI suite. A thin shell over the library crates.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use ksi_cli::{bench, demo, sheet};
+use ksi_sim::{Month, SimConfig};
+
+#[derive(Parser)]
+#[command(
+    name = "ksi",
+    version,
+    about = "KSI: keypoint semantic integration for vineyard robots"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Generate a synthetic multi-month vineyard: one session folder per month under --out.
+    Sim(SimArgs),
+    /// Run the main job on the embedded synthetic default and print a summary.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+        /// Random seed of the world.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
+    /// Validate session folders (schema, files, sizes, poses, annotations).
+    Validate {
+        /// Session folders.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+    },
+    /// Write a PNG contact sheet: one frame of each session side by side, masks overlaid below.
+    ContactSheet {
+        /// Session folders (one column each).
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// Frame index to show.
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// Output PNG.
+        #[arg(long, default_value = "contact_sheet.png")]
+        out: PathBuf,
+    },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Time rendering of 640x360 frames (RGB + instances + depth), per month.
+    Sim {
+        /// Frames per month.
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+        /// Months to time.
+        #[arg(long, value_delimiter = ',', default_value = "march,september")]
+        months: Vec<String>,
+    },
+}
+
+#[derive(clap::Args)]
+struct SimArgs {
+    /// Months to generate, comma separated.
+    #[arg(long, value_delimiter = ',')]
+    months: Option<Vec<String>>,
+    /// Random seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output folder (one session per month inside).
+    #[arg(long)]
+    out: PathBuf,
+    /// TOML file with simulator parameters (see the README for the keys).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Use the small quick world (24 m, 1 m spacing) as the base config.
+    #[arg(long)]
+    quick: bool,
+    /// Loop length in metres.
+    #[arg(long)]
+    length: Option<f64>,
+    /// Distance between frames in metres.
+    #[arg(long)]
+    spacing: Option<f64>,
+    /// At most this many frames per month.
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Image size WIDTHxHEIGHT.
+    #[arg(long)]
+    size: Option<String>,
+    /// Also write an MCAP recording (ROS2 CDR) per month.
+    #[arg(long)]
+    mcap: bool,
+    /// Image format: png or jpg.
+    #[arg(long)]
+    format: Option<String>,
+}
+
+fn parse_months(list: &[String]) -> Result<Vec<Month>> {
+    list.iter()
+        .map(|m| Month::parse(m).with_context(|| format!("unknown month `{m}`")))
+        .collect()
+}
+
+fn sim_config(a: &SimArgs) -> Result<SimConfig> {
+    let mut c = match &a.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            SimConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+        }
+        None if a.quick => SimConfig::quick(),
+        None => SimConfig::default(),
+    };
+    if let Some(m) = &a.months {
+        c.months = parse_months(m)?;
+    }
+    if let Some(s) = a.seed {
+        c.seed = s;
+    }
+    if let Some(l) = a.length {
+        c.loop_length = l;
+    }
+    if let Some(s) = a.spacing {
+        c.frame_spacing = s;
+    }
+    if let Some(n) = a.frames {
+        c.max_frames = n;
+    }
+    if let Some(sz) = &a.size {
+        let (w, h) = sz
+            .split_once('x')
+            .with_context(|| format!("--size `{sz}`: expected WIDTHxHEIGHT"))?;
+        c.width = w
+            .parse()
+            .with_context(|| format!("--size `{sz}`: bad width"))?;
+        c.height = h
+            .parse()
+            .with_context(|| format!("--size `{sz}`: bad height"))?;
+    }
+    if a.mcap {
+        c.mcap = true;
+    }
+    if let Some(f) = &a.format {
+        c.image_format = f.clone();
+    }
+    c.validate().map_err(|e| anyhow::anyhow!(e))?;
+    Ok(c)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Sim(a) => {
+            let c = sim_config(&a)?;
+            let t = std::time::Instant::now();
+            let s = ksi_sim::write_world(&c, &a.out, true)?;
+            for (m, dir, n) in &s.sessions {
+                println!("{:>10}: {n} frames -> {}", m.name(), dir.display());
+            }
+            let counts: Vec<String> = s
+                .instances
+                .iter()
+                .map(|(c, n)| format!("{c} {n}"))
+                .collect();
+            println!("instances: {}", counts.join(", "));
+            println!("done in {:.1} s", t.elapsed().as_secs_f64());
+            Ok(())
+        }
+        Cmd::Demo { out, seed } => demo::run(&out, seed),
+        Cmd::Validate { sessions } => {
+            for s in &sessions {
+                let r = ksi_cli::validate_session(s)?;
+                println!(
+                    "{}: ok ({} frames, {} depth, {} annotation files, {} instances, poses: {})",
+                    s.display(),
+                    r.frames,
+                    r.depth,
+                    r.annotations,
+                    r.instances,
+                    if r.poses { "yes" } else { "no" }
+                );
+            }
+            Ok(())
+        }
+        Cmd::ContactSheet {
+            sessions,
+            frame,
+            out,
+        } => {
+            sheet::contact_sheet(&sessions, frame, &out)?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        Cmd::Bench {
+            what: BenchCmd::Sim { frames, months },
+        } => bench::sim(frames, &parse_months(&months)?),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,18 @@
+//! Library side of the `ksi` command line: the subcommands' work lives here so it can be tested
+//! and reused; the binaries only parse arguments and print.
+
+pub mod bench;
+pub mod demo;
+pub mod sheet;
+
+use std::path::Path;
+
+use anyhow::Result;
+use ksi_core::Session;
+use ksi_core::session::ValidationReport;
+
+/// Opens a session and checks every file it names.
+pub fn validate_session(dir: &Path) -> Result<ValidationReport> {
+    let s = Session::open(dir)?;
+    Ok(s.validate_files()?)
+}

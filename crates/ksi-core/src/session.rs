@@ -1,0 +1,376 @@
+//! The session folder: the one on-disk format every tool reads and writes.
+//!
+//! ```text
+//! <session>/
+//!   session.json                 name, month, camera, source, frames (validated by schemas/session.schema.json)
+//!   poses.tum                    optional: world_from_camera per frame, same order and stamps as frames
+//!   images/<stem>.png|jpg        RGB images
+//!   depth/<stem>.png             optional: 16-bit z-depth, millimetres, 0 = none
+//!   annotations/<stem>.json      optional: instances (validated by schemas/annotations.schema.json)
+//! ```
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::annotation::ImageAnnotations;
+use crate::camera::Camera;
+use crate::error::{CoreError, Result};
+use crate::image_io::{self, DepthImage};
+use crate::pose::{self, StampedPose};
+use crate::schema::{self, SchemaKind};
+
+/// File name of the session manifest.
+pub const SESSION_FILE: &str = "session.json";
+/// File name of the trajectory.
+pub const POSES_FILE: &str = "poses.tum";
+/// Largest difference (s) between a frame's stamp and its poses.tum line.
+pub const STAMP_TOLERANCE: f64 = 1e-5;
+
+/// How the session came to be.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionSource {
+    /// `synthetic`, `mcap`, `rosbag`, `images` or `import`.
+    pub kind: String,
+    /// File or dataset it came from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uri: Option<String>,
+    /// Tool and version that wrote it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<String>,
+    /// Random seed (synthetic sessions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+}
+
+/// One frame of the session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// Seconds.
+    pub timestamp: f64,
+    /// Image path relative to the session folder.
+    pub image: String,
+    /// Depth path relative to the session folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<String>,
+}
+
+impl Frame {
+    /// File stem of the image (`images/000012.png` -> `000012`), which names its annotation file.
+    pub fn stem(&self) -> String {
+        Path::new(&self.image)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+}
+
+/// Contents of `session.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionMeta {
+    /// Always `ksi-session`.
+    pub format: String,
+    /// Format version (1).
+    pub version: u32,
+    /// Session name.
+    pub name: String,
+    /// Lower-case month name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub month: Option<String>,
+    /// ISO date `YYYY-MM-DD`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub date: Option<String>,
+    /// Intrinsics shared by all frames.
+    pub camera: Camera,
+    /// Provenance.
+    pub source: SessionSource,
+    /// Camera extrinsic on the robot `[tx, ty, tz, qx, qy, qz, qw]` (base_from_camera).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_from_camera: Option<[f64; 7]>,
+    /// Frames in time order.
+    pub frames: Vec<Frame>,
+    /// Tool-specific data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extra: Option<serde_json::Value>,
+}
+
+impl SessionMeta {
+    /// A new manifest with no frames.
+    pub fn new(name: impl Into<String>, camera: Camera, source: SessionSource) -> Self {
+        Self {
+            format: "ksi-session".into(),
+            version: 1,
+            name: name.into(),
+            month: None,
+            date: None,
+            camera,
+            source,
+            base_from_camera: None,
+            frames: Vec::new(),
+            extra: None,
+        }
+    }
+}
+
+/// An opened session folder.
+#[derive(Debug, Clone)]
+pub struct Session {
+    root: PathBuf,
+    /// The parsed manifest.
+    pub meta: SessionMeta,
+}
+
+/// What a deep validation looked at.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ValidationReport {
+    /// Frames checked.
+    pub frames: usize,
+    /// Depth images checked.
+    pub depth: usize,
+    /// Annotation files checked.
+    pub annotations: usize,
+    /// Instances in those files.
+    pub instances: usize,
+    /// Whether poses.tum exists (and matched).
+    pub poses: bool,
+}
+
+impl Session {
+    /// Opens a session: parses and validates `session.json` (schema and consistency).
+    pub fn open(root: impl AsRef<Path>) -> Result<Self> {
+        let root = root.as_ref().to_path_buf();
+        let path = root.join(SESSION_FILE);
+        let bytes = crate::io::read(&path)?;
+        let meta: SessionMeta = schema::load(SchemaKind::Session, &bytes, &path)?;
+        check_meta(&meta, &path)?;
+        Ok(Self { root, meta })
+    }
+
+    /// Writes `meta` as a new or updated session at `root` (validated first, written atomically).
+    pub fn create(root: impl AsRef<Path>, meta: SessionMeta) -> Result<Self> {
+        let root = root.as_ref().to_path_buf();
+        let s = Self { root, meta };
+        s.save()?;
+        Ok(s)
+    }
+
+    /// Re-validates and atomically rewrites `session.json`.
+    pub fn save(&self) -> Result<()> {
+        let path = self.root.join(SESSION_FILE);
+        let value = serde_json::to_value(&self.meta).map_err(|e| CoreError::Json {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        schema::validate(SchemaKind::Session, &value, &path)?;
+        check_meta(&self.meta, &path)?;
+        crate::io::write_json_atomic(&path, &value)
+    }
+
+    /// Session folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.meta.frames.len()
+    }
+    /// Whether the session has no frames.
+    pub fn is_empty(&self) -> bool {
+        self.meta.frames.is_empty()
+    }
+    /// Camera intrinsics.
+    pub fn camera(&self) -> &Camera {
+        &self.meta.camera
+    }
+
+    /// Absolute path of frame `i`'s image.
+    pub fn image_path(&self, i: usize) -> PathBuf {
+        self.root.join(&self.meta.frames[i].image)
+    }
+    /// Absolute path of frame `i`'s depth image, if it has one.
+    pub fn depth_path(&self, i: usize) -> Option<PathBuf> {
+        self.meta.frames[i]
+            .depth
+            .as_ref()
+            .map(|d| self.root.join(d))
+    }
+    /// Path of frame `i`'s annotation file (which may not exist).
+    pub fn annotation_path(&self, i: usize) -> PathBuf {
+        self.root
+            .join("annotations")
+            .join(format!("{}.json", self.meta.frames[i].stem()))
+    }
+    /// Path of the trajectory file.
+    pub fn poses_path(&self) -> PathBuf {
+        self.root.join(POSES_FILE)
+    }
+
+    /// Decodes frame `i`'s image, checking its size against the camera.
+    pub fn read_image(&self, i: usize) -> Result<image::RgbImage> {
+        let path = self.image_path(i);
+        let img = image_io::read_rgb(&path)?;
+        self.check_size(&path, img.width(), img.height())?;
+        Ok(img)
+    }
+
+    /// Reads frame `i`'s depth, if the frame has one, checking its size.
+    pub fn read_depth(&self, i: usize) -> Result<Option<DepthImage>> {
+        let Some(path) = self.depth_path(i) else {
+            return Ok(None);
+        };
+        let d = image_io::read_depth(&path)?;
+        self.check_size(&path, d.width, d.height)?;
+        Ok(Some(d))
+    }
+
+    /// Reads frame `i`'s annotations, `None` if the file does not exist.
+    pub fn read_annotations(&self, i: usize) -> Result<Option<ImageAnnotations>> {
+        let path = self.annotation_path(i);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let a = ImageAnnotations::read(&path)?;
+        self.check_size(&path, a.width, a.height)?;
+        Ok(Some(a))
+    }
+
+    /// Writes frame `i`'s annotations atomically.
+    pub fn write_annotations(&self, i: usize, a: &ImageAnnotations) -> Result<()> {
+        let path = self.annotation_path(i);
+        self.check_size(&path, a.width, a.height)?;
+        a.check(&path)?;
+        a.write(&path)
+    }
+
+    /// Reads poses.tum if present, checking that it has one line per frame with matching stamps.
+    pub fn read_poses(&self) -> Result<Option<Vec<StampedPose>>> {
+        let path = self.poses_path();
+        if !path.exists() {
+            return Ok(None);
+        }
+        let poses = pose::read_tum(&path)?;
+        if poses.len() != self.len() {
+            return Err(CoreError::invalid(
+                &path,
+                format!(
+                    "{} poses but session.json lists {} frames",
+                    poses.len(),
+                    self.len()
+                ),
+            ));
+        }
+        for (k, (p, f)) in poses.iter().zip(&self.meta.frames).enumerate() {
+            if (p.timestamp - f.timestamp).abs() > STAMP_TOLERANCE {
+                return Err(CoreError::invalid(
+                    &path,
+                    format!(
+                        "pose {k} has stamp {:.6} but frame {k} ({}) has {:.6}",
+                        p.timestamp, f.image, f.timestamp
+                    ),
+                ));
+            }
+        }
+        Ok(Some(poses))
+    }
+
+    /// Writes poses.tum atomically (one pose per frame, same stamps).
+    pub fn write_poses(&self, poses: &[StampedPose]) -> Result<()> {
+        let path = self.poses_path();
+        if poses.len() != self.len() {
+            return Err(CoreError::invalid(
+                &path,
+                format!("{} poses for {} frames", poses.len(), self.len()),
+            ));
+        }
+        pose::write_tum(&path, poses)
+    }
+
+    fn check_size(&self, path: &Path, w: u32, h: u32) -> Result<()> {
+        let c = &self.meta.camera;
+        if (w, h) != (c.width, c.height) {
+            return Err(CoreError::invalid(
+                path,
+                format!("{w}x{h} but session.json says {}x{}", c.width, c.height),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks every file the manifest names: images exist with the camera's size (header only),
+    /// depth images are 16-bit with that size, annotation files validate, poses match frames.
+    pub fn validate_files(&self) -> Result<ValidationReport> {
+        let mut report = ValidationReport {
+            frames: self.len(),
+            ..Default::default()
+        };
+        for i in 0..self.len() {
+            let path = self.image_path(i);
+            let (w, h) = image_io::image_size(&path)?;
+            self.check_size(&path, w, h)?;
+            if let Some(dp) = self.depth_path(i) {
+                let (w, h) = image_io::image_size(&dp)?;
+                self.check_size(&dp, w, h)?;
+                report.depth += 1;
+            }
+            if let Some(a) = self.read_annotations(i)? {
+                report.annotations += 1;
+                report.instances += a.instances.len();
+            }
+        }
+        report.poses = self.read_poses()?.is_some();
+        Ok(report)
+    }
+}
+
+fn check_meta(meta: &SessionMeta, path: &Path) -> Result<()> {
+    let mut names = HashSet::new();
+    let mut stems = HashSet::new();
+    for (k, f) in meta.frames.iter().enumerate() {
+        if !f.timestamp.is_finite() {
+            return Err(CoreError::invalid(
+                path,
+                format!("frames[{k}].timestamp is not finite"),
+            ));
+        }
+        if !names.insert(f.image.as_str()) {
+            return Err(CoreError::invalid(
+                path,
+                format!("frames[{k}].image `{}` is listed twice", f.image),
+            ));
+        }
+        if !stems.insert(f.stem()) {
+            return Err(CoreError::invalid(
+                path,
+                format!(
+                    "frames[{k}].image `{}`: another frame has the same file stem, so their annotation files would collide",
+                    f.image
+                ),
+            ));
+        }
+        if k > 0 && f.timestamp < meta.frames[k - 1].timestamp {
+            return Err(CoreError::invalid(
+                path,
+                format!(
+                    "frames[{k}].timestamp {:.6} is earlier than frames[{}]",
+                    f.timestamp,
+                    k - 1
+                ),
+            ));
+        }
+    }
+    let c = &meta.camera;
+    for (name, v) in [("fx", c.fx), ("fy", c.fy), ("cx", c.cx), ("cy", c.cy)] {
+        if !v.is_finite() {
+            return Err(CoreError::Schema {
+                path: path.to_path_buf(),
+                field: format!("/camera/{name}"),
+                message: "must be finite".into(),
+            });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,622 @@
+//! Writes a simulated or recorded session as a ROS 2 MCAP file (CDR messages, `ros2msg` schemas).
+//!
+//! In: the camera intrinsics, the camera's mounting on the robot (`base_from_camera`) and one
+//! [`RecordedFrame`] per time step (RGB, optional depth, `world_from_camera`). Out: one `.mcap`
+//! file that Foxglove, `ros2 bag play` (rosbag2 MCAP storage) and the ingest stage read, with:
+//!
+//! | topic | type | per frame |
+//! | --- | --- | --- |
+//! | `/camera/color/image_raw` or `.../compressed` | `sensor_msgs/Image` rgb8 or `CompressedImage` jpeg | 1 |
+//! | `/camera/color/camera_info` | `sensor_msgs/CameraInfo` (plumb_bob, R = I) | 1 |
+//! | `/camera/depth/image_raw` | `sensor_msgs/Image` 16UC1, millimetres (only with depth) | 1 |
+//! | `/odometry/gt` | `nav_msgs/Odometry` map -> base_link | 1 |
+//! | `/gps/fix` | `sensor_msgs/NavSatFix` of base_link | 1 |
+//! | `/tf` | `tf2_msgs/TFMessage` map -> base_link | 1 |
+//! | `/tf_static` | `tf2_msgs/TFMessage` base_link -> camera optical frame | once, at the first frame |
+//!
+//! The world frame is taken as the `map` frame and as local ENU (x east, y north, z up) around
+//! [`GeoOrigin`]. The file is written to a hidden temporary sibling and renamed into place by
+//! [`SessionMcapWriter::finish`]; a writer dropped without `finish` deletes its temporary file,
+//! so `path` never holds a half-written recording.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File};
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use ksi_core::camera::DistortionModel;
+use ksi_core::{Camera, Pose};
+use nalgebra::Vector3 as NaVector3;
+
+use crate::error::{RecordError, Result};
+pub use crate::geo::GeoOrigin;
+use crate::ros::{self, RosMessage};
+
+/// Topic names written by [`SessionMcapWriter`] (ROS 2 / realsense-ros style).
+pub mod topics {
+    /// Uncompressed colour image (`sensor_msgs/Image`, rgb8).
+    pub const COLOR_RAW: &str = "/camera/color/image_raw";
+    /// JPEG colour image (`sensor_msgs/CompressedImage`).
+    pub const COLOR_COMPRESSED: &str = "/camera/color/image_raw/compressed";
+    /// Colour intrinsics (`sensor_msgs/CameraInfo`).
+    pub const COLOR_INFO: &str = "/camera/color/camera_info";
+    /// Depth registered to the colour image (`sensor_msgs/Image`, 16UC1 millimetres).
+    pub const DEPTH_RAW: &str = "/camera/depth/image_raw";
+    /// Ground-truth odometry of base_link in map (`nav_msgs/Odometry`).
+    pub const ODOMETRY_GT: &str = "/odometry/gt";
+    /// GNSS fix of base_link (`sensor_msgs/NavSatFix`).
+    pub const GPS_FIX: &str = "/gps/fix";
+    /// Dynamic transforms (`tf2_msgs/TFMessage`).
+    pub const TF: &str = "/tf";
+    /// Static transforms (`tf2_msgs/TFMessage`).
+    pub const TF_STATIC: &str = "/tf_static";
+}
+
+/// How colour frames are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ImageFormat {
+    /// `sensor_msgs/Image`, encoding `rgb8` (lossless, large).
+    #[default]
+    Raw,
+    /// `sensor_msgs/CompressedImage`, format `jpeg`, at this quality (1..=100).
+    Jpeg {
+        /// JPEG quality, 1..=100.
+        quality: u8,
+    },
+}
+
+/// Chunk compression of the MCAP file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// Uncompressed chunks.
+    None,
+    /// zstd (the default; what rosbag2 and Foxglove write).
+    #[default]
+    Zstd,
+    /// LZ4 (faster, larger).
+    Lz4,
+}
+
+/// Frame names used in headers and tf.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameIds {
+    /// Fixed world frame (`map`).
+    pub map: String,
+    /// Robot body frame (`base_link`, REP 103: x forward, y left, z up).
+    pub base_link: String,
+    /// Camera frame with OpenCV axes (`camera_optical_frame`).
+    pub camera_optical: String,
+}
+
+impl Default for FrameIds {
+    fn default() -> Self {
+        Self {
+            map: "map".into(),
+            base_link: "base_link".into(),
+            camera_optical: "camera_optical_frame".into(),
+        }
+    }
+}
+
+/// Options of [`SessionMcapWriter`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct McapOptions {
+    /// Raw rgb8 or JPEG colour frames.
+    pub image_format: ImageFormat,
+    /// Write `/camera/depth/image_raw`; every frame must then carry depth.
+    pub with_depth: bool,
+    /// Geodetic position of the world origin (world = local ENU) for `/gps/fix`.
+    pub geo_origin: GeoOrigin,
+    /// Camera mounting: camera optical frame -> base_link.
+    pub base_from_camera: Pose,
+    /// Frame names.
+    pub frame_ids: FrameIds,
+    /// Chunk compression.
+    pub compression: Compression,
+    /// Standard deviation (m) written in the NavSatFix covariance (diagonal, type KNOWN).
+    pub gps_sigma_m: f64,
+}
+
+impl Default for McapOptions {
+    /// Raw images, no depth, Bacchus origin, camera at base_link looking forward (x forward),
+    /// zstd, 2 cm GPS sigma (an RTK-grade fix).
+    fn default() -> Self {
+        Self {
+            image_format: ImageFormat::Raw,
+            with_depth: false,
+            geo_origin: GeoOrigin::default(),
+            base_from_camera: Pose::from_parts(
+                nalgebra::Translation3::identity(),
+                ksi_core::pose::body_from_optical(),
+            ),
+            frame_ids: FrameIds::default(),
+            compression: Compression::Zstd,
+            gps_sigma_m: 0.02,
+        }
+    }
+}
+
+/// One time step of a session.
+#[derive(Debug, Clone, Copy)]
+pub struct RecordedFrame<'a> {
+    /// Time stamp, nanoseconds (UNIX time for recordings; sim time otherwise).
+    pub stamp_ns: u64,
+    /// Image width; must equal the camera's.
+    pub width: u32,
+    /// Image height; must equal the camera's.
+    pub height: u32,
+    /// RGB bytes, `width * height * 3`, row-major.
+    pub rgb: &'a [u8],
+    /// z-depth in millimetres, `width * height`, 0 = no data.
+    pub depth_mm: Option<&'a [u16]>,
+    /// Camera optical frame -> world.
+    pub world_from_camera: Pose,
+}
+
+/// Writer and channel ids, or what was being set up when the mcap crate failed.
+type SetupResult =
+    std::result::Result<(mcap::Writer<BufWriter<File>>, Channels), (String, mcap::McapError)>;
+
+struct Channels {
+    color: u16,
+    info: u16,
+    depth: Option<u16>,
+    odom: u16,
+    gps: u16,
+    tf: u16,
+    tf_static: u16,
+}
+
+/// Streams a session into an MCAP file; see the module docs for topics and atomicity.
+pub struct SessionMcapWriter {
+    /// `None` once finished or failed beyond repair.
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    path: PathBuf,
+    tmp: PathBuf,
+    opts: McapOptions,
+    channels: Channels,
+    camera_info: ros::CameraInfo,
+    camera: Camera,
+    frames: u64,
+    /// Previous (stamp_ns, world_from_base) for the finite-difference twist.
+    previous: Option<(u64, Pose)>,
+}
+
+/// Humble rosbag2 QoS for a latched topic, so `ros2 bag play` republishes `/tf_static` as
+/// transient-local like `static_transform_publisher` does.
+const TF_STATIC_QOS: &str = "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
+
+impl SessionMcapWriter {
+    /// Starts a recording at `path` (written to a temporary sibling until [`Self::finish`]).
+    pub fn create(path: &Path, camera: &Camera, opts: McapOptions) -> Result<Self> {
+        let opt_err = |option: &str, message: String| RecordError::Options {
+            path: path.to_path_buf(),
+            option: option.into(),
+            message,
+        };
+        if let ImageFormat::Jpeg { quality } = opts.image_format
+            && !(1..=100).contains(&quality)
+        {
+            return Err(opt_err(
+                "image_format",
+                format!("JPEG quality {quality} is not in 1..=100"),
+            ));
+        }
+        if !(opts.gps_sigma_m.is_finite() && opts.gps_sigma_m >= 0.0) {
+            return Err(opt_err(
+                "gps_sigma_m",
+                format!("{} is not a finite non-negative number", opts.gps_sigma_m),
+            ));
+        }
+        let g = opts.geo_origin;
+        if !(g.lat_deg.abs() <= 90.0 && g.lon_deg.abs() <= 180.0 && g.alt_m.is_finite()) {
+            return Err(opt_err(
+                "geo_origin",
+                format!("{g:?} is not a valid WGS84 position"),
+            ));
+        }
+        let camera_info = camera_info(camera, &opts.frame_ids.camera_optical)
+            .map_err(|message| opt_err("camera", message))?;
+
+        let dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
+        let tmp = ksi_core::io::temp_path(path);
+        let file = File::create(&tmp).map_err(|e| RecordError::io(&tmp, e))?;
+        let compression = match opts.compression {
+            Compression::None => None,
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::Lz4 => Some(mcap::Compression::Lz4),
+        };
+        // From here on a failure must delete the temp file: build the struct only after the
+        // channels exist, and clean up by hand before.
+        let setup = (|| -> SetupResult {
+            let mut w = mcap::WriteOptions::new()
+                .profile("ros2")
+                .library(concat!("ksi-record/", env!("CARGO_PKG_VERSION")))
+                .compression(compression)
+                .create(BufWriter::new(file))
+                .map_err(|e| ("writing the header".to_string(), e))?;
+            let mut add =
+                |topic: &str, schema: (&str, String), metadata: BTreeMap<String, String>| {
+                    let ctx = |what: &str| format!("adding {what} for topic {topic}");
+                    let schema_id = w
+                        .add_schema(schema.0, "ros2msg", schema.1.as_bytes())
+                        .map_err(|e| (ctx("schema"), e))?;
+                    w.add_channel(schema_id, topic, "cdr", &metadata)
+                        .map_err(|e| (ctx("channel"), e))
+                };
+            let none = BTreeMap::new;
+            let color = match opts.image_format {
+                ImageFormat::Raw => add(topics::COLOR_RAW, schema::<ros::Image>(), none())?,
+                ImageFormat::Jpeg { .. } => add(
+                    topics::COLOR_COMPRESSED,
+                    schema::<ros::CompressedImage>(),
+                    none(),
+                )?,
+            };
+            let info = add(topics::COLOR_INFO, schema::<ros::CameraInfo>(), none())?;
+            let depth = if opts.with_depth {
+                Some(add(topics::DEPTH_RAW, schema::<ros::Image>(), none())?)
+            } else {
+                None
+            };
+            let odom = add(topics::ODOMETRY_GT, schema::<ros::Odometry>(), none())?;
+            let gps = add(topics::GPS_FIX, schema::<ros::NavSatFix>(), none())?;
+            let tf = add(topics::TF, schema::<ros::TfMessage>(), none())?;
+            let latched = BTreeMap::from([(
+                "offered_qos_profiles".to_string(),
+                TF_STATIC_QOS.to_string(),
+            )]);
+            let tf_static = add(topics::TF_STATIC, schema::<ros::TfMessage>(), latched)?;
+            Ok((
+                w,
+                Channels {
+                    color,
+                    info,
+                    depth,
+                    odom,
+                    gps,
+                    tf,
+                    tf_static,
+                },
+            ))
+        })();
+        match setup {
+            Ok((writer, channels)) => Ok(Self {
+                writer: Some(writer),
+                path: path.to_path_buf(),
+                tmp,
+                opts,
+                channels,
+                camera_info,
+                camera: camera.clone(),
+                frames: 0,
+                previous: None,
+            }),
+            Err((context, e)) => {
+                let _ = fs::remove_file(&tmp);
+                Err(RecordError::mcap(path, context, e))
+            }
+        }
+    }
+
+    /// Number of frames written so far.
+    pub fn frames_written(&self) -> u64 {
+        self.frames
+    }
+
+    /// Appends one frame: colour, camera info, optional depth, odometry, GPS and tf.
+    pub fn write_frame(&mut self, f: &RecordedFrame) -> Result<()> {
+        let index = self.frames;
+        let frame_err = |message: String| RecordError::Frame {
+            path: self.path.clone(),
+            index,
+            message,
+        };
+        if (f.width, f.height) != (self.camera.width, self.camera.height) {
+            return Err(frame_err(format!(
+                "size {}x{} differs from the camera's {}x{}",
+                f.width, f.height, self.camera.width, self.camera.height
+            )));
+        }
+        let pixels = f.width as usize * f.height as usize;
+        if f.rgb.len() != pixels * 3 {
+            return Err(frame_err(format!(
+                "rgb has {} bytes, expected {}",
+                f.rgb.len(),
+                pixels * 3
+            )));
+        }
+        let depth = match (self.opts.with_depth, f.depth_mm) {
+            (true, None) => {
+                return Err(frame_err(
+                    "with_depth is set but the frame has no depth_mm".into(),
+                ));
+            }
+            (true, Some(d)) if d.len() != pixels => {
+                return Err(frame_err(format!(
+                    "depth_mm has {} values, expected {pixels}",
+                    d.len()
+                )));
+            }
+            (true, Some(d)) => Some(d),
+            (false, _) => None,
+        };
+        let stamp = ros::Time::from_nanos(f.stamp_ns).ok_or_else(|| {
+            frame_err(format!(
+                "stamp_ns {} does not fit ROS Time (int32 seconds)",
+                f.stamp_ns
+            ))
+        })?;
+        let world_from_base = f.world_from_camera * self.opts.base_from_camera.inverse();
+        let t = world_from_base.translation.vector;
+        if !t
+            .iter()
+            .chain(f.world_from_camera.rotation.coords.iter())
+            .all(|v| v.is_finite())
+        {
+            return Err(frame_err("world_from_camera is not finite".into()));
+        }
+        let ids = self.opts.frame_ids.clone();
+        let header = |frame_id: &str| ros::Header {
+            stamp,
+            frame_id: frame_id.to_string(),
+        };
+
+        // Everything that can fail on the input (JPEG encoding included) happens before the
+        // first message is written, so a rejected frame leaves no partial frame in the file.
+        let jpeg = match self.opts.image_format {
+            ImageFormat::Raw => None,
+            ImageFormat::Jpeg { quality } => {
+                let mut data = Vec::new();
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut data, quality)
+                    .encode(f.rgb, f.width, f.height, image::ExtendedColorType::Rgb8)
+                    .map_err(|source| RecordError::Jpeg {
+                        path: self.path.clone(),
+                        index,
+                        source,
+                    })?;
+                Some(data)
+            }
+        };
+
+        if index == 0 {
+            let tf_static = ros::TfMessage {
+                transforms: vec![ros::TransformStamped {
+                    header: header(&ids.base_link),
+                    child_frame_id: ids.camera_optical.clone(),
+                    transform: ros::Transform::from_isometry(&self.opts.base_from_camera),
+                }],
+            };
+            self.put(self.channels.tf_static, f.stamp_ns, &tf_static)?;
+        }
+
+        match self.opts.image_format {
+            ImageFormat::Raw => {
+                let img = ros::Image {
+                    header: header(&ids.camera_optical),
+                    height: f.height,
+                    width: f.width,
+                    encoding: "rgb8".into(),
+                    is_bigendian: 0,
+                    step: f.width * 3,
+                    data: f.rgb.to_vec(),
+                };
+                self.put(self.channels.color, f.stamp_ns, &img)?;
+            }
+            ImageFormat::Jpeg { .. } => {
+                let data = jpeg.unwrap_or_default();
+                let img = ros::CompressedImage {
+                    header: header(&ids.camera_optical),
+                    format: "jpeg".into(),
+                    data,
+                };
+                self.put(self.channels.color, f.stamp_ns, &img)?;
+            }
+        }
+
+        let mut info = self.camera_info.clone();
+        info.header.stamp = stamp;
+        self.put(self.channels.info, f.stamp_ns, &info)?;
+
+        if let (Some(channel), Some(d)) = (self.channels.depth, depth) {
+            let img = ros::Image {
+                header: header(&ids.camera_optical),
+                height: f.height,
+                width: f.width,
+                encoding: "16UC1".into(),
+                is_bigendian: 0,
+                step: f.width * 2,
+                data: d.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            };
+            self.put(channel, f.stamp_ns, &img)?;
+        }
+
+        let odom = ros::Odometry {
+            header: header(&ids.map),
+            child_frame_id: ids.base_link.clone(),
+            pose: ros::PoseWithCovariance {
+                pose: ros::Pose::from_isometry(&world_from_base),
+                covariance: [0.0; 36],
+            },
+            twist: ros::TwistWithCovariance {
+                twist: self.twist(f.stamp_ns, &world_from_base),
+                covariance: [0.0; 36],
+            },
+        };
+        self.put(self.channels.odom, f.stamp_ns, &odom)?;
+
+        let (latitude, longitude, altitude) = self.opts.geo_origin.enu_to_geodetic(&t);
+        let var = self.opts.gps_sigma_m * self.opts.gps_sigma_m;
+        let fix = ros::NavSatFix {
+            header: header(&ids.base_link),
+            status: ros::NavSatStatus {
+                status: ros::NavSatStatus::STATUS_FIX,
+                service: ros::NavSatStatus::SERVICE_GPS,
+            },
+            latitude,
+            longitude,
+            altitude,
+            position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
+            position_covariance_type: ros::NavSatFix::COVARIANCE_TYPE_KNOWN,
+        };
+        self.put(self.channels.gps, f.stamp_ns, &fix)?;
+
+        let tf = ros::TfMessage {
+            transforms: vec![ros::TransformStamped {
+                header: header(&ids.map),
+                child_frame_id: ids.base_link.clone(),
+                transform: ros::Transform::from_isometry(&world_from_base),
+            }],
+        };
+        self.put(self.channels.tf, f.stamp_ns, &tf)?;
+
+        self.previous = Some((f.stamp_ns, world_from_base));
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Body-frame velocity by backward difference from the previous frame (zero for the first
+    /// frame or a non-increasing stamp): ground truth has no noise, so no covariance is claimed.
+    fn twist(&self, stamp_ns: u64, world_from_base: &Pose) -> ros::Twist {
+        let Some((prev_ns, prev)) = self.previous.filter(|(ns, _)| *ns < stamp_ns) else {
+            return ros::Twist::default();
+        };
+        let dt = (stamp_ns - prev_ns) as f64 * 1e-9;
+        let delta = prev.inverse() * world_from_base; // previous body -> current body
+        let v: NaVector3<f64> = delta.translation.vector / dt;
+        let w: NaVector3<f64> = delta.rotation.scaled_axis() / dt;
+        ros::Twist {
+            linear: ros::Vector3 {
+                x: v.x,
+                y: v.y,
+                z: v.z,
+            },
+            angular: ros::Vector3 {
+                x: w.x,
+                y: w.y,
+                z: w.z,
+            },
+        }
+    }
+
+    fn put<T: RosMessage>(&mut self, channel: u16, stamp_ns: u64, msg: &T) -> Result<()> {
+        let data = ros::encode(msg)?;
+        let Some(w) = self.writer.as_mut() else {
+            return Err(RecordError::mcap(
+                &self.path,
+                "writing after finish",
+                mcap::McapError::AttemptedWriteAfterFailure,
+            ));
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            // Per-channel sequence numbers are optional in MCAP; the frame index is just as useful.
+            sequence: self.frames as u32,
+            log_time: stamp_ns,
+            publish_time: stamp_ns,
+        };
+        w.write_to_known_channel(&header, &data).map_err(|e| {
+            RecordError::mcap(
+                &self.path,
+                format!("frame {}: writing a {} message", self.frames, T::TYPE_NAME),
+                e,
+            )
+        })
+    }
+
+    /// Writes the summary and index, fsyncs and renames the file into place.
+    pub fn finish(mut self) -> Result<()> {
+        let Some(mut w) = self.writer.take() else {
+            return Err(RecordError::mcap(
+                &self.path,
+                "finish",
+                mcap::McapError::AttemptedWriteAfterFailure,
+            ));
+        };
+        // On any error below, `self` is dropped and its Drop removes the temp file.
+        w.finish()
+            .map_err(|e| RecordError::mcap(&self.path, "writing the summary section", e))?;
+        let file = w
+            .into_inner()
+            .into_inner()
+            .map_err(|e| RecordError::io(&self.tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| RecordError::io(&self.tmp, e))?;
+        drop(file);
+        fs::rename(&self.tmp, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
+        // Make the rename itself durable; not all filesystems allow syncing a directory, and the
+        // file is complete either way, so a failure here is ignored.
+        if let Some(dir) = self.path.parent().filter(|p| !p.as_os_str().is_empty())
+            && let Ok(d) = File::open(dir)
+        {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for SessionMcapWriter {
+    fn drop(&mut self) {
+        if let Some(w) = self.writer.take() {
+            // Not finished: discard without writing a summary, and delete the partial file.
+            drop(w.into_inner());
+            let _ = fs::remove_file(&self.tmp);
+        } else if self.tmp.exists() {
+            // finish() failed after taking the writer.
+            let _ = fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+fn schema<T: RosMessage>() -> (&'static str, String) {
+    (T::TYPE_NAME, T::schema_text())
+}
+
+/// `sensor_msgs/CameraInfo` of a camera: plumb_bob (5 zeros when undistorted), K, R = I, P = [K | 0].
+pub fn camera_info(
+    camera: &Camera,
+    frame_id: &str,
+) -> std::result::Result<ros::CameraInfo, String> {
+    let c = camera;
+    if ![c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite()) || c.fx <= 0.0 || c.fy <= 0.0 {
+        return Err(format!(
+            "intrinsics fx={} fy={} cx={} cy={} are not valid",
+            c.fx, c.fy, c.cx, c.cy
+        ));
+    }
+    let d = match c.distortion.model {
+        DistortionModel::None => vec![0.0; 5],
+        DistortionModel::PlumbBob => {
+            if c.distortion.coeffs.len() > 5 {
+                return Err(format!(
+                    "plumb_bob takes 5 coefficients, got {}",
+                    c.distortion.coeffs.len()
+                ));
+            }
+            let mut d = c.distortion.coeffs.clone();
+            d.resize(5, 0.0);
+            d
+        }
+    };
+    Ok(ros::CameraInfo {
+        header: ros::Header {
+            stamp: ros::Time::default(),
+            frame_id: frame_id.to_string(),
+        },
+        height: c.height,
+        width: c.width,
+        distortion_model: "plumb_bob".into(),
+        d,
+        k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: [
+            c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
+        binning_x: 0,
+        binning_y: 0,
+        roi: ros::RegionOfInterest::default(),
+    })
+}

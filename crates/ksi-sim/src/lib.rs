@@ -1,0 +1,414 @@
+//! Synthetic multi-month vineyard: the embedded default world and the benchmark world of the KSI
+//! suite.
+//!
+//! Takes a [`SimConfig`]; gives one session folder per month (RGB, exact instance masks with track
+//! ids, depth, GT poses), optionally an MCAP recording of each month, and `world.json` describing
+//! every object. Deterministic for a given seed and parameters.
+//!
+//! Stages: [`scene`] builds the geometry, [`path`] the robot's loop, [`render`] rasterises a view,
+//! [`shade`] colours it, and [`write_world`] writes sessions.
+
+pub mod config;
+pub mod mesh;
+pub mod month;
+pub mod path;
+pub mod render;
+pub mod scene;
+pub mod shade;
+
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use ksi_core::annotation::{ImageAnnotations, ImageStatus, Instance, Review, Source};
+use ksi_core::session::{Frame, SessionMeta, SessionSource};
+use ksi_core::{Camera, Class, Pose, Session, image_io};
+use rayon::prelude::*;
+
+pub use config::SimConfig;
+pub use month::Month;
+pub use render::RenderOutput;
+pub use scene::World;
+
+/// Smallest visible area (pixels) for an instance to be annotated.
+pub const MIN_INSTANCE_AREA: u64 = 4;
+
+/// Errors of the simulator.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// Bad parameters.
+    #[error("{0}")]
+    Config(String),
+    /// Writing the session failed.
+    #[error(transparent)]
+    Core(#[from] ksi_core::CoreError),
+    /// Writing the MCAP failed.
+    #[error(transparent)]
+    Record(#[from] ksi_record::RecordError),
+    /// Output folder problems.
+    #[error("{path}: {message}")]
+    Output {
+        /// Path concerned.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// One month of the world, ready to render.
+pub struct MonthScene<'w> {
+    /// The static world.
+    pub world: &'w World,
+    /// Which month.
+    pub month: Month,
+    /// Month-dependent objects.
+    pub extra: Vec<scene::Object>,
+    /// The month's shader.
+    pub shader: shade::Shader,
+    /// Camera intrinsics.
+    pub camera: Camera,
+}
+
+impl<'w> MonthScene<'w> {
+    /// Prepares a month: foliage, vehicles and lighting.
+    pub fn new(world: &'w World, month: Month) -> Self {
+        let c = &world.config;
+        let rows: Vec<f32> = (0..c.rows)
+            .map(|r| (r as f64 * c.row_spacing) as f32)
+            .collect();
+        let shader = shade::Shader::new(
+            month.look(),
+            c.seed,
+            c.seed.wrapping_mul(31).wrapping_add(month.number() as u64),
+            rows,
+            c.row_length as f32,
+            c.row_spacing as f32,
+            c.sensor_noise,
+        );
+        Self {
+            world,
+            month,
+            extra: world.month_objects(month),
+            shader,
+            camera: Camera::zed2_blt(c.width, c.height),
+        }
+    }
+
+    /// Renders the view from `world_from_camera`; `frame_seed` drives sensor noise only.
+    pub fn render(&self, world_from_camera: &Pose, frame_seed: u64) -> RenderOutput {
+        let objects: Vec<&scene::Object> =
+            self.world.objects.iter().chain(self.extra.iter()).collect();
+        render::render(
+            &self.camera,
+            world_from_camera,
+            &objects,
+            &self.world.wires,
+            &self.shader,
+            frame_seed,
+        )
+    }
+
+    /// Instances of a rendered view as session annotations (exact masks, `source: synthetic`).
+    pub fn annotations(&self, out: &RenderOutput, image: &str) -> ImageAnnotations {
+        instances_from_raster(&out.track, out.width, out.height, image, |id| {
+            self.world.class_of(id)
+        })
+    }
+}
+
+impl World {
+    /// Class of a track id, if it is a classed object.
+    pub fn class_of(&self, track_id: u64) -> Option<Class> {
+        self.infos
+            .iter()
+            .find(|i| i.track_id == track_id)
+            .map(|i| i.class)
+    }
+}
+
+struct RunState {
+    counts: Vec<u32>,
+    end: u32,
+    bbox: [u32; 4],
+    area: u64,
+}
+
+/// Builds per-instance COCO RLE straight from a track-id raster (one column-major pass).
+pub fn instances_from_raster(
+    track: &[u32],
+    width: u32,
+    height: u32,
+    image: &str,
+    class_of: impl Fn(u64) -> Option<Class>,
+) -> ImageAnnotations {
+    let (w, h) = (width as usize, height as usize);
+    let max_id = track.iter().copied().max().unwrap_or(0) as usize;
+    let mut states: Vec<Option<RunState>> = (0..=max_id).map(|_| None).collect();
+    for x in 0..w {
+        for y in 0..h {
+            let id = track[y * w + x] as usize;
+            if id == 0 {
+                continue;
+            }
+            let j = (x * h + y) as u32;
+            let st = states[id].get_or_insert_with(|| RunState {
+                counts: Vec::new(),
+                end: 0,
+                bbox: [u32::MAX, u32::MAX, 0, 0],
+                area: 0,
+            });
+            if st.end == j && !st.counts.is_empty() {
+                if let Some(last) = st.counts.last_mut() {
+                    *last += 1;
+                }
+            } else {
+                st.counts.push(j - st.end);
+                st.counts.push(1);
+            }
+            st.end = j + 1;
+            st.area += 1;
+            st.bbox = [
+                st.bbox[0].min(x as u32),
+                st.bbox[1].min(y as u32),
+                st.bbox[2].max(x as u32),
+                st.bbox[3].max(y as u32),
+            ];
+        }
+    }
+    let mut ann = ImageAnnotations::new(image, width, height);
+    ann.status = ImageStatus::Reviewed;
+    let mut next = 1u32;
+    for (id, st) in states.into_iter().enumerate() {
+        let Some(mut st) = st else { continue };
+        let Some(class) = class_of(id as u64) else {
+            continue;
+        };
+        if st.area < MIN_INSTANCE_AREA {
+            continue;
+        }
+        st.counts.push((w * h) as u32 - st.end);
+        let rle = hotcoco_string(&st.counts, height, width);
+        let [x0, y0, x1, y1] = st.bbox;
+        ann.instances.push(Instance {
+            id: next,
+            class,
+            track_id: Some(id as u64),
+            source: Source::Synthetic,
+            review: Review::Accepted,
+            score: None,
+            z_order: 0,
+            locked: false,
+            hidden: false,
+            bbox: Some([
+                x0 as f64,
+                y0 as f64,
+                (x1 - x0 + 1) as f64,
+                (y1 - y0 + 1) as f64,
+            ]),
+            area: Some(st.area),
+            rle: Some(ksi_core::mask::CocoRle {
+                size: [height, width],
+                counts: rle,
+            }),
+            polygons: Vec::new(),
+        });
+        next += 1;
+    }
+    ann
+}
+
+fn hotcoco_string(counts: &[u32], h: u32, w: u32) -> String {
+    // Reuse the core crate's pycocotools-compatible compression via a Mask-free path.
+    ksi_core::mask::rle_counts_to_string(counts, h, w)
+}
+
+/// What [`write_world`] produced.
+#[derive(Debug, Clone)]
+pub struct WorldSummary {
+    /// Session folder per month.
+    pub sessions: Vec<(Month, PathBuf, usize)>,
+    /// Instances written per class over all months.
+    pub instances: Vec<(Class, usize)>,
+}
+
+/// Generates the world and writes one session per month under `out`.
+pub fn write_world(
+    config: &SimConfig,
+    out: &Path,
+    progress: bool,
+) -> Result<WorldSummary, SimError> {
+    config.validate().map_err(SimError::Config)?;
+    std::fs::create_dir_all(out).map_err(|e| SimError::Output {
+        path: out.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let world = World::build(config);
+    let world_json = serde_json::json!({
+        "format": "ksi-sim-world",
+        "version": 1,
+        "generator": concat!("ksi-sim ", env!("CARGO_PKG_VERSION")),
+        "config": config,
+        "rows_x": (0..config.rows).map(|r| r as f64 * config.row_spacing).collect::<Vec<_>>(),
+        "objects": world.infos,
+    });
+    ksi_core::io::write_json_atomic(&out.join("world.json"), &world_json)?;
+    let toml_text = toml::to_string(config).map_err(|e| SimError::Config(e.to_string()))?;
+    ksi_core::io::write_atomic(&out.join("sim.toml"), toml_text.as_bytes())?;
+    let mut summary = WorldSummary {
+        sessions: Vec::new(),
+        instances: Class::ALL.iter().map(|c| (*c, 0)).collect(),
+    };
+    for &month in &config.months {
+        let dir = out.join(month.name());
+        let n = write_month(&world, month, &dir, progress, &mut summary)?;
+        summary.sessions.push((month, dir, n));
+    }
+    Ok(summary)
+}
+
+fn write_month(
+    world: &World,
+    month: Month,
+    dir: &Path,
+    progress: bool,
+    summary: &mut WorldSummary,
+) -> Result<usize, SimError> {
+    let config = &world.config;
+    let scene = MonthScene::new(world, month);
+    let frames = path::month_path(config, month);
+    // A stale session.json would describe old frames: remove it first, write it last.
+    let manifest = dir.join(ksi_core::session::SESSION_FILE);
+    if manifest.exists() {
+        std::fs::remove_file(&manifest).map_err(|e| SimError::Output {
+            path: manifest.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let bar = if progress {
+        ProgressBar::new(frames.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>10} [{bar:40}] {pos}/{len} frames {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(month.name().to_string());
+    let ext = &config.image_format;
+    let mut mcap = if config.mcap {
+        let opts = ksi_record::McapOptions {
+            with_depth: config.depth,
+            base_from_camera: path::base_from_camera(config),
+            ..Default::default()
+        };
+        Some(ksi_record::SessionMcapWriter::create(
+            &dir.with_extension("mcap"),
+            &scene.camera,
+            opts,
+        )?)
+    } else {
+        None
+    };
+    let mut session_frames = Vec::with_capacity(frames.len());
+    let chunk = rayon::current_num_threads().max(1) * 2;
+    for (ci, group) in frames.chunks(chunk).enumerate() {
+        let rendered: Vec<Result<(RenderOutput, Vec<u16>, ImageAnnotations), SimError>> = group
+            .par_iter()
+            .enumerate()
+            .map(|(k, f)| {
+                let i = ci * chunk + k;
+                let stem = format!("{i:06}");
+                let image = format!("images/{stem}.{ext}");
+                let seed = config.seed ^ ((month.number() as u64) << 40) ^ i as u64;
+                let out = scene.render(&f.world_from_camera, seed);
+                image_io::write_rgb(
+                    &dir.join(&image),
+                    out.width,
+                    out.height,
+                    &out.rgb,
+                    config.jpeg_quality,
+                )?;
+                let mm = out.depth_mm();
+                if config.depth {
+                    let d = image_io::DepthImage {
+                        width: out.width,
+                        height: out.height,
+                        mm: mm.clone(),
+                    };
+                    image_io::write_depth(&dir.join(format!("depth/{stem}.png")), &d)?;
+                }
+                let ann = scene.annotations(&out, &image);
+                ann.write(&dir.join(format!("annotations/{stem}.json")))?;
+                bar.inc(1);
+                Ok((out, mm, ann))
+            })
+            .collect();
+        for (k, r) in rendered.into_iter().enumerate() {
+            let (out, mm, ann) = r?;
+            let i = ci * chunk + k;
+            let f = &group[k];
+            for inst in &ann.instances {
+                if let Some(e) = summary.instances.iter_mut().find(|(c, _)| *c == inst.class) {
+                    e.1 += 1;
+                }
+            }
+            if let Some(w) = mcap.as_mut() {
+                w.write_frame(&ksi_record::RecordedFrame {
+                    stamp_ns: (f.timestamp * 1e9).round() as u64,
+                    width: out.width,
+                    height: out.height,
+                    rgb: &out.rgb,
+                    depth_mm: config.depth.then_some(mm.as_slice()),
+                    world_from_camera: f.world_from_camera,
+                })?;
+            }
+            session_frames.push(Frame {
+                timestamp: f.timestamp,
+                image: format!("images/{i:06}.{ext}"),
+                depth: config.depth.then(|| format!("depth/{i:06}.png")),
+            });
+        }
+    }
+    bar.finish_and_clear();
+    if let Some(w) = mcap {
+        w.finish()?;
+    }
+    let (y, m, d) = month.date();
+    let mut meta = SessionMeta::new(
+        month.name(),
+        scene.camera.clone(),
+        SessionSource {
+            kind: "synthetic".into(),
+            uri: None,
+            generator: Some(concat!("ksi-sim ", env!("CARGO_PKG_VERSION")).into()),
+            seed: Some(config.seed),
+            description: Some(format!(
+                "synthetic vineyard, {} rows x {} m, {}",
+                config.rows,
+                config.row_length,
+                month.name()
+            )),
+        },
+    );
+    meta.month = Some(month.name().into());
+    meta.date = Some(format!("{y:04}-{m:02}-{d:02}"));
+    let b = path::base_from_camera(config);
+    let q = b.rotation.quaternion();
+    meta.base_from_camera = Some([
+        b.translation.x,
+        b.translation.y,
+        b.translation.z,
+        q.i,
+        q.j,
+        q.k,
+        q.w,
+    ]);
+    meta.frames = session_frames;
+    // Poses first, manifest last: a session.json only exists for a complete session.
+    let poses = path::stamped(&frames);
+    ksi_core::pose::write_tum(&dir.join(ksi_core::session::POSES_FILE), &poses)?;
+    Session::create(dir, meta)?;
+    Ok(frames.len())
+}

@@ -1,0 +1,187 @@
+//! The robot's path through the vineyard, as in the paper's recordings: alley 1 forward, headland
+//! turn, alley 2 back, turn, alley 1 forward again.
+//!
+//! Gives stamped `world_from_base` and `world_from_camera` poses. Each month differs in start
+//! point, lateral offset, heading wobble, speed and frame spacing jitter, so no later frame repeats
+//! a March viewpoint exactly.
+
+use ksi_core::pose::{Pose, StampedPose, body_from_optical};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::SimConfig;
+use crate::month::{Month, days_from_civil};
+
+/// One frame's poses.
+#[derive(Debug, Clone)]
+pub struct PathFrame {
+    /// Seconds since the UNIX epoch.
+    pub timestamp: f64,
+    /// Pose of the robot base (ROS body axes: x forward, y left, z up).
+    pub world_from_base: Pose,
+    /// Pose of the camera (OpenCV axes).
+    pub world_from_camera: Pose,
+    /// Arc length along the loop from its origin, metres.
+    pub arc: f64,
+    /// Which part of the loop: 1 = alley 1, 2 = alley 2, 0 = headland turn.
+    pub alley: u8,
+}
+
+/// The camera extrinsic: 0.2 m ahead of the base origin at `camera_height`, tilted 2 deg down.
+pub fn base_from_camera(config: &SimConfig) -> Pose {
+    let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 2f64.to_radians());
+    Isometry3::from_parts(
+        Translation3::new(0.2, 0.0, config.camera_height),
+        tilt * body_from_optical(),
+    )
+}
+
+/// Loop geometry: the two alleys and the semicircular headland turns.
+#[derive(Debug, Clone, Copy)]
+pub struct Loop {
+    x1: f64,
+    x2: f64,
+    y_lo: f64,
+    y_hi: f64,
+    r: f64,
+}
+
+impl Loop {
+    /// The loop for a config: alley 1 between rows 0 and 1, alley 2 between rows 1 and 2.
+    pub fn new(c: &SimConfig) -> Self {
+        Self {
+            x1: c.row_spacing * 0.5,
+            x2: c.row_spacing * 1.5,
+            y_lo: -1.5,
+            y_hi: c.row_length + 1.5,
+            r: c.row_spacing * 0.5,
+        }
+    }
+    fn straight(&self) -> f64 {
+        self.y_hi - self.y_lo
+    }
+    /// Length of one full cycle.
+    pub fn period(&self) -> f64 {
+        2.0 * self.straight() + 2.0 * std::f64::consts::PI * self.r
+    }
+    /// Position (x, y), heading (radians, from +x) and alley at arc length `s` (wraps around).
+    pub fn at(&self, s: f64) -> ((f64, f64), f64, u8) {
+        let s = s.rem_euclid(self.period());
+        let l = self.straight();
+        let half_turn = std::f64::consts::PI * self.r;
+        let cx = 0.5 * (self.x1 + self.x2);
+        if s < l {
+            ((self.x1, self.y_lo + s), std::f64::consts::FRAC_PI_2, 1)
+        } else if s < l + half_turn {
+            let a = (s - l) / self.r; // 0..pi, clockwise from the -x side
+            let ang = std::f64::consts::PI - a;
+            (
+                (cx + self.r * ang.cos(), self.y_hi + self.r * ang.sin()),
+                ang - std::f64::consts::FRAC_PI_2,
+                0,
+            )
+        } else if s < 2.0 * l + half_turn {
+            let d = s - l - half_turn;
+            ((self.x2, self.y_hi - d), -std::f64::consts::FRAC_PI_2, 2)
+        } else {
+            let a = (s - 2.0 * l - half_turn) / self.r;
+            let ang = -a;
+            (
+                (cx + self.r * ang.cos(), self.y_lo + self.r * ang.sin()),
+                ang - std::f64::consts::FRAC_PI_2,
+                0,
+            )
+        }
+    }
+}
+
+/// The frames of one month's recording.
+pub fn month_path(config: &SimConfig, month: Month) -> Vec<PathFrame> {
+    let lp = Loop::new(config);
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5151_a5a5);
+    rng.set_stream(1000 + month.number() as u64);
+    let start = 11.5 + rng.random_range(-3.0..3.0);
+    let lateral0: f64 = rng.random_range(-0.15..0.15);
+    let (ph1, ph2, ph3): (f64, f64, f64) = (
+        rng.random_range(0.0..6.28),
+        rng.random_range(0.0..6.28),
+        rng.random_range(0.0..6.28),
+    );
+    let wobble = rng.random_range(1.0..2.0f64).to_radians();
+    let speed = rng.random_range(0.8..1.2);
+    let (y, m, d) = month.date();
+    let t0 = days_from_civil(y, m, d) as f64 * 86400.0
+        + 10.0 * 3600.0
+        + rng.random_range(0.0..3600.0f64).floor();
+    let b_from_c = base_from_camera(config);
+    let mut frames = Vec::new();
+    let (mut s, mut t) = (0.0f64, t0);
+    while s <= config.loop_length + 1e-9 {
+        if config.max_frames > 0 && frames.len() >= config.max_frames {
+            break;
+        }
+        let arc = start + s;
+        let ((x, y), heading, alley) = lp.at(arc);
+        let lateral = lateral0 + 0.05 * (arc / 9.0 + ph1).sin();
+        let yaw = heading
+            + wobble * (std::f64::consts::TAU * arc / 7.0 + ph2).sin()
+            + 0.4f64.to_radians() * (std::f64::consts::TAU * arc / 2.3 + ph3).sin();
+        let pitch = 0.6f64.to_radians() * (std::f64::consts::TAU * arc / 3.1 + ph1).sin();
+        let roll = 0.8f64.to_radians() * (std::f64::consts::TAU * arc / 4.3 + ph3).sin();
+        let left = Vector3::new(-heading.sin(), heading.cos(), 0.0);
+        let p =
+            Vector3::new(x, y, 0.01 * (std::f64::consts::TAU * arc / 1.7).sin()) + left * lateral;
+        let rot = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        let world_from_base = Isometry3::from_parts(Translation3::from(p), rot);
+        frames.push(PathFrame {
+            timestamp: t,
+            world_from_base,
+            world_from_camera: world_from_base * b_from_c,
+            arc,
+            alley,
+        });
+        let step = config.frame_spacing * rng.random_range(0.95..1.05);
+        s += step;
+        let v = speed * (1.0 + 0.1 * (arc / 13.0 + ph2).sin());
+        t += step / v;
+    }
+    frames
+}
+
+/// The camera trajectory of a month as TUM poses.
+pub fn stamped(frames: &[PathFrame]) -> Vec<StampedPose> {
+    frames
+        .iter()
+        .map(|f| StampedPose {
+            timestamp: f.timestamp,
+            world_from_camera: f.world_from_camera,
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loop_is_continuous_and_about_150_m() {
+        let cfg = SimConfig::default();
+        let lp = Loop::new(&cfg);
+        let mut prev = lp.at(0.0).0;
+        let mut s = 0.05;
+        while s < lp.period() {
+            let p = lp.at(s).0;
+            let d = ((p.0 - prev.0).powi(2) + (p.1 - prev.1).powi(2)).sqrt();
+            assert!(d < 0.0501 && d > 0.049, "jump of {d} at {s}");
+            prev = p;
+            s += 0.05;
+        }
+        let frames = month_path(&cfg, Month::March);
+        assert!(
+            (290..=320).contains(&frames.len()),
+            "{} frames",
+            frames.len()
+        );
+    }
+}

@@ -18,15 +18,9 @@ pub fn sim(frames: usize, months: &[ksi_sim::Month]) -> Result<()> {
     let config = SimConfig::default();
     let t = Instant::now();
     let world = World::build(&config);
-    println!(
-        "world build: {:.1} ms ({} objects)",
-        t.elapsed().as_secs_f64() * 1e3,
-        world.objects.len()
-    );
+    println!("world build: {:.1} ms ({} objects)", t.elapsed().as_secs_f64() * 1e3, world.objects.len());
     println!("threads: {}", rayon::current_num_threads());
-    println!(
-        "| month | frames | render ms (median) | render ms (mean) | + masks ms (median) | + PNG encode ms (median) |"
-    );
+    println!("| month | frames | render ms (median) | render ms (mean) | + masks ms (median) | + PNG encode ms (median) |");
     println!("|---|---|---|---|---|---|");
     for &m in months {
         let scene = MonthScene::new(&world, m);
@@ -40,8 +34,7 @@ pub fn sim(frames: usize, months: &[ksi_sim::Month]) -> Result<()> {
             let ann = scene.annotations(&out, "images/x.png");
             let t2 = Instant::now();
             let mut buf = Vec::new();
-            let img = image::RgbImage::from_raw(out.width, out.height, out.rgb.clone())
-                .ok_or_else(|| anyhow::anyhow!("bad buffer"))?;
+            let img = image::RgbImage::from_raw(out.width, out.height, out.rgb.clone()).ok_or_else(|| anyhow::anyhow!("bad buffer"))?;
             img.write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png)?;
             let t3 = Instant::now();
             std::hint::black_box((ann, buf));
@@ -52,11 +45,60 @@ pub fn sim(frames: usize, months: &[ksi_sim::Month]) -> Result<()> {
         let (rm, rmean) = stats(&mut r);
         let (am, _) = stats(&mut a);
         let (em, _) = stats(&mut e);
-        println!(
-            "| {} | {} | {rm:.1} | {rmean:.1} | {am:.1} | {em:.1} |",
-            m.name(),
-            r.len()
-        );
+        println!("| {} | {} | {rm:.1} | {rmean:.1} | {am:.1} | {em:.1} |", m.name(), r.len());
     }
+    Ok(())
+}
+
+/// SIFT keypoints per frame of a session and the share on trunk/building masks (the sim's
+/// texture bar: >= 500 keypoints per frame, >= 15% on trunks/buildings in March).
+pub fn keypoints(session: &std::path::Path, every: usize) -> Result<()> {
+    use ksi_core::{Class, Session};
+    let s = Session::open(session)?;
+    let (mut counts, mut shares, mut times) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut total, mut on) = (0usize, 0usize);
+    let mut worst = Vec::new();
+    for i in (0..s.len()).step_by(every.max(1)) {
+        let gray = image::DynamicImage::ImageRgb8(s.read_image(i)?).to_luma8();
+        let t = Instant::now();
+        let f = ksi_features::sift(&gray, &ksi_features::SiftOptions::default())?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        let Some(ann) = s.read_annotations(i)? else { continue };
+        let raster = ann.index_raster()?;
+        let w = ann.width as i64;
+        let n_on = f
+            .keypoints
+            .iter()
+            .filter(|k| {
+                let (c, r) = (k.x.round() as i64, k.y.round() as i64);
+                if c < 0 || r < 0 || c >= w || r >= ann.height as i64 {
+                    return false;
+                }
+                let idx = raster[(r * w + c) as usize];
+                idx > 0 && matches!(ann.instances[idx as usize - 1].class, Class::Trunk | Class::Building)
+            })
+            .count();
+        total += f.len();
+        on += n_on;
+        worst.push((f.len(), i, n_on));
+        counts.push(f.len() as f64);
+        shares.push(n_on as f64 / f.len().max(1) as f64);
+    }
+    let n = counts.len();
+    worst.sort();
+    let worst: Vec<String> = worst.iter().take(5).map(|(c, i, o)| format!("frame {i}: {c} kp, {o} on masks")).collect();
+    let min_count = counts.iter().copied().fold(f64::INFINITY, f64::min);
+    let min_share = shares.iter().copied().fold(f64::INFINITY, f64::min);
+    let (med_count, _) = stats(&mut counts);
+    let (med_share, _) = stats(&mut shares);
+    let (med_t, _) = stats(&mut times);
+    println!(
+        "{}: {n} frames (every {every}): SIFT keypoints min {min_count:.0}, median {med_count:.0}; on trunk/building masks: overall {:.1}%, median frame {:.1}%, worst frame {:.1}%; SIFT {med_t:.0} ms/frame (median); fewest: {}",
+        session.display(),
+        100.0 * on as f64 / total.max(1) as f64,
+        100.0 * med_share,
+        100.0 * min_share,
+        worst.join("; ")
+    );
     Ok(())
 }

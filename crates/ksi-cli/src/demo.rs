@@ -10,10 +10,7 @@ use ksi_sim::SimConfig;
 
 /// Runs the demo into `out`.
 pub fn run(out: &Path, seed: u64) -> Result<()> {
-    let config = SimConfig {
-        seed,
-        ..SimConfig::quick()
-    };
+    let config = SimConfig { seed, ..SimConfig::quick() };
     println!(
         "generating a quick synthetic world (seed {seed}, {} m loop, {} months) in {}",
         config.loop_length,
@@ -24,9 +21,7 @@ pub fn run(out: &Path, seed: u64) -> Result<()> {
     let summary = ksi_sim::write_world(&config, out, true)?;
     println!("generated in {:.1} s", t.elapsed().as_secs_f64());
     println!();
-    println!(
-        "| session | frames | instances | trunk | building | pole | pipe | vehicle | robot | mean trunk px |"
-    );
+    println!("| session | frames | instances | trunk | building | pole | pipe | vehicle | robot | mean trunk px |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for (month, dir, _) in &summary.sessions {
         let s = Session::open(dir)?;
@@ -59,8 +54,6 @@ pub fn run(out: &Path, seed: u64) -> Result<()> {
         );
     }
     println!();
-    println!(
-        "sessions validated against schemas/session.schema.json and schemas/annotations.schema.json"
-    );
+    println!("sessions validated against schemas/session.schema.json and schemas/annotations.schema.json");
     Ok(())
 }

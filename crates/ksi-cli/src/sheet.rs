@@ -28,39 +28,31 @@ pub fn overlay(session: &Session, frame: usize) -> Result<RgbImage> {
 }
 
 /// Writes a sheet: top row the images, bottom row the masks overlaid; columns are sessions.
-pub fn contact_sheet(sessions: &[PathBuf], frame: usize, out: &Path) -> Result<()> {
+/// `tile_width` resizes each tile (0 keeps the image size).
+pub fn contact_sheet(sessions: &[PathBuf], frame: usize, tile_width: u32, out: &Path) -> Result<()> {
     let mut tiles = Vec::new();
     for dir in sessions {
         let s = Session::open(dir)?;
         let i = frame.min(s.len().saturating_sub(1));
         anyhow::ensure!(!s.is_empty(), "{}: session has no frames", dir.display());
-        tiles.push((s.read_image(i)?, overlay(&s, i)?));
+        let (mut a, mut b) = (s.read_image(i)?, overlay(&s, i)?);
+        if tile_width > 0 && tile_width != a.width() {
+            let th = (a.height() as u64 * tile_width as u64 / a.width() as u64).max(1) as u32;
+            a = image::imageops::resize(&a, tile_width, th, image::imageops::FilterType::Triangle);
+            b = image::imageops::resize(&b, tile_width, th, image::imageops::FilterType::Triangle);
+        }
+        tiles.push((a, b));
     }
     let (tw, th) = (tiles[0].0.width(), tiles[0].0.height());
     let gap = 4;
-    let mut sheet = RgbImage::from_pixel(
-        tiles.len() as u32 * (tw + gap) - gap,
-        th * 2 + gap,
-        Rgb([255, 255, 255]),
-    );
+    let mut sheet = RgbImage::from_pixel(tiles.len() as u32 * (tw + gap) - gap, th * 2 + gap, Rgb([255, 255, 255]));
     for (k, (a, b)) in tiles.iter().enumerate() {
-        anyhow::ensure!(
-            a.width() == tw && a.height() == th,
-            "{}: frame size differs from the first session",
-            sessions[k].display()
-        );
+        anyhow::ensure!(a.width() == tw && a.height() == th, "{}: frame size differs from the first session", sessions[k].display());
         image::imageops::replace(&mut sheet, a, (k as u32 * (tw + gap)) as i64, 0);
-        image::imageops::replace(
-            &mut sheet,
-            b,
-            (k as u32 * (tw + gap)) as i64,
-            (th + gap) as i64,
-        );
+        image::imageops::replace(&mut sheet, b, (k as u32 * (tw + gap)) as i64, (th + gap) as i64);
     }
     let mut buf = Vec::new();
-    sheet
-        .write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png)
-        .context("encoding the sheet")?;
+    sheet.write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png).context("encoding the sheet")?;
     ksi_core::io::write_atomic(out, &buf)?;
     Ok(())
 }

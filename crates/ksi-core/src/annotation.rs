@@ -107,13 +107,7 @@ pub struct Instance {
 
 impl Instance {
     /// An instance from a raster mask; fills RLE, bbox and area.
-    pub fn from_mask(
-        id: u32,
-        class: Class,
-        track_id: Option<u64>,
-        source: Source,
-        mask: &Mask,
-    ) -> Self {
+    pub fn from_mask(id: u32, class: Class, track_id: Option<u64>, source: Source, mask: &Mask) -> Self {
         Self {
             id,
             class,
@@ -141,8 +135,7 @@ impl Instance {
                         self.id, rle.size[0], rle.size[1]
                     )));
                 }
-                rle.decode()
-                    .map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id)))
+                rle.decode().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id)))
             }
             None => Ok(rasterize_polygons(&self.polygons, width, height)),
         }
@@ -195,10 +188,7 @@ impl ImageAnnotations {
         let mut ids = HashSet::new();
         for (k, inst) in self.instances.iter().enumerate() {
             if !ids.insert(inst.id) {
-                return Err(CoreError::invalid(
-                    path,
-                    format!("instances[{k}]: duplicate instance id {}", inst.id),
-                ));
+                return Err(CoreError::invalid(path, format!("instances[{k}]: duplicate instance id {}", inst.id)));
             }
             if let Some(rle) = &inst.rle {
                 if rle.size != [self.height, self.width] {
@@ -210,18 +200,10 @@ impl ImageAnnotations {
                         ),
                     ));
                 }
-                let m = rle.decode().map_err(|e| {
-                    CoreError::invalid(path, format!("instances[{k}].rle.counts: {e}"))
-                })?;
+                let m = rle.decode().map_err(|e| CoreError::invalid(path, format!("instances[{k}].rle.counts: {e}")))?;
                 if let Some(area) = inst.area {
                     if area != m.area() {
-                        return Err(CoreError::invalid(
-                            path,
-                            format!(
-                                "instances[{k}].area: {area} but the mask has {} pixels",
-                                m.area()
-                            ),
-                        ));
+                        return Err(CoreError::invalid(path, format!("instances[{k}].area: {area} but the mask has {} pixels", m.area())));
                     }
                 }
             }
@@ -265,18 +247,9 @@ mod tests {
             }
         }
         let mut a = ImageAnnotations::new("images/000000.png", 10, 8);
-        a.instances.push(Instance::from_mask(
-            1,
-            Class::Trunk,
-            Some(42),
-            Source::Synthetic,
-            &m,
-        ));
+        a.instances.push(Instance::from_mask(1, Class::Trunk, Some(42), Source::Synthetic, &m));
         a.instances.push(Instance {
-            polygons: vec![Polygon {
-                outer: vec![[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]],
-                holes: vec![],
-            }],
+            polygons: vec![Polygon { outer: vec![[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]], holes: vec![] }],
             rle: None,
             ..Instance::from_mask(2, Class::Pole, None, Source::Manual, &Mask::new(10, 8))
         });
@@ -305,9 +278,7 @@ mod tests {
         let mut v = serde_json::to_value(sample()).expect("json");
         v["instances"][0]["class"] = "tree".into();
         std::fs::write(&p, serde_json::to_vec(&v).expect("ser")).expect("w");
-        let e = ImageAnnotations::read(&p)
-            .expect_err("unknown class")
-            .to_string();
+        let e = ImageAnnotations::read(&p).expect_err("unknown class").to_string();
         assert!(e.contains("/instances/0/class"), "{e}");
 
         let mut a = sample();

@@ -60,16 +60,7 @@ pub struct Camera {
 impl Camera {
     /// An undistorted pinhole camera.
     pub fn pinhole(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
-        Self {
-            model: CameraModel::Pinhole,
-            width,
-            height,
-            fx,
-            fy,
-            cx,
-            cy,
-            distortion: Distortion::default(),
-        }
+        Self { model: CameraModel::Pinhole, width, height, fx, fy, cx, cy, distortion: Distortion::default() }
     }
 
     /// The ZED2-like intrinsics of the Bacchus Long Term (BLT) recordings (1920x1080), scaled to
@@ -100,8 +91,7 @@ impl Camera {
 
     /// Whether the distortion coefficients are all zero.
     pub fn is_undistorted(&self) -> bool {
-        self.distortion.model == DistortionModel::None
-            || self.distortion.coeffs.iter().all(|c| *c == 0.0)
+        self.distortion.model == DistortionModel::None || self.distortion.coeffs.iter().all(|c| *c == 0.0)
     }
 
     /// Projects a point in camera coordinates to pixels; `None` behind the camera (z <= 1e-9).
@@ -140,10 +130,7 @@ impl Camera {
 
     /// Whether a pixel position lies inside the image (pixel-centre convention).
     pub fn contains(&self, p: &Point2<f64>) -> bool {
-        p.x >= -0.5
-            && p.y >= -0.5
-            && p.x < self.width as f64 - 0.5
-            && p.y < self.height as f64 - 0.5
+        p.x >= -0.5 && p.y >= -0.5 && p.x < self.width as f64 - 0.5 && p.y < self.height as f64 - 0.5
     }
 
     /// Horizontal field of view in degrees.
@@ -177,10 +164,7 @@ mod tests {
     #[test]
     fn distortion_moves_off_axis_points_only() {
         let mut c = Camera::zed2_blt(640, 360);
-        c.distortion = Distortion {
-            model: DistortionModel::PlumbBob,
-            coeffs: vec![-0.1, 0.01, 0.0, 0.0, 0.0],
-        };
+        c.distortion = Distortion { model: DistortionModel::PlumbBob, coeffs: vec![-0.1, 0.01, 0.0, 0.0, 0.0] };
         let centre = c.project(&Point3::new(0.0, 0.0, 1.0)).expect("front");
         assert!((centre.x - c.cx).abs() < 1e-12);
         let off = c.project(&Point3::new(0.5, 0.0, 1.0)).expect("front");

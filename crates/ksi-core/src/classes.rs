@@ -23,14 +23,7 @@ pub enum Class {
 
 impl Class {
     /// All classes in index order.
-    pub const ALL: [Class; 6] = [
-        Class::Building,
-        Class::Pipe,
-        Class::Pole,
-        Class::Robot,
-        Class::Trunk,
-        Class::Vehicle,
-    ];
+    pub const ALL: [Class; 6] = [Class::Building, Class::Pipe, Class::Pole, Class::Robot, Class::Trunk, Class::Vehicle];
 
     /// Lower-case name as written in files.
     pub fn name(self) -> &'static str {
@@ -56,9 +49,7 @@ impl Class {
 
     /// Class from its name (case-insensitive).
     pub fn from_name(name: &str) -> Option<Class> {
-        Class::ALL
-            .into_iter()
-            .find(|c| c.name().eq_ignore_ascii_case(name.trim()))
+        Class::ALL.into_iter().find(|c| c.name().eq_ignore_ascii_case(name.trim()))
     }
 
     /// Display colour (sRGB): building orange, pipe purple, pole red, robot blue, trunk cyan,
@@ -107,15 +98,7 @@ mod tests {
             assert_eq!(Class::from_index(i), Some(*c));
             assert_eq!(c.name().parse::<Class>(), Ok(*c));
         }
-        assert!(
-            "tree"
-                .parse::<Class>()
-                .unwrap_err()
-                .contains("unknown class `tree`")
-        );
-        assert_eq!(
-            serde_json::to_string(&Class::Trunk).expect("json"),
-            "\"trunk\""
-        );
+        assert!("tree".parse::<Class>().unwrap_err().contains("unknown class `tree`"));
+        assert_eq!(serde_json::to_string(&Class::Trunk).expect("json"), "\"trunk\"");
     }
 }

@@ -12,18 +12,13 @@ use crate::error::{CoreError, Result};
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
 fn image_err(path: &Path, e: impl std::fmt::Display) -> CoreError {
-    CoreError::Image {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
+    CoreError::Image { path: path.to_path_buf(), message: e.to_string() }
 }
 
 /// Reads width and height from the file header without decoding pixels.
 pub fn image_size(path: &Path) -> Result<(u32, u32)> {
     let reader = image::ImageReader::open(path).map_err(|e| CoreError::io(path, e))?;
-    let reader = reader
-        .with_guessed_format()
-        .map_err(|e| CoreError::io(path, e))?;
+    let reader = reader.with_guessed_format().map_err(|e| CoreError::io(path, e))?;
     reader.into_dimensions().map_err(|e| image_err(path, e))
 }
 
@@ -31,10 +26,7 @@ pub fn image_size(path: &Path) -> Result<(u32, u32)> {
 pub fn read_rgb(path: &Path) -> Result<RgbImage> {
     let (w, h) = image_size(path)?;
     if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
-        return Err(image_err(
-            path,
-            format!("{w}x{h} exceeds the {MAX_IMAGE_SIDE} px limit"),
-        ));
+        return Err(image_err(path, format!("{w}x{h} exceeds the {MAX_IMAGE_SIDE} px limit")));
     }
     let img = image::open(path).map_err(|e| image_err(path, e))?;
     Ok(img.to_rgb8())
@@ -42,25 +34,15 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
 
 /// Encodes RGB8 pixels as PNG or JPEG (by extension) and writes them atomically.
 pub fn write_rgb(path: &Path, width: u32, height: u32, rgb: &[u8], jpeg_quality: u8) -> Result<()> {
-    let buf: RgbImage = ImageBuffer::from_raw(width, height, rgb.to_vec()).ok_or_else(|| {
-        image_err(
-            path,
-            format!("{} bytes for {width}x{height} RGB", rgb.len()),
-        )
-    })?;
+    let buf: RgbImage = ImageBuffer::from_raw(width, height, rgb.to_vec())
+        .ok_or_else(|| image_err(path, format!("{} bytes for {width}x{height} RGB", rgb.len())))?;
     let mut out = Vec::new();
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     if ext == "jpg" || ext == "jpeg" {
         let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, jpeg_quality);
-        buf.write_with_encoder(enc)
-            .map_err(|e| image_err(path, e))?;
+        buf.write_with_encoder(enc).map_err(|e| image_err(path, e))?;
     } else {
-        buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)
-            .map_err(|e| image_err(path, e))?;
+        buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png).map_err(|e| image_err(path, e))?;
     }
     crate::io::write_atomic(path, &out)
 }
@@ -89,21 +71,10 @@ impl DepthImage {
 
 /// Writes a 16-bit grayscale PNG of millimetres atomically.
 pub fn write_depth(path: &Path, depth: &DepthImage) -> Result<()> {
-    let buf: ImageBuffer<Luma<u16>, Vec<u16>> =
-        ImageBuffer::from_raw(depth.width, depth.height, depth.mm.clone()).ok_or_else(|| {
-            image_err(
-                path,
-                format!(
-                    "{} values for {}x{} depth",
-                    depth.mm.len(),
-                    depth.width,
-                    depth.height
-                ),
-            )
-        })?;
+    let buf: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(depth.width, depth.height, depth.mm.clone())
+        .ok_or_else(|| image_err(path, format!("{} values for {}x{} depth", depth.mm.len(), depth.width, depth.height)))?;
     let mut out = Vec::new();
-    buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)
-        .map_err(|e| image_err(path, e))?;
+    buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png).map_err(|e| image_err(path, e))?;
     crate::io::write_atomic(path, &out)
 }
 
@@ -111,25 +82,12 @@ pub fn write_depth(path: &Path, depth: &DepthImage) -> Result<()> {
 pub fn read_depth(path: &Path) -> Result<DepthImage> {
     let (w, h) = image_size(path)?;
     if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
-        return Err(image_err(
-            path,
-            format!("{w}x{h} exceeds the {MAX_IMAGE_SIDE} px limit"),
-        ));
+        return Err(image_err(path, format!("{w}x{h} exceeds the {MAX_IMAGE_SIDE} px limit")));
     }
     let img = image::open(path).map_err(|e| image_err(path, e))?;
     match img {
-        image::DynamicImage::ImageLuma16(b) => Ok(DepthImage {
-            width: b.width(),
-            height: b.height(),
-            mm: b.into_raw(),
-        }),
-        other => Err(image_err(
-            path,
-            format!(
-                "depth must be 16-bit grayscale PNG (millimetres), found {:?}",
-                other.color()
-            ),
-        )),
+        image::DynamicImage::ImageLuma16(b) => Ok(DepthImage { width: b.width(), height: b.height(), mm: b.into_raw() }),
+        other => Err(image_err(path, format!("depth must be 16-bit grayscale PNG (millimetres), found {:?}", other.color()))),
     }
 }
 
@@ -141,11 +99,7 @@ mod tests {
     fn depth_round_trip_is_exact() {
         let dir = tempfile::tempdir().expect("tmp");
         let p = dir.path().join("d.png");
-        let d = DepthImage {
-            width: 3,
-            height: 2,
-            mm: vec![0, 1, 65535, 760, 12000, 5],
-        };
+        let d = DepthImage { width: 3, height: 2, mm: vec![0, 1, 65535, 760, 12000, 5] };
         write_depth(&p, &d).expect("write");
         assert_eq!(read_depth(&p).expect("read"), d);
         assert_eq!(d.metres(1, 1), Some(12.0));

@@ -12,10 +12,7 @@ use crate::error::{CoreError, Result};
 
 /// Writes `bytes` to `path` atomically (temp file + fsync + rename), creating parent directories.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     fs::create_dir_all(dir).map_err(|e| CoreError::io(dir, e))?;
     let tmp = temp_path(path);
     let result = (|| -> std::io::Result<()> {
@@ -34,20 +31,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// Serialises `value` as pretty JSON (with a trailing newline) and writes it atomically.
 pub fn write_json_atomic<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
-    let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| CoreError::Json {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| CoreError::Json { path: path.to_path_buf(), message: e.to_string() })?;
     bytes.push(b'\n');
     write_atomic(path, &bytes)
 }
 
 /// The temporary sibling used while writing `path`: hidden, unique per process.
 pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
@@ -67,9 +58,7 @@ mod tests {
         write_atomic(&p, b"old").expect("write");
         write_atomic(&p, b"new").expect("write");
         assert_eq!(fs::read(&p).expect("read"), b"new");
-        let names: Vec<_> = fs::read_dir(p.parent().expect("parent"))
-            .expect("ls")
-            .collect();
+        let names: Vec<_> = fs::read_dir(p.parent().expect("parent")).expect("ls").collect();
         assert_eq!(names.len(), 1, "temp file left behind");
     }
 }

@@ -26,40 +26,23 @@ pub struct Mask {
 
 impl std::fmt::Debug for Mask {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "Mask({}x{}, area {})",
-            self.width,
-            self.height,
-            self.area()
-        )
+        write!(f, "Mask({}x{}, area {})", self.width, self.height, self.area())
     }
 }
 
 impl Mask {
     /// An empty mask.
     pub fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0; width as usize * height as usize],
-        }
+        Self { width, height, data: vec![0; width as usize * height as usize] }
     }
 
     /// Wraps row-major bytes (nonzero = foreground).
     pub fn from_raw(width: u32, height: u32, data: Vec<u8>) -> Result<Self> {
         if data.len() != width as usize * height as usize {
-            return Err(CoreError::Mask(format!(
-                "{} bytes for a {width}x{height} mask",
-                data.len()
-            )));
+            return Err(CoreError::Mask(format!("{} bytes for a {width}x{height} mask", data.len())));
         }
         let data = data.into_iter().map(|v| (v != 0) as u8).collect();
-        Ok(Self {
-            width,
-            height,
-            data,
-        })
+        Ok(Self { width, height, data })
     }
 
     /// Width in pixels.
@@ -108,14 +91,7 @@ impl Mask {
                 y1 = y1.max(y);
             }
         }
-        (x0 != usize::MAX).then(|| {
-            [
-                x0 as f64,
-                y0 as f64,
-                (x1 - x0 + 1) as f64,
-                (y1 - y0 + 1) as f64,
-            ]
-        })
+        (x0 != usize::MAX).then(|| [x0 as f64, y0 as f64, (x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64])
     }
 
     /// Intersection over union with a mask of the same size (0 when both are empty).
@@ -126,11 +102,7 @@ impl Mask {
             inter += (a & b) as u64;
             uni += (a | b) as u64;
         }
-        Ok(if uni == 0 {
-            0.0
-        } else {
-            inter as f64 / uni as f64
-        })
+        Ok(if uni == 0 { 0.0 } else { inter as f64 / uni as f64 })
     }
 
     /// Sets every pixel that is set in `other`.
@@ -153,10 +125,7 @@ impl Mask {
 
     fn same_size(&self, other: &Mask) -> Result<()> {
         if (self.width, self.height) != (other.width, other.height) {
-            return Err(CoreError::Mask(format!(
-                "size mismatch: {}x{} vs {}x{}",
-                self.width, self.height, other.width, other.height
-            )));
+            return Err(CoreError::Mask(format!("size mismatch: {}x{} vs {}x{}", self.width, self.height, other.width, other.height)));
         }
         Ok(())
     }
@@ -177,16 +146,12 @@ impl Mask {
     pub fn to_rle(&self) -> CocoRle {
         // Sizes come from a valid Mask, so hotcoco's length check cannot fail; fall back to an
         // all-background RLE rather than panicking if it ever did.
-        let rle = hotcoco::mask::encode(&self.column_major(), self.height, self.width)
-            .unwrap_or_else(|_| hotcoco::types::Rle {
-                h: self.height,
-                w: self.width,
-                counts: vec![self.width * self.height],
-            });
-        CocoRle {
-            size: [self.height, self.width],
-            counts: hotcoco::mask::rle_to_string(&rle),
-        }
+        let rle = hotcoco::mask::encode(&self.column_major(), self.height, self.width).unwrap_or_else(|_| hotcoco::types::Rle {
+            h: self.height,
+            w: self.width,
+            counts: vec![self.width * self.height],
+        });
+        CocoRle { size: [self.height, self.width], counts: hotcoco::mask::rle_to_string(&rle) }
     }
 
     /// Run counts (uncompressed COCO RLE, column-major, starting with background).
@@ -210,9 +175,7 @@ impl Mask {
     pub fn from_rle_counts(counts: &[u32], width: u32, height: u32) -> Result<Mask> {
         let total: u64 = counts.iter().map(|&c| c as u64).sum();
         if total != width as u64 * height as u64 {
-            return Err(CoreError::Mask(format!(
-                "RLE counts sum to {total}, expected {width}x{height}"
-            )));
+            return Err(CoreError::Mask(format!("RLE counts sum to {total}, expected {width}x{height}")));
         }
         let (w, h) = (width as usize, height as usize);
         let mut m = Mask::new(width, height);
@@ -233,11 +196,7 @@ impl Mask {
 /// Compresses uncompressed COCO run counts (column-major, starting with background) into the
 /// pycocotools counts string.
 pub fn rle_counts_to_string(counts: &[u32], height: u32, width: u32) -> String {
-    hotcoco::mask::rle_to_string(&hotcoco::types::Rle {
-        h: height,
-        w: width,
-        counts: counts.to_vec(),
-    })
+    hotcoco::mask::rle_to_string(&hotcoco::types::Rle { h: height, w: width, counts: counts.to_vec() })
 }
 
 /// COCO compressed RLE: `size` is `[height, width]`, `counts` the LEB128-like string.
@@ -253,8 +212,7 @@ impl CocoRle {
     /// Decodes to a raster, checking that the runs cover exactly `size`.
     pub fn decode(&self) -> Result<Mask> {
         let [h, w] = self.size;
-        let rle = hotcoco::mask::rle_from_string(&self.counts, h, w)
-            .map_err(|e| CoreError::Mask(format!("bad RLE counts string: {e}")))?;
+        let rle = hotcoco::mask::rle_from_string(&self.counts, h, w).map_err(|e| CoreError::Mask(format!("bad RLE counts string: {e}")))?;
         Mask::from_rle_counts(&rle.counts, w, h)
     }
 }
@@ -273,9 +231,7 @@ impl Polygon {
     /// Even-odd fill of this polygon (outer ring and holes) into a new mask.
     pub fn rasterize(&self, width: u32, height: u32) -> Mask {
         let mut m = Mask::new(width, height);
-        let rings: Vec<&[[f64; 2]]> = std::iter::once(self.outer.as_slice())
-            .chain(self.holes.iter().map(|h| h.as_slice()))
-            .collect();
+        let rings: Vec<&[[f64; 2]]> = std::iter::once(self.outer.as_slice()).chain(self.holes.iter().map(|h| h.as_slice())).collect();
         fill_rings(&mut m, &rings);
         m
     }
@@ -335,10 +291,7 @@ mod tests {
 
     #[test]
     fn polygon_with_hole_fills_ring_only() {
-        let p = Polygon {
-            outer: square(2.0, 2.0, 12.0, 12.0),
-            holes: vec![square(5.0, 5.0, 9.0, 9.0)],
-        };
+        let p = Polygon { outer: square(2.0, 2.0, 12.0, 12.0), holes: vec![square(5.0, 5.0, 9.0, 9.0)] };
         let m = p.rasterize(16, 16);
         assert_eq!(m.area(), 100 - 16);
         assert!(m.get(2, 2) && m.get(11, 11) && !m.get(12, 12) && !m.get(6, 6));
@@ -370,10 +323,7 @@ mod tests {
 
     #[test]
     fn bad_rle_is_an_error() {
-        let r = CocoRle {
-            size: [4, 4],
-            counts: "04".into(),
-        };
+        let r = CocoRle { size: [4, 4], counts: "04".into() };
         assert!(r.decode().is_err());
         assert!(Mask::from_raw(3, 3, vec![0; 8]).is_err());
     }

@@ -36,10 +36,7 @@ pub fn look_at(centre: Point3<f64>, target: Point3<f64>, roll: f64) -> Pose {
     let y = z.cross(&x);
     let r = Rotation3::from_basis_unchecked(&[x, y, z]);
     let roll_r = Rotation3::from_axis_angle(&Vector3::z_axis(), roll);
-    Isometry3::from_parts(
-        Translation3::from(centre.coords),
-        UnitQuaternion::from_rotation_matrix(&(r * roll_r)),
-    )
+    Isometry3::from_parts(Translation3::from(centre.coords), UnitQuaternion::from_rotation_matrix(&(r * roll_r)))
 }
 
 /// The rotation taking ROS body axes (x forward, y left, z up) to OpenCV optical axes: the
@@ -54,17 +51,12 @@ pub fn body_from_optical() -> UnitQuaternion<f64> {
 pub fn tum_line(p: &StampedPose) -> String {
     let t = p.world_from_camera.translation.vector;
     let q = p.world_from_camera.rotation.quaternion();
-    format!(
-        "{:.9} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}",
-        p.timestamp, t.x, t.y, t.z, q.i, q.j, q.k, q.w
-    )
+    format!("{:.9} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}", p.timestamp, t.x, t.y, t.z, q.i, q.j, q.k, q.w)
 }
 
 /// Serialises a trajectory as TUM text with a header comment.
 pub fn to_tum(poses: &[StampedPose]) -> String {
-    let mut s = String::from(
-        "# timestamp tx ty tz qx qy qz qw (world_from_camera, world z-up, camera OpenCV)\n",
-    );
+    let mut s = String::from("# timestamp tx ty tz qx qy qz qw (world_from_camera, world z-up, camera OpenCV)\n");
     for p in poses {
         let _ = writeln!(s, "{}", tum_line(p));
     }
@@ -84,23 +76,14 @@ pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<StampedPose>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let err = |message: String| CoreError::Line {
-            path: path.to_path_buf(),
-            line: i + 1,
-            message,
-        };
+        let err = |message: String| CoreError::Line { path: path.to_path_buf(), line: i + 1, message };
         let fields: Vec<&str> = line.split_whitespace().collect();
         if fields.len() != 8 {
-            return Err(err(format!(
-                "expected 8 fields (timestamp tx ty tz qx qy qz qw), found {}",
-                fields.len()
-            )));
+            return Err(err(format!("expected 8 fields (timestamp tx ty tz qx qy qz qw), found {}", fields.len())));
         }
         let mut v = [0f64; 8];
         for (k, f) in fields.iter().enumerate() {
-            v[k] = f
-                .parse::<f64>()
-                .map_err(|_| err(format!("field {} `{f}` is not a number", k + 1)))?;
+            v[k] = f.parse::<f64>().map_err(|_| err(format!("field {} `{f}` is not a number", k + 1)))?;
             if !v[k].is_finite() {
                 return Err(err(format!("field {} is not finite", k + 1)));
             }
@@ -111,10 +94,7 @@ pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<StampedPose>> {
             return Err(err(format!("quaternion norm {n:.6} is not 1")));
         }
         let rot = UnitQuaternion::from_quaternion(q);
-        out.push(StampedPose {
-            timestamp: v[0],
-            world_from_camera: Isometry3::from_parts(Translation3::new(v[1], v[2], v[3]), rot),
-        });
+        out.push(StampedPose { timestamp: v[0], world_from_camera: Isometry3::from_parts(Translation3::new(v[1], v[2], v[3]), rot) });
     }
     Ok(out)
 }
@@ -144,11 +124,7 @@ pub fn interpolate(poses: &[StampedPose], t: f64, tolerance: f64, max_gap: f64) 
     if dt > max_gap {
         return None;
     }
-    let s = if dt > 0.0 {
-        (t - a.timestamp) / dt
-    } else {
-        0.0
-    };
+    let s = if dt > 0.0 { (t - a.timestamp) / dt } else { 0.0 };
     Some(a.world_from_camera.lerp_slerp(&b.world_from_camera, s))
 }
 
@@ -160,28 +136,14 @@ mod tests {
     fn tum_round_trip() {
         let p = StampedPose {
             timestamp: 1_700_000_000.123456,
-            world_from_camera: look_at(
-                Point3::new(1.0, 2.0, 0.76),
-                Point3::new(1.0, 10.0, 0.76),
-                0.01,
-            ),
+            world_from_camera: look_at(Point3::new(1.0, 2.0, 0.76), Point3::new(1.0, 10.0, 0.76), 0.01),
         };
         let text = to_tum(std::slice::from_ref(&p));
         let back = parse_tum(&text, Path::new("t.tum")).expect("parse");
         assert_eq!(back.len(), 1);
         assert!((back[0].timestamp - p.timestamp).abs() < 1e-6);
-        assert!(
-            (back[0].world_from_camera.translation.vector - p.world_from_camera.translation.vector)
-                .norm()
-                < 1e-6
-        );
-        assert!(
-            back[0]
-                .world_from_camera
-                .rotation
-                .angle_to(&p.world_from_camera.rotation)
-                < 1e-8
-        );
+        assert!((back[0].world_from_camera.translation.vector - p.world_from_camera.translation.vector).norm() < 1e-6);
+        assert!(back[0].world_from_camera.rotation.angle_to(&p.world_from_camera.rotation) < 1e-8);
     }
 
     #[test]
@@ -208,14 +170,8 @@ mod tests {
 
     #[test]
     fn interpolation_midpoint_and_bounds() {
-        let a = StampedPose {
-            timestamp: 0.0,
-            world_from_camera: Pose::translation(0.0, 0.0, 0.0),
-        };
-        let b = StampedPose {
-            timestamp: 1.0,
-            world_from_camera: Pose::translation(2.0, 0.0, 0.0),
-        };
+        let a = StampedPose { timestamp: 0.0, world_from_camera: Pose::translation(0.0, 0.0, 0.0) };
+        let b = StampedPose { timestamp: 1.0, world_from_camera: Pose::translation(2.0, 0.0, 0.0) };
         let m = interpolate(&[a.clone(), b.clone()], 0.5, 0.01, 2.0).expect("inside");
         assert!((m.translation.x - 1.0).abs() < 1e-12);
         assert!(interpolate(&[a.clone(), b.clone()], 1.5, 0.01, 2.0).is_none());

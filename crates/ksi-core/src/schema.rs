@@ -43,11 +43,7 @@ fn validator(kind: SchemaKind) -> &'static jsonschema::Validator {
 pub fn parse_json(bytes: &[u8], path: &Path) -> Result<Value> {
     serde_json::from_slice(bytes).map_err(|e| CoreError::Json {
         path: path.to_path_buf(),
-        message: format!(
-            "invalid JSON at line {} column {}: {e}",
-            e.line(),
-            e.column()
-        ),
+        message: format!("invalid JSON at line {} column {}: {e}", e.line(), e.column()),
     })
 }
 
@@ -62,25 +58,14 @@ pub fn validate(kind: SchemaKind, value: &Value, path: &Path) -> Result<()> {
     errors.sort_by_key(|e| std::cmp::Reverse(e.instance_path.as_str().matches('/').count()));
     let e = &errors[0];
     let field = e.instance_path.as_str().to_string();
-    Err(CoreError::Schema {
-        path: path.to_path_buf(),
-        field: if field.is_empty() { "/".into() } else { field },
-        message: e.to_string(),
-    })
+    Err(CoreError::Schema { path: path.to_path_buf(), field: if field.is_empty() { "/".into() } else { field }, message: e.to_string() })
 }
 
 /// Parses, validates and deserialises a document of the given kind.
-pub fn load<T: serde::de::DeserializeOwned>(
-    kind: SchemaKind,
-    bytes: &[u8],
-    path: &Path,
-) -> Result<T> {
+pub fn load<T: serde::de::DeserializeOwned>(kind: SchemaKind, bytes: &[u8], path: &Path) -> Result<T> {
     let value = parse_json(bytes, path)?;
     validate(kind, &value, path)?;
-    serde_json::from_value(value).map_err(|e| CoreError::Json {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+    serde_json::from_value(value).map_err(|e| CoreError::Json { path: path.to_path_buf(), message: e.to_string() })
 }
 
 #[cfg(test)]

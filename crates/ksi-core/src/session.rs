@@ -62,10 +62,7 @@ pub struct Frame {
 impl Frame {
     /// File stem of the image (`images/000012.png` -> `000012`), which names its annotation file.
     pub fn stem(&self) -> String {
-        Path::new(&self.image)
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default()
+        Path::new(&self.image).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
     }
 }
 
@@ -161,10 +158,7 @@ impl Session {
     /// Re-validates and atomically rewrites `session.json`.
     pub fn save(&self) -> Result<()> {
         let path = self.root.join(SESSION_FILE);
-        let value = serde_json::to_value(&self.meta).map_err(|e| CoreError::Json {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        let value = serde_json::to_value(&self.meta).map_err(|e| CoreError::Json { path: path.clone(), message: e.to_string() })?;
         schema::validate(SchemaKind::Session, &value, &path)?;
         check_meta(&self.meta, &path)?;
         crate::io::write_json_atomic(&path, &value)
@@ -193,16 +187,11 @@ impl Session {
     }
     /// Absolute path of frame `i`'s depth image, if it has one.
     pub fn depth_path(&self, i: usize) -> Option<PathBuf> {
-        self.meta.frames[i]
-            .depth
-            .as_ref()
-            .map(|d| self.root.join(d))
+        self.meta.frames[i].depth.as_ref().map(|d| self.root.join(d))
     }
     /// Path of frame `i`'s annotation file (which may not exist).
     pub fn annotation_path(&self, i: usize) -> PathBuf {
-        self.root
-            .join("annotations")
-            .join(format!("{}.json", self.meta.frames[i].stem()))
+        self.root.join("annotations").join(format!("{}.json", self.meta.frames[i].stem()))
     }
     /// Path of the trajectory file.
     pub fn poses_path(&self) -> PathBuf {
@@ -254,23 +243,13 @@ impl Session {
         }
         let poses = pose::read_tum(&path)?;
         if poses.len() != self.len() {
-            return Err(CoreError::invalid(
-                &path,
-                format!(
-                    "{} poses but session.json lists {} frames",
-                    poses.len(),
-                    self.len()
-                ),
-            ));
+            return Err(CoreError::invalid(&path, format!("{} poses but session.json lists {} frames", poses.len(), self.len())));
         }
         for (k, (p, f)) in poses.iter().zip(&self.meta.frames).enumerate() {
             if (p.timestamp - f.timestamp).abs() > STAMP_TOLERANCE {
                 return Err(CoreError::invalid(
                     &path,
-                    format!(
-                        "pose {k} has stamp {:.6} but frame {k} ({}) has {:.6}",
-                        p.timestamp, f.image, f.timestamp
-                    ),
+                    format!("pose {k} has stamp {:.6} but frame {k} ({}) has {:.6}", p.timestamp, f.image, f.timestamp),
                 ));
             }
         }
@@ -281,10 +260,7 @@ impl Session {
     pub fn write_poses(&self, poses: &[StampedPose]) -> Result<()> {
         let path = self.poses_path();
         if poses.len() != self.len() {
-            return Err(CoreError::invalid(
-                &path,
-                format!("{} poses for {} frames", poses.len(), self.len()),
-            ));
+            return Err(CoreError::invalid(&path, format!("{} poses for {} frames", poses.len(), self.len())));
         }
         pose::write_tum(&path, poses)
     }
@@ -292,10 +268,7 @@ impl Session {
     fn check_size(&self, path: &Path, w: u32, h: u32) -> Result<()> {
         let c = &self.meta.camera;
         if (w, h) != (c.width, c.height) {
-            return Err(CoreError::invalid(
-                path,
-                format!("{w}x{h} but session.json says {}x{}", c.width, c.height),
-            ));
+            return Err(CoreError::invalid(path, format!("{w}x{h} but session.json says {}x{}", c.width, c.height)));
         }
         Ok(())
     }
@@ -303,10 +276,7 @@ impl Session {
     /// Checks every file the manifest names: images exist with the camera's size (header only),
     /// depth images are 16-bit with that size, annotation files validate, poses match frames.
     pub fn validate_files(&self) -> Result<ValidationReport> {
-        let mut report = ValidationReport {
-            frames: self.len(),
-            ..Default::default()
-        };
+        let mut report = ValidationReport { frames: self.len(), ..Default::default() };
         for i in 0..self.len() {
             let path = self.image_path(i);
             let (w, h) = image_io::image_size(&path)?;
@@ -331,45 +301,25 @@ fn check_meta(meta: &SessionMeta, path: &Path) -> Result<()> {
     let mut stems = HashSet::new();
     for (k, f) in meta.frames.iter().enumerate() {
         if !f.timestamp.is_finite() {
-            return Err(CoreError::invalid(
-                path,
-                format!("frames[{k}].timestamp is not finite"),
-            ));
+            return Err(CoreError::invalid(path, format!("frames[{k}].timestamp is not finite")));
         }
         if !names.insert(f.image.as_str()) {
-            return Err(CoreError::invalid(
-                path,
-                format!("frames[{k}].image `{}` is listed twice", f.image),
-            ));
+            return Err(CoreError::invalid(path, format!("frames[{k}].image `{}` is listed twice", f.image)));
         }
         if !stems.insert(f.stem()) {
             return Err(CoreError::invalid(
                 path,
-                format!(
-                    "frames[{k}].image `{}`: another frame has the same file stem, so their annotation files would collide",
-                    f.image
-                ),
+                format!("frames[{k}].image `{}`: another frame has the same file stem, so their annotation files would collide", f.image),
             ));
         }
         if k > 0 && f.timestamp < meta.frames[k - 1].timestamp {
-            return Err(CoreError::invalid(
-                path,
-                format!(
-                    "frames[{k}].timestamp {:.6} is earlier than frames[{}]",
-                    f.timestamp,
-                    k - 1
-                ),
-            ));
+            return Err(CoreError::invalid(path, format!("frames[{k}].timestamp {:.6} is earlier than frames[{}]", f.timestamp, k - 1)));
         }
     }
     let c = &meta.camera;
     for (name, v) in [("fx", c.fx), ("fy", c.fy), ("cx", c.cx), ("cy", c.cy)] {
         if !v.is_finite() {
-            return Err(CoreError::Schema {
-                path: path.to_path_buf(),
-                field: format!("/camera/{name}"),
-                message: "must be finite".into(),
-            });
+            return Err(CoreError::Schema { path: path.to_path_buf(), field: format!("/camera/{name}"), message: "must be finite".into() });
         }
     }
     Ok(())

@@ -93,22 +93,11 @@ pub enum RecordError {
 impl RecordError {
     /// Wraps an I/O error with the file it concerns.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Self::Io {
-            path: path.into(),
-            source,
-        }
+        Self::Io { path: path.into(), source }
     }
 
     /// Wraps an mcap error with the file and the place in it.
-    pub fn mcap(
-        path: impl Into<PathBuf>,
-        context: impl Into<String>,
-        source: mcap::McapError,
-    ) -> Self {
-        Self::Mcap {
-            path: path.into(),
-            context: context.into(),
-            source,
-        }
+    pub fn mcap(path: impl Into<PathBuf>, context: impl Into<String>, source: mcap::McapError) -> Self {
+        Self::Mcap { path: path.into(), context: context.into(), source }
     }
 }

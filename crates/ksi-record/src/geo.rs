@@ -30,22 +30,14 @@ pub struct GeoOrigin {
 impl Default for GeoOrigin {
     /// Near the Bacchus project's vineyard in Lincolnshire, UK.
     fn default() -> Self {
-        Self {
-            lat_deg: 53.268,
-            lon_deg: -0.5245,
-            alt_m: 30.0,
-        }
+        Self { lat_deg: 53.268, lon_deg: -0.5245, alt_m: 30.0 }
     }
 }
 
 fn ecef(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Vector3<f64> {
     let (lat, lon) = (lat_deg.to_radians(), lon_deg.to_radians());
     let n = A / (1.0 - E2 * lat.sin().powi(2)).sqrt();
-    Vector3::new(
-        (n + alt_m) * lat.cos() * lon.cos(),
-        (n + alt_m) * lat.cos() * lon.sin(),
-        (n * (1.0 - E2) + alt_m) * lat.sin(),
-    )
+    Vector3::new((n + alt_m) * lat.cos() * lon.cos(), (n + alt_m) * lat.cos() * lon.sin(), (n * (1.0 - E2) + alt_m) * lat.sin())
 }
 
 impl GeoOrigin {
@@ -58,8 +50,7 @@ impl GeoOrigin {
 
     /// Geodetic (lat deg, lon deg, alt m) of the point at `enu` metres from the origin.
     pub fn enu_to_geodetic(&self, enu: &Vector3<f64>) -> (f64, f64, f64) {
-        let p =
-            ecef(self.lat_deg, self.lon_deg, self.alt_m) + self.enu_from_ecef().transpose() * enu;
+        let p = ecef(self.lat_deg, self.lon_deg, self.alt_m) + self.enu_from_ecef().transpose() * enu;
         let (x, y, z) = (p.x, p.y, p.z);
         let lon = y.atan2(x);
         let r = x.hypot(y);
@@ -78,8 +69,7 @@ impl GeoOrigin {
 
     /// ENU metres of a geodetic point relative to the origin (inverse of [`Self::enu_to_geodetic`]).
     pub fn geodetic_to_enu(&self, lat_deg: f64, lon_deg: f64, alt_m: f64) -> Vector3<f64> {
-        self.enu_from_ecef()
-            * (ecef(lat_deg, lon_deg, alt_m) - ecef(self.lat_deg, self.lon_deg, self.alt_m))
+        self.enu_from_ecef() * (ecef(lat_deg, lon_deg, alt_m) - ecef(self.lat_deg, self.lon_deg, self.alt_m))
     }
 }
 
@@ -91,10 +81,7 @@ mod tests {
     fn origin_maps_to_itself() {
         let o = GeoOrigin::default();
         let (lat, lon, alt) = o.enu_to_geodetic(&Vector3::zeros());
-        assert!(
-            (lat - o.lat_deg).abs() < 1e-10 && (lon - o.lon_deg).abs() < 1e-10,
-            "{lat} {lon}"
-        );
+        assert!((lat - o.lat_deg).abs() < 1e-10 && (lon - o.lon_deg).abs() < 1e-10, "{lat} {lon}");
         assert!((alt - o.alt_m).abs() < 1e-6, "{alt}");
     }
 
@@ -109,16 +96,9 @@ mod tests {
         assert!(((lo - o.lon_deg) - want_dlon).abs() < 1e-9 && (la - o.lat_deg).abs() < 1e-6);
         let (la, _, alt) = o.enu_to_geodetic(&Vector3::new(0.0, 100.0, 10.0));
         let want_dlat = (100.0 / (m_radius + o.alt_m)).to_degrees();
-        assert!(
-            ((la - o.lat_deg) - want_dlat).abs() < 1e-8,
-            "{} {want_dlat}",
-            la - o.lat_deg
-        );
+        assert!(((la - o.lat_deg) - want_dlat).abs() < 1e-8, "{} {want_dlat}", la - o.lat_deg);
         assert!((alt - (o.alt_m + 10.0)).abs() < 1e-2);
-        for enu in [
-            Vector3::new(3.0, -4.0, 0.5),
-            Vector3::new(-2500.0, 1200.0, -3.0),
-        ] {
+        for enu in [Vector3::new(3.0, -4.0, 0.5), Vector3::new(-2500.0, 1200.0, -3.0)] {
             let (la, lo, al) = o.enu_to_geodetic(&enu);
             assert!((o.geodetic_to_enu(la, lo, al) - enu).norm() < 1e-6);
         }

@@ -20,6 +20,4 @@ pub mod ros;
 pub use error::{RecordError, Result};
 pub use geo::GeoOrigin;
 pub use mcap_reader::{McapFile, McapSummary, summarize};
-pub use mcap_writer::{
-    Compression, FrameIds, ImageFormat, McapOptions, RecordedFrame, SessionMcapWriter,
-};
+pub use mcap_writer::{Compression, FrameIds, ImageFormat, McapOptions, RecordedFrame, SessionMcapWriter};

@@ -81,10 +81,7 @@ impl McapFile {
     /// Reads the whole file.
     pub fn open(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            bytes,
-        })
+        Ok(Self { path: path.to_path_buf(), bytes })
     }
 
     /// The file's path.
@@ -93,9 +90,7 @@ impl McapFile {
     }
 
     fn stream(&self) -> Result<mcap::MessageStream<'_>> {
-        mcap::MessageStream::new(&self.bytes).map_err(|e| {
-            RecordError::mcap(&self.path, "reading the header (is this an MCAP file?)", e)
-        })
+        mcap::MessageStream::new(&self.bytes).map_err(|e| RecordError::mcap(&self.path, "reading the header (is this an MCAP file?)", e))
     }
 
     /// Scans every message and tallies channels, counts and times.
@@ -108,12 +103,7 @@ impl McapFile {
             let c = by_id.entry(m.channel.id).or_insert_with(|| ChannelSummary {
                 topic: m.channel.topic.clone(),
                 schema_name: m.channel.schema.as_ref().map(|s| s.name.clone()),
-                schema_encoding: m
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.encoding.clone())
-                    .unwrap_or_default(),
+                schema_encoding: m.channel.schema.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
                 message_encoding: m.channel.message_encoding.clone(),
                 message_count: 0,
                 first_log_time: None,
@@ -132,11 +122,7 @@ impl McapFile {
                 by_id.entry(*id).or_insert_with(|| ChannelSummary {
                     topic: ch.topic.clone(),
                     schema_name: ch.schema.as_ref().map(|s| s.name.clone()),
-                    schema_encoding: ch
-                        .schema
-                        .as_ref()
-                        .map(|s| s.encoding.clone())
-                        .unwrap_or_default(),
+                    schema_encoding: ch.schema.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
                     message_encoding: ch.message_encoding.clone(),
                     message_count: 0,
                     first_log_time: None,
@@ -146,21 +132,12 @@ impl McapFile {
         }
         let mut channels: Vec<ChannelSummary> = by_id.into_values().collect();
         channels.sort_by(|a, b| a.topic.cmp(&b.topic));
-        Ok(McapSummary {
-            path: self.path.clone(),
-            channels,
-            message_count: count,
-            first_log_time: first,
-            last_log_time: last,
-        })
+        Ok(McapSummary { path: self.path.clone(), channels, message_count: count, first_log_time: first, last_log_time: last })
     }
 
     /// Iterates the messages of `topic` in file order, decoded as `T`. Each channel of the topic
     /// must have schema `T::TYPE_NAME` and encoding `cdr`, else that message yields an error.
-    pub fn messages<'a, T: RosMessage + 'a>(
-        &'a self,
-        topic: &'a str,
-    ) -> Result<impl Iterator<Item = Result<TimedMessage<T>>> + 'a> {
+    pub fn messages<'a, T: RosMessage + 'a>(&'a self, topic: &'a str) -> Result<impl Iterator<Item = Result<TimedMessage<T>>> + 'a> {
         let mut stream = self.stream()?;
         let mut count = 0u64;
         let mut last = None;
@@ -175,11 +152,7 @@ impl McapFile {
                     Err(e) => {
                         // A broken file cannot be resynchronised: report once, then stop.
                         failed = true;
-                        return Some(Err(RecordError::mcap(
-                            &self.path,
-                            scan_context(count, last),
-                            e,
-                        )));
+                        return Some(Err(RecordError::mcap(&self.path, scan_context(count, last), e)));
                     }
                 };
                 count += 1;
@@ -208,40 +181,24 @@ impl McapFile {
         publish_time: u64,
         data: &[u8],
     ) -> Result<TimedMessage<T>> {
-        let topic_err = |message: String| RecordError::Topic {
-            path: self.path.clone(),
-            topic: topic.into(),
-            message,
-        };
+        let topic_err = |message: String| RecordError::Topic { path: self.path.clone(), topic: topic.into(), message };
         let schema_name = schema.map(|s| s.name.as_str()).unwrap_or("");
         // `pkg/Name` (ROS 1 style, some converters) names the same type as `pkg/msg/Name`.
         let same = |a: &str, b: &str| a.replacen("/msg/", "/", 1) == b.replacen("/msg/", "/", 1);
         if !same(schema_name, T::TYPE_NAME) {
-            return Err(topic_err(format!(
-                "has schema `{schema_name}`, expected `{}`",
-                T::TYPE_NAME
-            )));
+            return Err(topic_err(format!("has schema `{schema_name}`, expected `{}`", T::TYPE_NAME)));
         }
         if encoding != "cdr" {
-            return Err(topic_err(format!(
-                "has message encoding `{encoding}`, expected `cdr`"
-            )));
+            return Err(topic_err(format!("has message encoding `{encoding}`, expected `cdr`")));
         }
         let msg = ros::decode::<T>(data).map_err(|e| match e {
             RecordError::Cdr { what, source } => RecordError::Cdr {
-                what: format!(
-                    "{}: topic {topic}: message at log time {log_time} ns: {what}",
-                    self.path.display()
-                ),
+                what: format!("{}: topic {topic}: message at log time {log_time} ns: {what}", self.path.display()),
                 source,
             },
             other => other,
         })?;
-        Ok(TimedMessage {
-            log_time,
-            publish_time,
-            msg,
-        })
+        Ok(TimedMessage { log_time, publish_time, msg })
     }
 
     /// All messages of `topic` decoded as `T` (stops at the first error).

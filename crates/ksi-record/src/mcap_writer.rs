@@ -90,11 +90,7 @@ pub struct FrameIds {
 
 impl Default for FrameIds {
     fn default() -> Self {
-        Self {
-            map: "map".into(),
-            base_link: "base_link".into(),
-            camera_optical: "camera_optical_frame".into(),
-        }
+        Self { map: "map".into(), base_link: "base_link".into(), camera_optical: "camera_optical_frame".into() }
     }
 }
 
@@ -125,10 +121,7 @@ impl Default for McapOptions {
             image_format: ImageFormat::Raw,
             with_depth: false,
             geo_origin: GeoOrigin::default(),
-            base_from_camera: Pose::from_parts(
-                nalgebra::Translation3::identity(),
-                ksi_core::pose::body_from_optical(),
-            ),
+            base_from_camera: Pose::from_parts(nalgebra::Translation3::identity(), ksi_core::pose::body_from_optical()),
             frame_ids: FrameIds::default(),
             compression: Compression::Zstd,
             gps_sigma_m: 0.02,
@@ -154,8 +147,7 @@ pub struct RecordedFrame<'a> {
 }
 
 /// Writer and channel ids, or what was being set up when the mcap crate failed.
-type SetupResult =
-    std::result::Result<(mcap::Writer<BufWriter<File>>, Channels), (String, mcap::McapError)>;
+type SetupResult = std::result::Result<(mcap::Writer<BufWriter<File>>, Channels), (String, mcap::McapError)>;
 
 struct Channels {
     color: u16,
@@ -189,39 +181,22 @@ const TF_STATIC_QOS: &str = "- history: 1\n  depth: 1\n  reliability: 1\n  durab
 impl SessionMcapWriter {
     /// Starts a recording at `path` (written to a temporary sibling until [`Self::finish`]).
     pub fn create(path: &Path, camera: &Camera, opts: McapOptions) -> Result<Self> {
-        let opt_err = |option: &str, message: String| RecordError::Options {
-            path: path.to_path_buf(),
-            option: option.into(),
-            message,
-        };
+        let opt_err = |option: &str, message: String| RecordError::Options { path: path.to_path_buf(), option: option.into(), message };
         if let ImageFormat::Jpeg { quality } = opts.image_format
             && !(1..=100).contains(&quality)
         {
-            return Err(opt_err(
-                "image_format",
-                format!("JPEG quality {quality} is not in 1..=100"),
-            ));
+            return Err(opt_err("image_format", format!("JPEG quality {quality} is not in 1..=100")));
         }
         if !(opts.gps_sigma_m.is_finite() && opts.gps_sigma_m >= 0.0) {
-            return Err(opt_err(
-                "gps_sigma_m",
-                format!("{} is not a finite non-negative number", opts.gps_sigma_m),
-            ));
+            return Err(opt_err("gps_sigma_m", format!("{} is not a finite non-negative number", opts.gps_sigma_m)));
         }
         let g = opts.geo_origin;
         if !(g.lat_deg.abs() <= 90.0 && g.lon_deg.abs() <= 180.0 && g.alt_m.is_finite()) {
-            return Err(opt_err(
-                "geo_origin",
-                format!("{g:?} is not a valid WGS84 position"),
-            ));
+            return Err(opt_err("geo_origin", format!("{g:?} is not a valid WGS84 position")));
         }
-        let camera_info = camera_info(camera, &opts.frame_ids.camera_optical)
-            .map_err(|message| opt_err("camera", message))?;
+        let camera_info = camera_info(camera, &opts.frame_ids.camera_optical).map_err(|message| opt_err("camera", message))?;
 
-        let dir = path
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
         let tmp = ksi_core::io::temp_path(path);
         let file = File::create(&tmp).map_err(|e| RecordError::io(&tmp, e))?;
@@ -239,50 +214,24 @@ impl SessionMcapWriter {
                 .compression(compression)
                 .create(BufWriter::new(file))
                 .map_err(|e| ("writing the header".to_string(), e))?;
-            let mut add =
-                |topic: &str, schema: (&str, String), metadata: BTreeMap<String, String>| {
-                    let ctx = |what: &str| format!("adding {what} for topic {topic}");
-                    let schema_id = w
-                        .add_schema(schema.0, "ros2msg", schema.1.as_bytes())
-                        .map_err(|e| (ctx("schema"), e))?;
-                    w.add_channel(schema_id, topic, "cdr", &metadata)
-                        .map_err(|e| (ctx("channel"), e))
-                };
+            let mut add = |topic: &str, schema: (&str, String), metadata: BTreeMap<String, String>| {
+                let ctx = |what: &str| format!("adding {what} for topic {topic}");
+                let schema_id = w.add_schema(schema.0, "ros2msg", schema.1.as_bytes()).map_err(|e| (ctx("schema"), e))?;
+                w.add_channel(schema_id, topic, "cdr", &metadata).map_err(|e| (ctx("channel"), e))
+            };
             let none = BTreeMap::new;
             let color = match opts.image_format {
                 ImageFormat::Raw => add(topics::COLOR_RAW, schema::<ros::Image>(), none())?,
-                ImageFormat::Jpeg { .. } => add(
-                    topics::COLOR_COMPRESSED,
-                    schema::<ros::CompressedImage>(),
-                    none(),
-                )?,
+                ImageFormat::Jpeg { .. } => add(topics::COLOR_COMPRESSED, schema::<ros::CompressedImage>(), none())?,
             };
             let info = add(topics::COLOR_INFO, schema::<ros::CameraInfo>(), none())?;
-            let depth = if opts.with_depth {
-                Some(add(topics::DEPTH_RAW, schema::<ros::Image>(), none())?)
-            } else {
-                None
-            };
+            let depth = if opts.with_depth { Some(add(topics::DEPTH_RAW, schema::<ros::Image>(), none())?) } else { None };
             let odom = add(topics::ODOMETRY_GT, schema::<ros::Odometry>(), none())?;
             let gps = add(topics::GPS_FIX, schema::<ros::NavSatFix>(), none())?;
             let tf = add(topics::TF, schema::<ros::TfMessage>(), none())?;
-            let latched = BTreeMap::from([(
-                "offered_qos_profiles".to_string(),
-                TF_STATIC_QOS.to_string(),
-            )]);
+            let latched = BTreeMap::from([("offered_qos_profiles".to_string(), TF_STATIC_QOS.to_string())]);
             let tf_static = add(topics::TF_STATIC, schema::<ros::TfMessage>(), latched)?;
-            Ok((
-                w,
-                Channels {
-                    color,
-                    info,
-                    depth,
-                    odom,
-                    gps,
-                    tf,
-                    tf_static,
-                },
-            ))
+            Ok((w, Channels { color, info, depth, odom, gps, tf, tf_static }))
         })();
         match setup {
             Ok((writer, channels)) => Ok(Self {
@@ -311,11 +260,7 @@ impl SessionMcapWriter {
     /// Appends one frame: colour, camera info, optional depth, odometry, GPS and tf.
     pub fn write_frame(&mut self, f: &RecordedFrame) -> Result<()> {
         let index = self.frames;
-        let frame_err = |message: String| RecordError::Frame {
-            path: self.path.clone(),
-            index,
-            message,
-        };
+        let frame_err = |message: String| RecordError::Frame { path: self.path.clone(), index, message };
         if (f.width, f.height) != (self.camera.width, self.camera.height) {
             return Err(frame_err(format!(
                 "size {}x{} differs from the camera's {}x{}",
@@ -324,47 +269,27 @@ impl SessionMcapWriter {
         }
         let pixels = f.width as usize * f.height as usize;
         if f.rgb.len() != pixels * 3 {
-            return Err(frame_err(format!(
-                "rgb has {} bytes, expected {}",
-                f.rgb.len(),
-                pixels * 3
-            )));
+            return Err(frame_err(format!("rgb has {} bytes, expected {}", f.rgb.len(), pixels * 3)));
         }
         let depth = match (self.opts.with_depth, f.depth_mm) {
             (true, None) => {
-                return Err(frame_err(
-                    "with_depth is set but the frame has no depth_mm".into(),
-                ));
+                return Err(frame_err("with_depth is set but the frame has no depth_mm".into()));
             }
             (true, Some(d)) if d.len() != pixels => {
-                return Err(frame_err(format!(
-                    "depth_mm has {} values, expected {pixels}",
-                    d.len()
-                )));
+                return Err(frame_err(format!("depth_mm has {} values, expected {pixels}", d.len())));
             }
             (true, Some(d)) => Some(d),
             (false, _) => None,
         };
-        let stamp = ros::Time::from_nanos(f.stamp_ns).ok_or_else(|| {
-            frame_err(format!(
-                "stamp_ns {} does not fit ROS Time (int32 seconds)",
-                f.stamp_ns
-            ))
-        })?;
+        let stamp = ros::Time::from_nanos(f.stamp_ns)
+            .ok_or_else(|| frame_err(format!("stamp_ns {} does not fit ROS Time (int32 seconds)", f.stamp_ns)))?;
         let world_from_base = f.world_from_camera * self.opts.base_from_camera.inverse();
         let t = world_from_base.translation.vector;
-        if !t
-            .iter()
-            .chain(f.world_from_camera.rotation.coords.iter())
-            .all(|v| v.is_finite())
-        {
+        if !t.iter().chain(f.world_from_camera.rotation.coords.iter()).all(|v| v.is_finite()) {
             return Err(frame_err("world_from_camera is not finite".into()));
         }
         let ids = self.opts.frame_ids.clone();
-        let header = |frame_id: &str| ros::Header {
-            stamp,
-            frame_id: frame_id.to_string(),
-        };
+        let header = |frame_id: &str| ros::Header { stamp, frame_id: frame_id.to_string() };
 
         // Everything that can fail on the input (JPEG encoding included) happens before the
         // first message is written, so a rejected frame leaves no partial frame in the file.
@@ -374,11 +299,7 @@ impl SessionMcapWriter {
                 let mut data = Vec::new();
                 image::codecs::jpeg::JpegEncoder::new_with_quality(&mut data, quality)
                     .encode(f.rgb, f.width, f.height, image::ExtendedColorType::Rgb8)
-                    .map_err(|source| RecordError::Jpeg {
-                        path: self.path.clone(),
-                        index,
-                        source,
-                    })?;
+                    .map_err(|source| RecordError::Jpeg { path: self.path.clone(), index, source })?;
                 Some(data)
             }
         };
@@ -409,11 +330,7 @@ impl SessionMcapWriter {
             }
             ImageFormat::Jpeg { .. } => {
                 let data = jpeg.unwrap_or_default();
-                let img = ros::CompressedImage {
-                    header: header(&ids.camera_optical),
-                    format: "jpeg".into(),
-                    data,
-                };
+                let img = ros::CompressedImage { header: header(&ids.camera_optical), format: "jpeg".into(), data };
                 self.put(self.channels.color, f.stamp_ns, &img)?;
             }
         }
@@ -438,14 +355,8 @@ impl SessionMcapWriter {
         let odom = ros::Odometry {
             header: header(&ids.map),
             child_frame_id: ids.base_link.clone(),
-            pose: ros::PoseWithCovariance {
-                pose: ros::Pose::from_isometry(&world_from_base),
-                covariance: [0.0; 36],
-            },
-            twist: ros::TwistWithCovariance {
-                twist: self.twist(f.stamp_ns, &world_from_base),
-                covariance: [0.0; 36],
-            },
+            pose: ros::PoseWithCovariance { pose: ros::Pose::from_isometry(&world_from_base), covariance: [0.0; 36] },
+            twist: ros::TwistWithCovariance { twist: self.twist(f.stamp_ns, &world_from_base), covariance: [0.0; 36] },
         };
         self.put(self.channels.odom, f.stamp_ns, &odom)?;
 
@@ -453,10 +364,7 @@ impl SessionMcapWriter {
         let var = self.opts.gps_sigma_m * self.opts.gps_sigma_m;
         let fix = ros::NavSatFix {
             header: header(&ids.base_link),
-            status: ros::NavSatStatus {
-                status: ros::NavSatStatus::STATUS_FIX,
-                service: ros::NavSatStatus::SERVICE_GPS,
-            },
+            status: ros::NavSatStatus { status: ros::NavSatStatus::STATUS_FIX, service: ros::NavSatStatus::SERVICE_GPS },
             latitude,
             longitude,
             altitude,
@@ -489,28 +397,13 @@ impl SessionMcapWriter {
         let delta = prev.inverse() * world_from_base; // previous body -> current body
         let v: NaVector3<f64> = delta.translation.vector / dt;
         let w: NaVector3<f64> = delta.rotation.scaled_axis() / dt;
-        ros::Twist {
-            linear: ros::Vector3 {
-                x: v.x,
-                y: v.y,
-                z: v.z,
-            },
-            angular: ros::Vector3 {
-                x: w.x,
-                y: w.y,
-                z: w.z,
-            },
-        }
+        ros::Twist { linear: ros::Vector3 { x: v.x, y: v.y, z: v.z }, angular: ros::Vector3 { x: w.x, y: w.y, z: w.z } }
     }
 
     fn put<T: RosMessage>(&mut self, channel: u16, stamp_ns: u64, msg: &T) -> Result<()> {
         let data = ros::encode(msg)?;
         let Some(w) = self.writer.as_mut() else {
-            return Err(RecordError::mcap(
-                &self.path,
-                "writing after finish",
-                mcap::McapError::AttemptedWriteAfterFailure,
-            ));
+            return Err(RecordError::mcap(&self.path, "writing after finish", mcap::McapError::AttemptedWriteAfterFailure));
         };
         let header = mcap::records::MessageHeader {
             channel_id: channel,
@@ -519,31 +412,18 @@ impl SessionMcapWriter {
             log_time: stamp_ns,
             publish_time: stamp_ns,
         };
-        w.write_to_known_channel(&header, &data).map_err(|e| {
-            RecordError::mcap(
-                &self.path,
-                format!("frame {}: writing a {} message", self.frames, T::TYPE_NAME),
-                e,
-            )
-        })
+        w.write_to_known_channel(&header, &data)
+            .map_err(|e| RecordError::mcap(&self.path, format!("frame {}: writing a {} message", self.frames, T::TYPE_NAME), e))
     }
 
     /// Writes the summary and index, fsyncs and renames the file into place.
     pub fn finish(mut self) -> Result<()> {
         let Some(mut w) = self.writer.take() else {
-            return Err(RecordError::mcap(
-                &self.path,
-                "finish",
-                mcap::McapError::AttemptedWriteAfterFailure,
-            ));
+            return Err(RecordError::mcap(&self.path, "finish", mcap::McapError::AttemptedWriteAfterFailure));
         };
         // On any error below, `self` is dropped and its Drop removes the temp file.
-        w.finish()
-            .map_err(|e| RecordError::mcap(&self.path, "writing the summary section", e))?;
-        let file = w
-            .into_inner()
-            .into_inner()
-            .map_err(|e| RecordError::io(&self.tmp, e.into_error()))?;
+        w.finish().map_err(|e| RecordError::mcap(&self.path, "writing the summary section", e))?;
+        let file = w.into_inner().into_inner().map_err(|e| RecordError::io(&self.tmp, e.into_error()))?;
         file.sync_all().map_err(|e| RecordError::io(&self.tmp, e))?;
         drop(file);
         fs::rename(&self.tmp, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
@@ -576,25 +456,16 @@ fn schema<T: RosMessage>() -> (&'static str, String) {
 }
 
 /// `sensor_msgs/CameraInfo` of a camera: plumb_bob (5 zeros when undistorted), K, R = I, P = [K | 0].
-pub fn camera_info(
-    camera: &Camera,
-    frame_id: &str,
-) -> std::result::Result<ros::CameraInfo, String> {
+pub fn camera_info(camera: &Camera, frame_id: &str) -> std::result::Result<ros::CameraInfo, String> {
     let c = camera;
     if ![c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite()) || c.fx <= 0.0 || c.fy <= 0.0 {
-        return Err(format!(
-            "intrinsics fx={} fy={} cx={} cy={} are not valid",
-            c.fx, c.fy, c.cx, c.cy
-        ));
+        return Err(format!("intrinsics fx={} fy={} cx={} cy={} are not valid", c.fx, c.fy, c.cx, c.cy));
     }
     let d = match c.distortion.model {
         DistortionModel::None => vec![0.0; 5],
         DistortionModel::PlumbBob => {
             if c.distortion.coeffs.len() > 5 {
-                return Err(format!(
-                    "plumb_bob takes 5 coefficients, got {}",
-                    c.distortion.coeffs.len()
-                ));
+                return Err(format!("plumb_bob takes 5 coefficients, got {}", c.distortion.coeffs.len()));
             }
             let mut d = c.distortion.coeffs.clone();
             d.resize(5, 0.0);
@@ -602,19 +473,14 @@ pub fn camera_info(
         }
     };
     Ok(ros::CameraInfo {
-        header: ros::Header {
-            stamp: ros::Time::default(),
-            frame_id: frame_id.to_string(),
-        },
+        header: ros::Header { stamp: ros::Time::default(), frame_id: frame_id.to_string() },
         height: c.height,
         width: c.width,
         distortion_model: "plumb_bob".into(),
         d,
         k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
         r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        p: [
-            c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
-        ],
+        p: [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
         binning_x: 0,
         binning_y: 0,
         roi: ros::RegionOfInterest::default(),

@@ -30,20 +30,14 @@ pub trait RosMessage: Serialize + DeserializeOwned {
 
 /// Encodes a message as CDR little-endian with the encapsulation header (MCAP `cdr` encoding).
 pub fn encode<T: RosMessage>(msg: &T) -> Result<Vec<u8>> {
-    cdr::serialize::<_, _, cdr::CdrLe>(msg, cdr::Infinite).map_err(|source| RecordError::Cdr {
-        what: T::TYPE_NAME.to_string(),
-        source,
-    })
+    cdr::serialize::<_, _, cdr::CdrLe>(msg, cdr::Infinite).map_err(|source| RecordError::Cdr { what: T::TYPE_NAME.to_string(), source })
 }
 
 /// Decodes a CDR message (either byte order, as the encapsulation header says).
 ///
 /// Trailing bytes are ignored: some middlewares pad messages to a multiple of 4 bytes.
 pub fn decode<T: RosMessage>(bytes: &[u8]) -> Result<T> {
-    cdr::deserialize::<T>(bytes).map_err(|source| RecordError::Cdr {
-        what: T::TYPE_NAME.to_string(),
-        source,
-    })
+    cdr::deserialize::<T>(bytes).map_err(|source| RecordError::Cdr { what: T::TYPE_NAME.to_string(), source })
 }
 
 /// Serde helpers for fixed-size arrays longer than 32 elements (CDR: elements only, no count).
@@ -55,10 +49,7 @@ pub mod fixed_array {
     use serde::ser::{Serialize, SerializeTuple, Serializer};
 
     /// Serialises `[T; N]` as a serde tuple, which CDR writes without a length prefix.
-    pub fn serialize<S: Serializer, T: Serialize, const N: usize>(
-        a: &[T; N],
-        s: S,
-    ) -> Result<S::Ok, S::Error> {
+    pub fn serialize<S: Serializer, T: Serialize, const N: usize>(a: &[T; N], s: S) -> Result<S::Ok, S::Error> {
         let mut t = s.serialize_tuple(N)?;
         for x in a {
             t.serialize_element(x)?;
@@ -73,9 +64,7 @@ pub mod fixed_array {
         T: Deserialize<'de> + Copy + Default,
     {
         struct ArrayVisitor<T, const N: usize>(PhantomData<T>);
-        impl<'de, T: Deserialize<'de> + Copy + Default, const N: usize> Visitor<'de>
-            for ArrayVisitor<T, N>
-        {
+        impl<'de, T: Deserialize<'de> + Copy + Default, const N: usize> Visitor<'de> for ArrayVisitor<T, N> {
             type Value = [T; N];
             fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
                 write!(f, "an array of {N} elements")
@@ -83,9 +72,7 @@ pub mod fixed_array {
             fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[T; N], A::Error> {
                 let mut out = [T::default(); N];
                 for (i, slot) in out.iter_mut().enumerate() {
-                    *slot = seq
-                        .next_element()?
-                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                    *slot = seq.next_element()?.ok_or_else(|| de::Error::invalid_length(i, &self))?;
                 }
                 Ok(out)
             }
@@ -122,10 +109,7 @@ impl Time {
     /// From nanoseconds; `None` when the seconds do not fit ROS's `int32` (after 2038-01-19).
     pub fn from_nanos(ns: u64) -> Option<Self> {
         let sec = i32::try_from(ns / 1_000_000_000).ok()?;
-        Some(Self {
-            sec,
-            nanosec: (ns % 1_000_000_000) as u32,
-        })
+        Some(Self { sec, nanosec: (ns % 1_000_000_000) as u32 })
     }
 
     /// To nanoseconds; `None` for negative times or `nanosec >= 1e9`.
@@ -256,12 +240,7 @@ pub struct Quaternion {
 impl Default for Quaternion {
     /// The identity rotation, as in the ROS definition's defaults.
     fn default() -> Self {
-        Self {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-            w: 1.0,
-        }
+        Self { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
     }
 }
 
@@ -269,12 +248,7 @@ impl Quaternion {
     /// From a nalgebra unit quaternion.
     pub fn from_unit(q: &UnitQuaternion<f64>) -> Self {
         let q = q.quaternion();
-        Self {
-            x: q.i,
-            y: q.j,
-            z: q.k,
-            w: q.w,
-        }
+        Self { x: q.i, y: q.j, z: q.k, w: q.w }
     }
 
     /// To a unit quaternion; `None` if non-finite or its norm is not within 1e-3 of 1.
@@ -298,24 +272,14 @@ impl Pose {
     /// From an isometry (`parent_from_child`: the child's pose in the parent frame).
     pub fn from_isometry(iso: &Isometry3<f64>) -> Self {
         let t = iso.translation.vector;
-        Self {
-            position: Point {
-                x: t.x,
-                y: t.y,
-                z: t.z,
-            },
-            orientation: Quaternion::from_unit(&iso.rotation),
-        }
+        Self { position: Point { x: t.x, y: t.y, z: t.z }, orientation: Quaternion::from_unit(&iso.rotation) }
     }
 
     /// To an isometry; `None` if the orientation is not a unit quaternion or the position is not finite.
     pub fn to_isometry(&self) -> Option<Isometry3<f64>> {
         let p = self.position;
         let rot = self.orientation.to_unit()?;
-        [p.x, p.y, p.z]
-            .iter()
-            .all(|v| v.is_finite())
-            .then(|| Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), rot))
+        [p.x, p.y, p.z].iter().all(|v| v.is_finite()).then(|| Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), rot))
     }
 }
 
@@ -331,10 +295,7 @@ pub struct PoseWithCovariance {
 
 impl Default for PoseWithCovariance {
     fn default() -> Self {
-        Self {
-            pose: Pose::default(),
-            covariance: [0.0; 36],
-        }
+        Self { pose: Pose::default(), covariance: [0.0; 36] }
     }
 }
 
@@ -359,10 +320,7 @@ pub struct TwistWithCovariance {
 
 impl Default for TwistWithCovariance {
     fn default() -> Self {
-        Self {
-            twist: Twist::default(),
-            covariance: [0.0; 36],
-        }
+        Self { twist: Twist::default(), covariance: [0.0; 36] }
     }
 }
 
@@ -379,27 +337,13 @@ impl Transform {
     /// From `parent_from_child`.
     pub fn from_isometry(iso: &Isometry3<f64>) -> Self {
         let t = iso.translation.vector;
-        Self {
-            translation: Vector3 {
-                x: t.x,
-                y: t.y,
-                z: t.z,
-            },
-            rotation: Quaternion::from_unit(&iso.rotation),
-        }
+        Self { translation: Vector3 { x: t.x, y: t.y, z: t.z }, rotation: Quaternion::from_unit(&iso.rotation) }
     }
 
     /// To `parent_from_child`; `None` if the rotation is not a unit quaternion or the translation is not finite.
     pub fn to_isometry(&self) -> Option<Isometry3<f64>> {
-        Pose {
-            position: Point {
-                x: self.translation.x,
-                y: self.translation.y,
-                z: self.translation.z,
-            },
-            orientation: self.rotation,
-        }
-        .to_isometry()
+        Pose { position: Point { x: self.translation.x, y: self.translation.y, z: self.translation.z }, orientation: self.rotation }
+            .to_isometry()
     }
 }
 
@@ -517,22 +461,13 @@ ros_message!(TfMessage, "tf2_msgs/msg/TFMessage");
 /// without guessing the package.
 const DEFINITIONS: &[(&str, &str)] = &[
     ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
-    (
-        "std_msgs/Header",
-        "builtin_interfaces/Time stamp\nstring frame_id\n",
-    ),
+    ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
     (
         "sensor_msgs/Image",
         "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n",
     ),
-    (
-        "sensor_msgs/CompressedImage",
-        "std_msgs/Header header\nstring format\nuint8[] data\n",
-    ),
-    (
-        "sensor_msgs/RegionOfInterest",
-        "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n",
-    ),
+    ("sensor_msgs/CompressedImage", "std_msgs/Header header\nstring format\nuint8[] data\n"),
+    ("sensor_msgs/RegionOfInterest", "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"),
     (
         "sensor_msgs/CameraInfo",
         "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\n\
@@ -541,34 +476,13 @@ const DEFINITIONS: &[(&str, &str)] = &[
     ),
     ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
     ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
-    (
-        "geometry_msgs/Quaternion",
-        "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
-    ),
-    (
-        "geometry_msgs/Pose",
-        "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
-    ),
-    (
-        "geometry_msgs/PoseWithCovariance",
-        "geometry_msgs/Pose pose\nfloat64[36] covariance\n",
-    ),
-    (
-        "geometry_msgs/Twist",
-        "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
-    ),
-    (
-        "geometry_msgs/TwistWithCovariance",
-        "geometry_msgs/Twist twist\nfloat64[36] covariance\n",
-    ),
-    (
-        "geometry_msgs/Transform",
-        "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
-    ),
-    (
-        "geometry_msgs/TransformStamped",
-        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n",
-    ),
+    ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
+    ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
+    ("geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose pose\nfloat64[36] covariance\n"),
+    ("geometry_msgs/Twist", "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n"),
+    ("geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist twist\nfloat64[36] covariance\n"),
+    ("geometry_msgs/Transform", "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n"),
+    ("geometry_msgs/TransformStamped", "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"),
     (
         "nav_msgs/Odometry",
         "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n\
@@ -587,20 +501,16 @@ const DEFINITIONS: &[(&str, &str)] = &[
          uint8 COVARIANCE_TYPE_APPROXIMATED=1\nuint8 COVARIANCE_TYPE_DIAGONAL_KNOWN=2\n\
          uint8 COVARIANCE_TYPE_KNOWN=3\nuint8 position_covariance_type\n",
     ),
-    (
-        "tf2_msgs/TFMessage",
-        "geometry_msgs/TransformStamped[] transforms\n",
-    ),
+    ("tf2_msgs/TFMessage", "geometry_msgs/TransformStamped[] transforms\n"),
 ];
 
 const PRIMITIVES: &[&str] = &[
-    "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
-    "uint64", "float32", "float64", "string", "wstring",
+    "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float32", "float64", "string",
+    "wstring",
 ];
 
 /// The separator rosbag2 and mcap-ros2-support put between definitions in one schema.
-const SEPARATOR: &str =
-    "================================================================================";
+const SEPARATOR: &str = "================================================================================";
 
 /// `pkg/msg/Name` or `pkg/Name` -> `pkg/Name`.
 fn short_name(type_name: &str) -> String {
@@ -608,10 +518,7 @@ fn short_name(type_name: &str) -> String {
 }
 
 fn definition(short: &str) -> Option<&'static str> {
-    DEFINITIONS
-        .iter()
-        .find(|(n, _)| *n == short)
-        .map(|(_, d)| *d)
+    DEFINITIONS.iter().find(|(n, _)| *n == short).map(|(_, d)| *d)
 }
 
 /// Non-primitive field types of a definition, as `pkg/Name`, in field order.
@@ -629,11 +536,7 @@ fn dependencies(short: &str, def: &str) -> Vec<String> {
             if PRIMITIVES.contains(&base) {
                 return None;
             }
-            Some(if base.contains('/') {
-                short_name(base)
-            } else {
-                format!("{pkg}/{base}")
-            })
+            Some(if base.contains('/') { short_name(base) } else { format!("{pkg}/{base}") })
         })
         .collect()
 }
@@ -645,10 +548,7 @@ pub fn schema_text(type_name: &str) -> Option<String> {
     let top = short_name(type_name);
     let mut text = definition(&top)?.to_string();
     let mut seen = vec![top.clone()];
-    let mut stack: Vec<String> = dependencies(&top, definition(&top)?)
-        .into_iter()
-        .rev()
-        .collect();
+    let mut stack: Vec<String> = dependencies(&top, definition(&top)?).into_iter().rev().collect();
     while let Some(dep) = stack.pop() {
         if seen.contains(&dep) {
             continue;
@@ -678,10 +578,7 @@ mod tests {
     }
 
     fn header() -> Header {
-        Header {
-            stamp: Time { sec: 1, nanosec: 2 },
-            frame_id: "ab".into(),
-        }
+        Header { stamp: Time { sec: 1, nanosec: 2 }, frame_id: "ab".into() }
     }
 
     #[test]
@@ -691,10 +588,7 @@ mod tests {
         cov[8] = -2.0;
         let msg = NavSatFix {
             header: header(),
-            status: NavSatStatus {
-                status: NavSatStatus::STATUS_FIX,
-                service: NavSatStatus::SERVICE_GPS,
-            },
+            status: NavSatStatus { status: NavSatStatus::STATUS_FIX, service: NavSatStatus::SERVICE_GPS },
             latitude: 53.25,
             longitude: -0.5,
             altitude: 30.0,
@@ -722,11 +616,7 @@ mod tests {
 
     #[test]
     fn odometry_covariance_is_a_fixed_array_of_36() {
-        let mut msg = Odometry {
-            header: header(),
-            child_frame_id: "base_link".into(),
-            ..Default::default()
-        };
+        let mut msg = Odometry { header: header(), child_frame_id: "base_link".into(), ..Default::default() };
         msg.pose.covariance[35] = 7.0;
         msg.twist.covariance[0] = 0.25;
         msg.pose.pose.position.x = 1.0;
@@ -752,11 +642,7 @@ mod tests {
         let bytes = round_trip(&img);
         // u8 payload written in one go has the same layout as a u8 sequence: count + bytes.
         assert_eq!(&bytes[bytes.len() - 10..], &[6, 0, 0, 0, 1, 2, 3, 4, 5, 6]);
-        round_trip(&CompressedImage {
-            header: header(),
-            format: "jpeg".into(),
-            data: vec![9; 5],
-        });
+        round_trip(&CompressedImage { header: header(), format: "jpeg".into(), data: vec![9; 5] });
         let mut info = CameraInfo {
             header: header(),
             height: 6,
@@ -764,56 +650,26 @@ mod tests {
             distortion_model: "plumb_bob".into(),
             d: vec![0.1, 0.0, 0.0, 0.0, 0.0],
             binning_x: 1,
-            roi: RegionOfInterest {
-                x_offset: 1,
-                do_rectify: true,
-                ..Default::default()
-            },
+            roi: RegionOfInterest { x_offset: 1, do_rectify: true, ..Default::default() },
             ..Default::default()
         };
         info.k[0] = 5.0;
         info.p[11] = 3.0;
         round_trip(&info);
-        let iso = Isometry3::new(
-            nalgebra::Vector3::new(1.0, 2.0, 3.0),
-            nalgebra::Vector3::new(0.1, -0.2, 0.3),
-        );
-        let tf = TransformStamped {
-            header: header(),
-            child_frame_id: "base_link".into(),
-            transform: Transform::from_isometry(&iso),
-        };
-        round_trip(&TfMessage {
-            transforms: vec![tf.clone(), tf],
-        });
+        let iso = Isometry3::new(nalgebra::Vector3::new(1.0, 2.0, 3.0), nalgebra::Vector3::new(0.1, -0.2, 0.3));
+        let tf = TransformStamped { header: header(), child_frame_id: "base_link".into(), transform: Transform::from_isometry(&iso) };
+        round_trip(&TfMessage { transforms: vec![tf.clone(), tf] });
         round_trip(&Pose::from_isometry(&iso));
-        round_trip(&Twist {
-            linear: Vector3 {
-                x: 1.0,
-                y: 0.0,
-                z: 0.0,
-            },
-            angular: Vector3::default(),
-        });
-        round_trip(&Time {
-            sec: -5,
-            nanosec: 7,
-        });
-        round_trip(&NavSatStatus {
-            status: -1,
-            service: 9,
-        });
+        round_trip(&Twist { linear: Vector3 { x: 1.0, y: 0.0, z: 0.0 }, angular: Vector3::default() });
+        round_trip(&Time { sec: -5, nanosec: 7 });
+        round_trip(&NavSatStatus { status: -1, service: 9 });
         let back = Pose::from_isometry(&iso).to_isometry().expect("unit");
         assert!((back.to_homogeneous() - iso.to_homogeneous()).norm() < 1e-12);
     }
 
     #[test]
     fn truncated_and_corrupt_bytes_give_errors() {
-        let bytes = encode(&Image {
-            data: vec![0; 100],
-            ..Default::default()
-        })
-        .expect("encode");
+        let bytes = encode(&Image { data: vec![0; 100], ..Default::default() }).expect("encode");
         assert!(decode::<Image>(&bytes[..bytes.len() - 1]).is_err());
         let mut huge = bytes.clone();
         let n = huge.len();
@@ -824,30 +680,16 @@ mod tests {
 
     #[test]
     fn time_conversions() {
-        assert_eq!(
-            Time::from_nanos(1_500_000_001),
-            Some(Time {
-                sec: 1,
-                nanosec: 500_000_001
-            })
-        );
+        assert_eq!(Time::from_nanos(1_500_000_001), Some(Time { sec: 1, nanosec: 500_000_001 }));
         assert_eq!(Time::from_nanos(u64::MAX), None);
         assert_eq!(Time { sec: 3, nanosec: 4 }.to_nanos(), Some(3_000_000_004));
-        assert_eq!(
-            Time {
-                sec: -1,
-                nanosec: 0
-            }
-            .to_nanos(),
-            None
-        );
+        assert_eq!(Time { sec: -1, nanosec: 0 }.to_nanos(), None);
     }
 
     #[test]
     fn every_type_has_a_schema_with_all_dependencies() {
         fn check<T: RosMessage>() -> String {
-            let s = schema_text(T::TYPE_NAME)
-                .unwrap_or_else(|| panic!("no schema for {}", T::TYPE_NAME));
+            let s = schema_text(T::TYPE_NAME).unwrap_or_else(|| panic!("no schema for {}", T::TYPE_NAME));
             assert_eq!(s, T::schema_text());
             s
         }
@@ -880,18 +722,10 @@ mod tests {
             "geometry_msgs/Twist",
             "geometry_msgs/Vector3",
         ] {
-            assert_eq!(
-                odom.matches(&format!("\n{SEPARATOR}\nMSG: {dep}\n"))
-                    .count(),
-                1,
-                "{dep} in {odom}"
-            );
+            assert_eq!(odom.matches(&format!("\n{SEPARATOR}\nMSG: {dep}\n")).count(), 1, "{dep} in {odom}");
         }
         let tf = check::<TfMessage>();
-        assert!(
-            tf.starts_with("geometry_msgs/TransformStamped[] transforms\n"),
-            "{tf}"
-        );
+        assert!(tf.starts_with("geometry_msgs/TransformStamped[] transforms\n"), "{tf}");
         assert_eq!(tf.matches("MSG: ").count(), 6, "{tf}");
         for (name, def) in DEFINITIONS {
             for dep in dependencies(name, def) {

@@ -55,13 +55,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             seed: 7,
-            months: vec![
-                Month::March,
-                Month::April,
-                Month::May,
-                Month::June,
-                Month::September,
-            ],
+            months: vec![Month::March, Month::April, Month::May, Month::June, Month::September],
             width: 640,
             height: 360,
             rows: 4,
@@ -100,10 +94,7 @@ impl SimConfig {
             return err("width/height", "must be within 32..=4096");
         }
         if self.rows < 4 {
-            return err(
-                "rows",
-                "at least 4 rows are needed (the robot drives alleys 1 and 2 and the sheds stand by the outer row)",
-            );
+            return err("rows", "at least 4 rows are needed (the robot drives alleys 1 and 2 and the sheds stand by the outer row)");
         }
         if !(1.5..=5.0).contains(&self.row_spacing) {
             return err("row_spacing", "must be within 1.5..=5 m");
@@ -141,12 +132,7 @@ impl SimConfig {
 
     /// A small, fast world for tests and the demo: a 24 m loop segment at 1 m spacing.
     pub fn quick() -> Self {
-        Self {
-            months: vec![Month::March, Month::September],
-            loop_length: 24.0,
-            frame_spacing: 1.0,
-            ..Self::default()
-        }
+        Self { months: vec![Month::March, Month::September], loop_length: 24.0, frame_spacing: 1.0, ..Self::default() }
     }
 }
 
@@ -162,10 +148,7 @@ mod tests {
         assert_eq!(c.rows, 4);
         let e = SimConfig::from_toml("sed = 3\n").expect_err("unknown key");
         assert!(e.contains("sed"), "{e}");
-        let bad = SimConfig {
-            rows: 2,
-            ..SimConfig::default()
-        };
+        let bad = SimConfig { rows: 2, ..SimConfig::default() };
         assert!(bad.validate().expect_err("rows").contains("`rows`"));
         assert!(SimConfig::default().validate().is_ok());
     }

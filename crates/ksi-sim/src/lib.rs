@@ -72,9 +72,7 @@ impl<'w> MonthScene<'w> {
     /// Prepares a month: foliage, vehicles and lighting.
     pub fn new(world: &'w World, month: Month) -> Self {
         let c = &world.config;
-        let rows: Vec<f32> = (0..c.rows)
-            .map(|r| (r as f64 * c.row_spacing) as f32)
-            .collect();
+        let rows: Vec<f32> = (0..c.rows).map(|r| (r as f64 * c.row_spacing) as f32).collect();
         let shader = shade::Shader::new(
             month.look(),
             c.seed,
@@ -84,44 +82,25 @@ impl<'w> MonthScene<'w> {
             c.row_spacing as f32,
             c.sensor_noise,
         );
-        Self {
-            world,
-            month,
-            extra: world.month_objects(month),
-            shader,
-            camera: Camera::zed2_blt(c.width, c.height),
-        }
+        Self { world, month, extra: world.month_objects(month), shader, camera: Camera::zed2_blt(c.width, c.height) }
     }
 
     /// Renders the view from `world_from_camera`; `frame_seed` drives sensor noise only.
     pub fn render(&self, world_from_camera: &Pose, frame_seed: u64) -> RenderOutput {
-        let objects: Vec<&scene::Object> =
-            self.world.objects.iter().chain(self.extra.iter()).collect();
-        render::render(
-            &self.camera,
-            world_from_camera,
-            &objects,
-            &self.world.wires,
-            &self.shader,
-            frame_seed,
-        )
+        let objects: Vec<&scene::Object> = self.world.objects.iter().chain(self.extra.iter()).collect();
+        render::render(&self.camera, world_from_camera, &objects, &self.world.wires, &self.shader, frame_seed)
     }
 
     /// Instances of a rendered view as session annotations (exact masks, `source: synthetic`).
     pub fn annotations(&self, out: &RenderOutput, image: &str) -> ImageAnnotations {
-        instances_from_raster(&out.track, out.width, out.height, image, |id| {
-            self.world.class_of(id)
-        })
+        instances_from_raster(&out.track, out.width, out.height, image, |id| self.world.class_of(id))
     }
 }
 
 impl World {
     /// Class of a track id, if it is a classed object.
     pub fn class_of(&self, track_id: u64) -> Option<Class> {
-        self.infos
-            .iter()
-            .find(|i| i.track_id == track_id)
-            .map(|i| i.class)
+        self.infos.iter().find(|i| i.track_id == track_id).map(|i| i.class)
     }
 }
 
@@ -150,12 +129,7 @@ pub fn instances_from_raster(
                 continue;
             }
             let j = (x * h + y) as u32;
-            let st = states[id].get_or_insert_with(|| RunState {
-                counts: Vec::new(),
-                end: 0,
-                bbox: [u32::MAX, u32::MAX, 0, 0],
-                area: 0,
-            });
+            let st = states[id].get_or_insert_with(|| RunState { counts: Vec::new(), end: 0, bbox: [u32::MAX, u32::MAX, 0, 0], area: 0 });
             if st.end == j && !st.counts.is_empty() {
                 if let Some(last) = st.counts.last_mut() {
                     *last += 1;
@@ -166,12 +140,7 @@ pub fn instances_from_raster(
             }
             st.end = j + 1;
             st.area += 1;
-            st.bbox = [
-                st.bbox[0].min(x as u32),
-                st.bbox[1].min(y as u32),
-                st.bbox[2].max(x as u32),
-                st.bbox[3].max(y as u32),
-            ];
+            st.bbox = [st.bbox[0].min(x as u32), st.bbox[1].min(y as u32), st.bbox[2].max(x as u32), st.bbox[3].max(y as u32)];
         }
     }
     let mut ann = ImageAnnotations::new(image, width, height);
@@ -198,17 +167,9 @@ pub fn instances_from_raster(
             z_order: 0,
             locked: false,
             hidden: false,
-            bbox: Some([
-                x0 as f64,
-                y0 as f64,
-                (x1 - x0 + 1) as f64,
-                (y1 - y0 + 1) as f64,
-            ]),
+            bbox: Some([x0 as f64, y0 as f64, (x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64]),
             area: Some(st.area),
-            rle: Some(ksi_core::mask::CocoRle {
-                size: [height, width],
-                counts: rle,
-            }),
+            rle: Some(ksi_core::mask::CocoRle { size: [height, width], counts: rle }),
             polygons: Vec::new(),
         });
         next += 1;
@@ -231,16 +192,9 @@ pub struct WorldSummary {
 }
 
 /// Generates the world and writes one session per month under `out`.
-pub fn write_world(
-    config: &SimConfig,
-    out: &Path,
-    progress: bool,
-) -> Result<WorldSummary, SimError> {
+pub fn write_world(config: &SimConfig, out: &Path, progress: bool) -> Result<WorldSummary, SimError> {
     config.validate().map_err(SimError::Config)?;
-    std::fs::create_dir_all(out).map_err(|e| SimError::Output {
-        path: out.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    std::fs::create_dir_all(out).map_err(|e| SimError::Output { path: out.to_path_buf(), message: e.to_string() })?;
     let world = World::build(config);
     let world_json = serde_json::json!({
         "format": "ksi-sim-world",
@@ -253,10 +207,7 @@ pub fn write_world(
     ksi_core::io::write_json_atomic(&out.join("world.json"), &world_json)?;
     let toml_text = toml::to_string(config).map_err(|e| SimError::Config(e.to_string()))?;
     ksi_core::io::write_atomic(&out.join("sim.toml"), toml_text.as_bytes())?;
-    let mut summary = WorldSummary {
-        sessions: Vec::new(),
-        instances: Class::ALL.iter().map(|c| (*c, 0)).collect(),
-    };
+    let mut summary = WorldSummary { sessions: Vec::new(), instances: Class::ALL.iter().map(|c| (*c, 0)).collect() };
     for &month in &config.months {
         let dir = out.join(month.name());
         let n = write_month(&world, month, &dir, progress, &mut summary)?;
@@ -265,49 +216,35 @@ pub fn write_world(
     Ok(summary)
 }
 
-fn write_month(
-    world: &World,
-    month: Month,
-    dir: &Path,
-    progress: bool,
-    summary: &mut WorldSummary,
-) -> Result<usize, SimError> {
+fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary: &mut WorldSummary) -> Result<usize, SimError> {
     let config = &world.config;
     let scene = MonthScene::new(world, month);
     let frames = path::month_path(config, month);
     // A stale session.json would describe old frames: remove it first, write it last.
     let manifest = dir.join(ksi_core::session::SESSION_FILE);
     if manifest.exists() {
-        std::fs::remove_file(&manifest).map_err(|e| SimError::Output {
-            path: manifest.clone(),
-            message: e.to_string(),
-        })?;
+        std::fs::remove_file(&manifest).map_err(|e| SimError::Output { path: manifest.clone(), message: e.to_string() })?;
     }
-    let bar = if progress {
-        ProgressBar::new(frames.len() as u64)
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
     bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix:>10} [{bar:40}] {pos}/{len} frames {elapsed} (eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
+        ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} frames {elapsed} (eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
     );
     bar.set_prefix(month.name().to_string());
     let ext = &config.image_format;
     let mut mcap = if config.mcap {
         let opts = ksi_record::McapOptions {
             with_depth: config.depth,
+            image_format: if config.image_format == "jpg" {
+                ksi_record::ImageFormat::Jpeg { quality: config.jpeg_quality }
+            } else {
+                ksi_record::ImageFormat::Raw
+            },
             base_from_camera: path::base_from_camera(config),
             ..Default::default()
         };
-        Some(ksi_record::SessionMcapWriter::create(
-            &dir.with_extension("mcap"),
-            &scene.camera,
-            opts,
-        )?)
+        Some(ksi_record::SessionMcapWriter::create(&dir.with_extension("mcap"), &scene.camera, opts)?)
     } else {
         None
     };
@@ -323,20 +260,10 @@ fn write_month(
                 let image = format!("images/{stem}.{ext}");
                 let seed = config.seed ^ ((month.number() as u64) << 40) ^ i as u64;
                 let out = scene.render(&f.world_from_camera, seed);
-                image_io::write_rgb(
-                    &dir.join(&image),
-                    out.width,
-                    out.height,
-                    &out.rgb,
-                    config.jpeg_quality,
-                )?;
+                image_io::write_rgb(&dir.join(&image), out.width, out.height, &out.rgb, config.jpeg_quality)?;
                 let mm = out.depth_mm();
                 if config.depth {
-                    let d = image_io::DepthImage {
-                        width: out.width,
-                        height: out.height,
-                        mm: mm.clone(),
-                    };
+                    let d = image_io::DepthImage { width: out.width, height: out.height, mm: mm.clone() };
                     image_io::write_depth(&dir.join(format!("depth/{stem}.png")), &d)?;
                 }
                 let ann = scene.annotations(&out, &image);
@@ -384,27 +311,14 @@ fn write_month(
             uri: None,
             generator: Some(concat!("ksi-sim ", env!("CARGO_PKG_VERSION")).into()),
             seed: Some(config.seed),
-            description: Some(format!(
-                "synthetic vineyard, {} rows x {} m, {}",
-                config.rows,
-                config.row_length,
-                month.name()
-            )),
+            description: Some(format!("synthetic vineyard, {} rows x {} m, {}", config.rows, config.row_length, month.name())),
         },
     );
     meta.month = Some(month.name().into());
     meta.date = Some(format!("{y:04}-{m:02}-{d:02}"));
     let b = path::base_from_camera(config);
     let q = b.rotation.quaternion();
-    meta.base_from_camera = Some([
-        b.translation.x,
-        b.translation.y,
-        b.translation.z,
-        q.i,
-        q.j,
-        q.k,
-        q.w,
-    ]);
+    meta.base_from_camera = Some([b.translation.x, b.translation.y, b.translation.z, q.i, q.j, q.k, q.w]);
     meta.frames = session_frames;
     // Poses first, manifest last: a session.json only exists for a complete session.
     let poses = path::stamped(&frames);

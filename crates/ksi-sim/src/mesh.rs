@@ -38,6 +38,8 @@ pub enum Material {
     Grape,
     /// Green bud.
     Bud,
+    /// Headland hedges and tree crowns (background vegetation).
+    Shrub,
 }
 
 impl Material {
@@ -83,12 +85,7 @@ impl Mesh {
         self.pos.extend_from_slice(&other.pos);
         self.normal.extend_from_slice(&other.normal);
         self.local.extend_from_slice(&other.local);
-        self.tris.extend(
-            other
-                .tris
-                .iter()
-                .map(|t| [t[0] + off, t[1] + off, t[2] + off]),
-        );
+        self.tris.extend(other.tris.iter().map(|t| [t[0] + off, t[1] + off, t[2] + off]));
         self.mat.extend_from_slice(&other.mat);
     }
 
@@ -108,14 +105,7 @@ impl Mesh {
 
     /// A tube along `spine` with per-point radius; `sides` vertices per ring, a cap at the end.
     /// Local coordinates are (ring x, ring y, arc length) + `local_offset`, continuous around the tube.
-    pub fn tube(
-        spine: &[V3],
-        radius: &[f32],
-        sides: usize,
-        m: Material,
-        local_offset: V3,
-        cap: bool,
-    ) -> Mesh {
+    pub fn tube(spine: &[V3], radius: &[f32], sides: usize, m: Material, local_offset: V3, cap: bool) -> Mesh {
         let mut mesh = Mesh::default();
         if spine.len() < 2 {
             return mesh;
@@ -127,12 +117,7 @@ impl Mesh {
         let mut arc = 0.0f32;
         let mut rings = Vec::with_capacity(spine.len());
         for i in 0..spine.len() {
-            let t = if i + 1 < spine.len() {
-                spine[i + 1] - spine[i]
-            } else {
-                spine[i] - spine[i - 1]
-            }
-            .normalize();
+            let t = if i + 1 < spine.len() { spine[i + 1] - spine[i] } else { spine[i] - spine[i - 1] }.normalize();
             u = (u - t * u.dot(&t)).normalize();
             let v = t.cross(&u);
             if i > 0 {
@@ -218,16 +203,7 @@ impl Mesh {
         for d in dirs {
             mesh.vertex(c + d * r, d, local + d * r);
         }
-        let faces = [
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
+        let faces = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
         for f in faces {
             mesh.tri(f[0], f[1], f[2], m);
         }
@@ -249,20 +225,13 @@ mod tests {
             assert!(((p.x * p.x + p.y * p.y).sqrt() - 0.1).abs() < 1e-6);
             assert!((n.norm() - 1.0).abs() < 1e-5);
         }
-        let b = Mesh::oriented_box(
-            V3::new(1.0, 2.0, 3.0),
-            V3::new(0.5, 0.25, 1.0),
-            0.3,
-            Material::Wood,
-            V3::zeros(),
-        );
+        let b = Mesh::oriented_box(V3::new(1.0, 2.0, 3.0), V3::new(0.5, 0.25, 1.0), 0.3, Material::Wood, V3::zeros());
         let (lo, hi) = b.bounds();
         assert!((lo.z - 2.0).abs() < 1e-6 && (hi.z - 4.0).abs() < 1e-6);
         assert_eq!(b.tris.len(), 12);
         // Outward normals: each face centre lies along its normal from the box centre.
         for tri in &b.tris {
-            let c =
-                (b.pos[tri[0] as usize] + b.pos[tri[1] as usize] + b.pos[tri[2] as usize]) / 3.0;
+            let c = (b.pos[tri[0] as usize] + b.pos[tri[1] as usize] + b.pos[tri[2] as usize]) / 3.0;
             assert!((c - V3::new(1.0, 2.0, 3.0)).dot(&b.normal[tri[0] as usize]) > 0.0);
         }
     }

@@ -40,20 +40,8 @@ impl Month {
 
     /// Lower-case English name.
     pub fn name(self) -> &'static str {
-        [
-            "january",
-            "february",
-            "march",
-            "april",
-            "may",
-            "june",
-            "july",
-            "august",
-            "september",
-            "october",
-            "november",
-            "december",
-        ][self as usize]
+        ["january", "february", "march", "april", "may", "june", "july", "august", "september", "october", "november", "december"]
+            [self as usize]
     }
 
     /// 1-based month number.
@@ -64,9 +52,7 @@ impl Month {
     /// Parses a month name or its first three letters.
     pub fn parse(s: &str) -> Option<Month> {
         let s = s.trim().to_ascii_lowercase();
-        Month::ALL
-            .into_iter()
-            .find(|m| m.name() == s || (s.len() == 3 && m.name().starts_with(&s)))
+        Month::ALL.into_iter().find(|m| m.name() == s || (s.len() == 3 && m.name().starts_with(&s)))
     }
 
     /// Appearance parameters of this month.

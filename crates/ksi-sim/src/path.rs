@@ -31,10 +31,7 @@ pub struct PathFrame {
 /// The camera extrinsic: 0.2 m ahead of the base origin at `camera_height`, tilted 2 deg down.
 pub fn base_from_camera(config: &SimConfig) -> Pose {
     let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 2f64.to_radians());
-    Isometry3::from_parts(
-        Translation3::new(0.2, 0.0, config.camera_height),
-        tilt * body_from_optical(),
-    )
+    Isometry3::from_parts(Translation3::new(0.2, 0.0, config.camera_height), tilt * body_from_optical())
 }
 
 /// Loop geometry: the two alleys and the semicircular headland turns.
@@ -50,13 +47,7 @@ pub struct Loop {
 impl Loop {
     /// The loop for a config: alley 1 between rows 0 and 1, alley 2 between rows 1 and 2.
     pub fn new(c: &SimConfig) -> Self {
-        Self {
-            x1: c.row_spacing * 0.5,
-            x2: c.row_spacing * 1.5,
-            y_lo: -1.5,
-            y_hi: c.row_length + 1.5,
-            r: c.row_spacing * 0.5,
-        }
+        Self { x1: c.row_spacing * 0.5, x2: c.row_spacing * 1.5, y_lo: -1.5, y_hi: c.row_length + 1.5, r: c.row_spacing * 0.5 }
     }
     fn straight(&self) -> f64 {
         self.y_hi - self.y_lo
@@ -76,22 +67,14 @@ impl Loop {
         } else if s < l + half_turn {
             let a = (s - l) / self.r; // 0..pi, clockwise from the -x side
             let ang = std::f64::consts::PI - a;
-            (
-                (cx + self.r * ang.cos(), self.y_hi + self.r * ang.sin()),
-                ang - std::f64::consts::FRAC_PI_2,
-                0,
-            )
+            ((cx + self.r * ang.cos(), self.y_hi + self.r * ang.sin()), ang - std::f64::consts::FRAC_PI_2, 0)
         } else if s < 2.0 * l + half_turn {
             let d = s - l - half_turn;
             ((self.x2, self.y_hi - d), -std::f64::consts::FRAC_PI_2, 2)
         } else {
             let a = (s - 2.0 * l - half_turn) / self.r;
             let ang = -a;
-            (
-                (cx + self.r * ang.cos(), self.y_lo + self.r * ang.sin()),
-                ang - std::f64::consts::FRAC_PI_2,
-                0,
-            )
+            ((cx + self.r * ang.cos(), self.y_lo + self.r * ang.sin()), ang - std::f64::consts::FRAC_PI_2, 0)
         }
     }
 }
@@ -104,16 +87,14 @@ pub fn month_path(config: &SimConfig, month: Month) -> Vec<PathFrame> {
     let start = 11.5 + rng.random_range(-3.0..3.0);
     let lateral0: f64 = rng.random_range(-0.15..0.15);
     let (ph1, ph2, ph3): (f64, f64, f64) = (
-        rng.random_range(0.0..6.28),
-        rng.random_range(0.0..6.28),
-        rng.random_range(0.0..6.28),
+        rng.random_range(0.0..std::f64::consts::TAU),
+        rng.random_range(0.0..std::f64::consts::TAU),
+        rng.random_range(0.0..std::f64::consts::TAU),
     );
     let wobble = rng.random_range(1.0..2.0f64).to_radians();
     let speed = rng.random_range(0.8..1.2);
     let (y, m, d) = month.date();
-    let t0 = days_from_civil(y, m, d) as f64 * 86400.0
-        + 10.0 * 3600.0
-        + rng.random_range(0.0..3600.0f64).floor();
+    let t0 = days_from_civil(y, m, d) as f64 * 86400.0 + 10.0 * 3600.0 + rng.random_range(0.0..3600.0f64).floor();
     let b_from_c = base_from_camera(config);
     let mut frames = Vec::new();
     let (mut s, mut t) = (0.0f64, t0);
@@ -130,17 +111,10 @@ pub fn month_path(config: &SimConfig, month: Month) -> Vec<PathFrame> {
         let pitch = 0.6f64.to_radians() * (std::f64::consts::TAU * arc / 3.1 + ph1).sin();
         let roll = 0.8f64.to_radians() * (std::f64::consts::TAU * arc / 4.3 + ph3).sin();
         let left = Vector3::new(-heading.sin(), heading.cos(), 0.0);
-        let p =
-            Vector3::new(x, y, 0.01 * (std::f64::consts::TAU * arc / 1.7).sin()) + left * lateral;
+        let p = Vector3::new(x, y, 0.01 * (std::f64::consts::TAU * arc / 1.7).sin()) + left * lateral;
         let rot = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
         let world_from_base = Isometry3::from_parts(Translation3::from(p), rot);
-        frames.push(PathFrame {
-            timestamp: t,
-            world_from_base,
-            world_from_camera: world_from_base * b_from_c,
-            arc,
-            alley,
-        });
+        frames.push(PathFrame { timestamp: t, world_from_base, world_from_camera: world_from_base * b_from_c, arc, alley });
         let step = config.frame_spacing * rng.random_range(0.95..1.05);
         s += step;
         let v = speed * (1.0 + 0.1 * (arc / 13.0 + ph2).sin());
@@ -151,13 +125,7 @@ pub fn month_path(config: &SimConfig, month: Month) -> Vec<PathFrame> {
 
 /// The camera trajectory of a month as TUM poses.
 pub fn stamped(frames: &[PathFrame]) -> Vec<StampedPose> {
-    frames
-        .iter()
-        .map(|f| StampedPose {
-            timestamp: f.timestamp,
-            world_from_camera: f.world_from_camera,
-        })
-        .collect()
+    frames.iter().map(|f| StampedPose { timestamp: f.timestamp, world_from_camera: f.world_from_camera }).collect()
 }
 
 #[cfg(test)]
@@ -178,10 +146,6 @@ mod tests {
             s += 0.05;
         }
         let frames = month_path(&cfg, Month::March);
-        assert!(
-            (290..=320).contains(&frames.len()),
-            "{} frames",
-            frames.len()
-        );
+        assert!((290..=320).contains(&frames.len()), "{} frames", frames.len());
     }
 }

@@ -55,16 +55,7 @@ pub struct RenderOutput {
 impl RenderOutput {
     /// Depth as millimetres (0 = none or beyond 65.535 m), as stored in session depth PNGs.
     pub fn depth_mm(&self) -> Vec<u16> {
-        self.depth
-            .iter()
-            .map(|&z| {
-                if z.is_finite() && z > 0.0 && z * 1000.0 < 65535.5 {
-                    (z * 1000.0).round() as u16
-                } else {
-                    0
-                }
-            })
-            .collect()
+        self.depth.iter().map(|&z| if z.is_finite() && z > 0.0 && z * 1000.0 < 65535.5 { (z * 1000.0).round() as u16 } else { 0 }).collect()
     }
 }
 
@@ -144,13 +135,7 @@ pub fn render(
 ) -> RenderOutput {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let xf = CamXf::new(cam, world_from_camera);
-    let mut g = Gbuf {
-        w,
-        h,
-        z: vec![f32::INFINITY; w * h],
-        frag: vec![Frag::Sky; w * h],
-        bary: vec![[0.0; 2]; w * h],
-    };
+    let mut g = Gbuf { w, h, z: vec![f32::INFINITY; w * h], frag: vec![Frag::Sky; w * h], bary: vec![[0.0; 2]; w * h] };
     ground_pass(&xf, &mut g);
     let mut scratch = Vec::new();
     for (oi, obj) in objects.iter().enumerate() {
@@ -166,89 +151,59 @@ pub fn render(
     // entry, so the result is identical whatever the thread count.
     let mut rgb = vec![0u8; w * h * 3];
     let mut track = vec![0u32; w * h];
-    rgb.par_chunks_mut(w * 3)
-        .zip(track.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(row, (out, tr))| {
-            for col in 0..w {
-                let i = row * w + col;
-                let surf = match g.frag[i] {
-                    Frag::Sky => Surface::Sky {
-                        dir: xf.ray_world(col as f32, row as f32).normalize(),
-                    },
-                    Frag::Ground => {
-                        let p = xf.centre + xf.ray_world(col as f32, row as f32) * g.z[i];
-                        Surface::Ground { p }
+    rgb.par_chunks_mut(w * 3).zip(track.par_chunks_mut(w)).enumerate().for_each(|(row, (out, tr))| {
+        for col in 0..w {
+            let i = row * w + col;
+            let surf = match g.frag[i] {
+                Frag::Sky => Surface::Sky { dir: xf.ray_world(col as f32, row as f32).normalize() },
+                Frag::Ground => {
+                    let p = xf.centre + xf.ray_world(col as f32, row as f32) * g.z[i];
+                    Surface::Ground { p }
+                }
+                Frag::Wire => Surface::Wire,
+                Frag::Tri { obj, tri } => {
+                    let o = objects[obj as usize];
+                    if o.class.is_some() {
+                        tr[col] = o.track_id as u32;
                     }
-                    Frag::Wire => Surface::Wire,
-                    Frag::Tri { obj, tri } => {
-                        let o = objects[obj as usize];
-                        if o.class.is_some() {
-                            tr[col] = o.track_id as u32;
-                        }
-                        let t = o.mesh.tris[tri as usize];
-                        let [b1, b2] = g.bary[i];
-                        let b0 = 1.0 - b1 - b2;
-                        let (a, b, c) = (t[0] as usize, t[1] as usize, t[2] as usize);
-                        let m = &o.mesh;
-                        let p = m.pos[a] * b0 + m.pos[b] * b1 + m.pos[c] * b2;
-                        let mut n = m.normal[a] * b0 + m.normal[b] * b1 + m.normal[c] * b2;
-                        let view = (p - xf.centre).normalize();
-                        if n.dot(&view) > 0.0 {
-                            n = -n; // two-sided surfaces seen from behind
-                        }
-                        let local = m.local[a] * b0 + m.local[b] * b1 + m.local[c] * b2;
-                        Surface::Mesh {
-                            mat: m.mat[tri as usize],
-                            p,
-                            n: n.normalize(),
-                            local,
-                            view,
-                        }
+                    let t = o.mesh.tris[tri as usize];
+                    let [b1, b2] = g.bary[i];
+                    let b0 = 1.0 - b1 - b2;
+                    let (a, b, c) = (t[0] as usize, t[1] as usize, t[2] as usize);
+                    let m = &o.mesh;
+                    let p = m.pos[a] * b0 + m.pos[b] * b1 + m.pos[c] * b2;
+                    let mut n = m.normal[a] * b0 + m.normal[b] * b1 + m.normal[c] * b2;
+                    let view = (p - xf.centre).normalize();
+                    if n.dot(&view) > 0.0 {
+                        n = -n; // two-sided surfaces seen from behind
                     }
-                };
-                let dist = if g.z[i].is_finite() {
-                    g.z[i]
-                } else {
-                    f32::INFINITY
-                };
-                let c = shader.shade(
-                    &surf,
-                    dist,
-                    frame_seed,
-                    i as u64,
-                    (col as f32 / w as f32, row as f32 / h as f32),
-                );
-                out[col * 3..col * 3 + 3].copy_from_slice(&c);
-            }
-        });
-    RenderOutput {
-        width: w as u32,
-        height: h as u32,
-        rgb,
-        depth: g.z,
-        track,
-    }
+                    let local = m.local[a] * b0 + m.local[b] * b1 + m.local[c] * b2;
+                    Surface::Mesh { mat: m.mat[tri as usize], p, n: n.normalize(), local, view }
+                }
+            };
+            let dist = if g.z[i].is_finite() { g.z[i] } else { f32::INFINITY };
+            let c = shader.shade(&surf, dist, frame_seed, i as u64, (col as f32 / w as f32, row as f32 / h as f32));
+            out[col * 3..col * 3 + 3].copy_from_slice(&c);
+        }
+    });
+    RenderOutput { width: w as u32, height: h as u32, rgb, depth: g.z, track }
 }
 
 fn ground_pass(xf: &CamXf, g: &mut Gbuf) {
     let cz = xf.centre.z;
     let w = g.w;
-    g.z.par_chunks_mut(w)
-        .zip(g.frag.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(row, (z, f))| {
-            for col in 0..w {
-                let d = xf.ray_world(col as f32, row as f32);
-                if d.z < -1e-6 && cz > 0.0 {
-                    let t = -cz / d.z;
-                    if t < 1e5 {
-                        z[col] = t;
-                        f[col] = Frag::Ground;
-                    }
+    g.z.par_chunks_mut(w).zip(g.frag.par_chunks_mut(w)).enumerate().for_each(|(row, (z, f))| {
+        for col in 0..w {
+            let d = xf.ray_world(col as f32, row as f32);
+            if d.z < -1e-6 && cz > 0.0 {
+                let t = -cz / d.z;
+                if t < 1e5 {
+                    z[col] = t;
+                    f[col] = Frag::Ground;
                 }
             }
-        });
+        }
+    });
 }
 
 fn visible(obj: &Object, xf: &CamXf, w: f32, h: f32) -> bool {
@@ -266,11 +221,7 @@ fn visible(obj: &Object, xf: &CamXf, w: f32, h: f32) -> bool {
     let mut all_behind = true;
     let (mut left, mut right, mut top, mut bottom, mut far) = (true, true, true, true, true);
     for k in 0..8 {
-        let p = V3::new(
-            if k & 1 == 0 { lo.x } else { hi.x },
-            if k & 2 == 0 { lo.y } else { hi.y },
-            if k & 4 == 0 { lo.z } else { hi.z },
-        );
+        let p = V3::new(if k & 1 == 0 { lo.x } else { hi.x }, if k & 2 == 0 { lo.y } else { hi.y }, if k & 4 == 0 { lo.z } else { hi.z });
         let c = xf.to_cam(&p);
         if c.z > NEAR {
             all_behind = false;
@@ -294,41 +245,19 @@ fn raster_object(oi: u32, obj: &Object, xf: &CamXf, g: &mut Gbuf, scratch: &mut 
     scratch.extend(obj.mesh.pos.iter().map(|p| xf.to_cam(p)));
     let two_sided_all = obj.mesh.mat.iter().all(|m| m.two_sided());
     for (ti, t) in obj.mesh.tris.iter().enumerate() {
-        let (a, b, c) = (
-            scratch[t[0] as usize],
-            scratch[t[1] as usize],
-            scratch[t[2] as usize],
-        );
+        let (a, b, c) = (scratch[t[0] as usize], scratch[t[1] as usize], scratch[t[2] as usize]);
         if a.z < NEAR && b.z < NEAR && c.z < NEAR {
             continue;
         }
         if !two_sided_all && !obj.mesh.mat[ti].two_sided() {
-            let n = obj.mesh.normal[t[0] as usize]
-                + obj.mesh.normal[t[1] as usize]
-                + obj.mesh.normal[t[2] as usize];
+            let n = obj.mesh.normal[t[0] as usize] + obj.mesh.normal[t[1] as usize] + obj.mesh.normal[t[2] as usize];
             let n_cam = xf.r * n;
             if n_cam.dot(&a) > 0.0 && n_cam.dot(&b) > 0.0 && n_cam.dot(&c) > 0.0 {
                 continue; // back face
             }
         }
-        let verts = [
-            RVert {
-                p: a,
-                b: [1.0, 0.0, 0.0],
-            },
-            RVert {
-                p: b,
-                b: [0.0, 1.0, 0.0],
-            },
-            RVert {
-                p: c,
-                b: [0.0, 0.0, 1.0],
-            },
-        ];
-        let frag = Frag::Tri {
-            obj: oi,
-            tri: ti as u32,
-        };
+        let verts = [RVert { p: a, b: [1.0, 0.0, 0.0] }, RVert { p: b, b: [0.0, 1.0, 0.0] }, RVert { p: c, b: [0.0, 0.0, 1.0] }];
+        let frag = Frag::Tri { obj: oi, tri: ti as u32 };
         if a.z >= NEAR && b.z >= NEAR && c.z >= NEAR {
             raster_tri(&verts, xf, g, frag);
         } else {
@@ -350,15 +279,8 @@ fn clip_near(v: &[RVert; 3]) -> Vec<RVert> {
         }
         if pin != qin {
             let t = (NEAR - p.p.z) / (q.p.z - p.p.z);
-            let b = [
-                p.b[0] + (q.b[0] - p.b[0]) * t,
-                p.b[1] + (q.b[1] - p.b[1]) * t,
-                p.b[2] + (q.b[2] - p.b[2]) * t,
-            ];
-            out.push(RVert {
-                p: p.p + (q.p - p.p) * t,
-                b,
-            });
+            let b = [p.b[0] + (q.b[0] - p.b[0]) * t, p.b[1] + (q.b[1] - p.b[1]) * t, p.b[2] + (q.b[2] - p.b[2]) * t];
+            out.push(RVert { p: p.p + (q.p - p.p) * t, b });
         }
     }
     out
@@ -369,50 +291,23 @@ fn raster_tri(v: &[RVert; 3], xf: &CamXf, g: &mut Gbuf, frag: Frag) {
     let mut s = [[0f32; 3]; 3]; // sx, sy, 1/z
     for k in 0..3 {
         let iz = 1.0 / v[k].p.z;
-        s[k] = [
-            xf.fx * v[k].p.x * iz + xf.cx,
-            xf.fy * v[k].p.y * iz + xf.cy,
-            iz,
-        ];
+        s[k] = [xf.fx * v[k].p.x * iz + xf.cx, xf.fy * v[k].p.y * iz + xf.cy, iz];
     }
-    let area =
-        (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+    let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
     if area.abs() < 1e-9 {
         return;
     }
     let (w, h) = (g.w as f32, g.h as f32);
-    let xmin = s
-        .iter()
-        .map(|p| p[0])
-        .fold(f32::INFINITY, f32::min)
-        .ceil()
-        .max(0.0);
-    let xmax = s
-        .iter()
-        .map(|p| p[0])
-        .fold(f32::NEG_INFINITY, f32::max)
-        .floor()
-        .min(w - 1.0);
-    let ymin = s
-        .iter()
-        .map(|p| p[1])
-        .fold(f32::INFINITY, f32::min)
-        .ceil()
-        .max(0.0);
-    let ymax = s
-        .iter()
-        .map(|p| p[1])
-        .fold(f32::NEG_INFINITY, f32::max)
-        .floor()
-        .min(h - 1.0);
+    let xmin = s.iter().map(|p| p[0]).fold(f32::INFINITY, f32::min).ceil().max(0.0);
+    let xmax = s.iter().map(|p| p[0]).fold(f32::NEG_INFINITY, f32::max).floor().min(w - 1.0);
+    let ymin = s.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min).ceil().max(0.0);
+    let ymax = s.iter().map(|p| p[1]).fold(f32::NEG_INFINITY, f32::max).floor().min(h - 1.0);
     if xmin > xmax || ymin > ymax {
         return;
     }
     let inv_area = 1.0 / area;
     // Edge function of edge (i -> j) at point p, scaled so the three sum to 1 inside.
-    let edge = |i: usize, j: usize, x: f32, y: f32| {
-        ((s[j][0] - s[i][0]) * (y - s[i][1]) - (s[j][1] - s[i][1]) * (x - s[i][0])) * inv_area
-    };
+    let edge = |i: usize, j: usize, x: f32, y: f32| ((s[j][0] - s[i][0]) * (y - s[i][1]) - (s[j][1] - s[i][1]) * (x - s[i][0])) * inv_area;
     let (x0, x1, y0, y1) = (xmin as usize, xmax as usize, ymin as usize, ymax as usize);
     // Per-pixel increments of the barycentrics along x.
     let dl0 = -(s[2][1] - s[1][1]) * inv_area;
@@ -457,13 +352,7 @@ fn raster_wire(wire: &Wire, xf: &CamXf, g: &mut Gbuf) {
     } else if b.z < NEAR {
         b += (a - b) * ((NEAR - b.z) / (a.z - b.z));
     }
-    let proj = |p: V3| {
-        (
-            xf.fx * p.x / p.z + xf.cx,
-            xf.fy * p.y / p.z + xf.cy,
-            1.0 / p.z,
-        )
-    };
+    let proj = |p: V3| (xf.fx * p.x / p.z + xf.cx, xf.fy * p.y / p.z + xf.cy, 1.0 / p.z);
     let (pa, pb) = (proj(a), proj(b));
     // Clip the screen segment to the image (Liang-Barsky) before stepping.
     let (dx, dy) = (pb.0 - pa.0, pb.1 - pa.1);

@@ -9,11 +9,7 @@ use ksi_cli::{bench, demo, sheet};
 use ksi_sim::{Month, SimConfig};
 
 #[derive(Parser)]
-#[command(
-    name = "ksi",
-    version,
-    about = "KSI: keypoint semantic integration for vineyard robots"
-)]
+#[command(name = "ksi", version, about = "KSI: keypoint semantic integration for vineyard robots")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -49,11 +45,60 @@ enum Cmd {
         /// Output PNG.
         #[arg(long, default_value = "contact_sheet.png")]
         out: PathBuf,
+        /// Width of each tile in pixels (0 = full size).
+        #[arg(long, default_value_t = 0)]
+        tile_width: u32,
+    },
+    /// Dataset tooling: COCO / YOLO export, import, validation and statistics.
+    Data {
+        #[command(subcommand)]
+        what: DataCmd,
     },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
         what: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum DataCmd {
+    /// Export sessions as a COCO instance-segmentation or ultralytics YOLO-seg dataset.
+    Export {
+        /// `coco` or `yolo`.
+        #[arg(long)]
+        format: String,
+        /// Session folders.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Import a COCO JSON (images beside it or in images/) or a YOLO dataset folder as a session.
+    Import {
+        /// `coco` or `yolo`.
+        #[arg(long)]
+        format: String,
+        /// COCO JSON file or YOLO dataset folder.
+        input: PathBuf,
+        /// New session folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Check a COCO JSON or YOLO dataset folder against the rules its consumers apply (stricter).
+    Validate {
+        /// `coco` or `yolo`.
+        #[arg(long)]
+        format: String,
+        /// COCO JSON file or YOLO dataset folder.
+        path: PathBuf,
+    },
+    /// Images, instances and pixel areas per class and month.
+    Stats {
+        /// Session folders.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
     },
 }
 
@@ -67,6 +112,15 @@ enum BenchCmd {
         /// Months to time.
         #[arg(long, value_delimiter = ',', default_value = "march,september")]
         months: Vec<String>,
+    },
+    /// SIFT keypoints per frame of sessions and their share on trunk/building masks.
+    Keypoints {
+        /// Session folders.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// Use every N-th frame.
+        #[arg(long, default_value_t = 1)]
+        every: usize,
     },
 }
 
@@ -108,16 +162,13 @@ struct SimArgs {
 }
 
 fn parse_months(list: &[String]) -> Result<Vec<Month>> {
-    list.iter()
-        .map(|m| Month::parse(m).with_context(|| format!("unknown month `{m}`")))
-        .collect()
+    list.iter().map(|m| Month::parse(m).with_context(|| format!("unknown month `{m}`"))).collect()
 }
 
 fn sim_config(a: &SimArgs) -> Result<SimConfig> {
     let mut c = match &a.config {
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             SimConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
         }
         None if a.quick => SimConfig::quick(),
@@ -139,15 +190,9 @@ fn sim_config(a: &SimArgs) -> Result<SimConfig> {
         c.max_frames = n;
     }
     if let Some(sz) = &a.size {
-        let (w, h) = sz
-            .split_once('x')
-            .with_context(|| format!("--size `{sz}`: expected WIDTHxHEIGHT"))?;
-        c.width = w
-            .parse()
-            .with_context(|| format!("--size `{sz}`: bad width"))?;
-        c.height = h
-            .parse()
-            .with_context(|| format!("--size `{sz}`: bad height"))?;
+        let (w, h) = sz.split_once('x').with_context(|| format!("--size `{sz}`: expected WIDTHxHEIGHT"))?;
+        c.width = w.parse().with_context(|| format!("--size `{sz}`: bad width"))?;
+        c.height = h.parse().with_context(|| format!("--size `{sz}`: bad height"))?;
     }
     if a.mcap {
         c.mcap = true;
@@ -168,11 +213,7 @@ fn run(cli: Cli) -> Result<()> {
             for (m, dir, n) in &s.sessions {
                 println!("{:>10}: {n} frames -> {}", m.name(), dir.display());
             }
-            let counts: Vec<String> = s
-                .instances
-                .iter()
-                .map(|(c, n)| format!("{c} {n}"))
-                .collect();
+            let counts: Vec<String> = s.instances.iter().map(|(c, n)| format!("{c} {n}")).collect();
             println!("instances: {}", counts.join(", "));
             println!("done in {:.1} s", t.elapsed().as_secs_f64());
             Ok(())
@@ -193,18 +234,28 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::ContactSheet {
-            sessions,
-            frame,
-            out,
-        } => {
-            sheet::contact_sheet(&sessions, frame, &out)?;
+        Cmd::ContactSheet { sessions, frame, out, tile_width } => {
+            sheet::contact_sheet(&sessions, frame, tile_width, &out)?;
             println!("wrote {}", out.display());
             Ok(())
         }
-        Cmd::Bench {
-            what: BenchCmd::Sim { frames, months },
-        } => bench::sim(frames, &parse_months(&months)?),
+        Cmd::Data { what } => {
+            let text = match what {
+                DataCmd::Export { format, sessions, out } => ksi_dataset::export_cmd(&format, &sessions, &out)?,
+                DataCmd::Import { format, input, out } => ksi_dataset::import_cmd(&format, &input, &out)?,
+                DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,
+                DataCmd::Stats { sessions } => ksi_dataset::stats_cmd(&sessions)?,
+            };
+            println!("{text}");
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
+        Cmd::Bench { what: BenchCmd::Keypoints { sessions, every } } => {
+            for s in &sessions {
+                bench::keypoints(s, every)?;
+            }
+            Ok(())
+        }
     }
 }
 

@@ -1,0 +1,9 @@
+//! `ksi-map`: reserved binary name. The stage behind it is not built yet; rather than pretend,
+//! it says so and exits with status 2.
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    eprintln!("ksi-map: not available yet: the mapper (ksi-map build <session>/) is tracked in issue #6 (see README, Status)");
+    ExitCode::from(2)
+}

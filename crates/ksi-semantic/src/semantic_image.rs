@@ -1,0 +1,127 @@
+//! One image's semantic side: the selected instances, their raster and their embeddings.
+//!
+//! Takes [`ImageAnnotations`], a [`ClassSet`] and a [`MaskEncoder`]; gives a [`SemanticImage`]
+//! whose raster holds `k + 1` for selected instance `k` (front-most by `z_order`, later
+//! instances winning ties, as `ImageAnnotations::index_raster`), with each mask decoded and
+//! encoded exactly once. Unselected classes and instances a reviewer rejected are left out, so
+//! they neither enrich nor hide selected instances.
+
+use ksi_core::{Class, ImageAnnotations, annotation::Review};
+use ksi_features::{BinaryFeatures, Features, Keypoint};
+
+use crate::{
+    AssignOptions, BinaryFusion, ClassSet, EnrichOptions, InstanceRaster, MaskEncoder, Result, SemanticError, SignCode, assign_keypoints,
+    enrich_binary, enrich_float,
+};
+
+/// A selected instance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SemanticInstance {
+    /// Index into `ImageAnnotations::instances`.
+    pub annotation_index: usize,
+    /// Instance id within the image.
+    pub id: u32,
+    /// Class.
+    pub class: Class,
+    /// Identity of the physical object across frames, if known.
+    pub track_id: Option<u64>,
+}
+
+/// Selected instances of one image with their raster and embeddings.
+#[derive(Debug, Clone)]
+pub struct SemanticImage {
+    /// Pixel -> selected instance (`k + 1`), 0 for none.
+    pub raster: InstanceRaster,
+    /// The selected instances, indexed by `k`.
+    pub instances: Vec<SemanticInstance>,
+    /// Row-major `instances.len()` x `dim` embeddings.
+    pub embeddings: Vec<f32>,
+    /// Embedding length.
+    pub dim: usize,
+}
+
+impl SemanticImage {
+    /// Selects, rasterises and encodes the instances of `classes` (rejected ones excluded).
+    pub fn from_annotations(ann: &ImageAnnotations, classes: &ClassSet, encoder: &dyn MaskEncoder) -> Result<Self> {
+        let (w, h) = (ann.width, ann.height);
+        let mut selected: Vec<usize> = (0..ann.instances.len())
+            .filter(|&i| classes.contains(ann.instances[i].class) && ann.instances[i].review != Review::Rejected)
+            .collect();
+        // Stable sort: equal z_order keeps file order, so later instances paint over earlier ones.
+        selected.sort_by_key(|&i| ann.instances[i].z_order);
+        let masks = selected.iter().map(|&i| ann.instances[i].mask(w, h)).collect::<std::result::Result<Vec<_>, _>>()?;
+        let mut raster = InstanceRaster::empty(w, h);
+        for (k, m) in masks.iter().enumerate() {
+            for (o, &v) in raster.as_raw_mut().iter_mut().zip(m.as_raw()) {
+                if v != 0 {
+                    *o = k as u32 + 1;
+                }
+            }
+        }
+        let refs: Vec<_> = masks.iter().collect();
+        let embeddings = encoder.encode_batch(&refs)?;
+        let dim = encoder.dim();
+        if embeddings.len() != masks.len() * dim {
+            return Err(SemanticError::Encoder {
+                encoder: encoder.name(),
+                message: format!("batch of {} masks gave {} values, expected {}", masks.len(), embeddings.len(), masks.len() * dim),
+            });
+        }
+        let instances = selected.iter().map(|&i| {
+            let inst = &ann.instances[i];
+            SemanticInstance { annotation_index: i, id: inst.id, class: inst.class, track_id: inst.track_id }
+        });
+        Ok(Self { raster, instances: instances.collect(), embeddings, dim })
+    }
+
+    /// Embedding of selected instance `k` (panics if `k` is out of range, like slice indexing).
+    pub fn embedding(&self, k: usize) -> &[f32] {
+        &self.embeddings[k * self.dim..(k + 1) * self.dim]
+    }
+
+    /// Selected instance of each keypoint (see [`assign_keypoints`]).
+    pub fn assign(&self, keypoints: &[Keypoint], opts: &AssignOptions) -> Vec<Option<u32>> {
+        assign_keypoints(&self.raster, keypoints, opts)
+    }
+
+    /// Assigns and enriches float features; returns the enriched features (same keypoints) and
+    /// the assignment.
+    pub fn enrich(&self, features: &Features, assign: &AssignOptions, opts: &EnrichOptions) -> Result<(Features, Vec<Option<u32>>)> {
+        if features.descriptors.len() != features.keypoints.len() * features.dim {
+            return Err(SemanticError::Shape {
+                what: format!("features: descriptor values for {} keypoints of width {}", features.keypoints.len(), features.dim),
+                expected: features.keypoints.len() * features.dim,
+                got: features.descriptors.len(),
+            });
+        }
+        let a = self.assign(&features.keypoints, assign);
+        let descriptors = enrich_float(&features.descriptors, features.dim, &a, &self.embeddings, self.dim, opts)?;
+        let dim = opts.output_dim(features.dim, self.dim);
+        Ok((Features { keypoints: features.keypoints.clone(), descriptors, dim }, a))
+    }
+
+    /// Assigns and enriches binary features with `code` (built for this image's embedding width).
+    pub fn enrich_binary(
+        &self,
+        features: &BinaryFeatures,
+        assign: &AssignOptions,
+        code: &SignCode,
+        fusion: BinaryFusion,
+    ) -> Result<(BinaryFeatures, Vec<Option<u32>>)> {
+        if features.descriptors.len() != features.keypoints.len() * features.bytes {
+            return Err(SemanticError::Shape {
+                what: format!("binary features: descriptor bytes for {} keypoints of {} bytes", features.keypoints.len(), features.bytes),
+                expected: features.keypoints.len() * features.bytes,
+                got: features.descriptors.len(),
+            });
+        }
+        let a = self.assign(&features.keypoints, assign);
+        let codes = code.codes(&self.embeddings)?;
+        let descriptors = enrich_binary(&features.descriptors, features.bytes, &a, &codes, code.bits() / 8, fusion)?;
+        let bytes = descriptors.len().checked_div(features.keypoints.len()).unwrap_or(match fusion {
+            BinaryFusion::Xor => features.bytes,
+            BinaryFusion::Append => features.bytes + code.bits() / 8,
+        });
+        Ok((BinaryFeatures { keypoints: features.keypoints.clone(), octaves: features.octaves.clone(), descriptors, bytes }, a))
+    }
+}

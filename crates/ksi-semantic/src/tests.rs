@@ -1,0 +1,292 @@
+//! Unit tests of assignment, encoding and enrichment, plus one run on a synthetic session.
+
+use super::*;
+use ksi_core::Mask;
+use ksi_features::Keypoint;
+
+fn kp(x: f32, y: f32) -> Keypoint {
+    Keypoint { x, y, size: 4.0, angle: 0.0, response: 1.0 }
+}
+
+/// 40 x 30 raster: instance 0 covers cols 10..20 x rows 10..20, instance 1 cols 26..30 x rows 10..20.
+fn two_boxes() -> InstanceRaster {
+    let mut r = InstanceRaster::empty(40, 30);
+    for y in 10..20 {
+        for x in 10..20 {
+            r.as_raw_mut()[y * 40 + x] = 1;
+        }
+        for x in 26..30 {
+            r.as_raw_mut()[y * 40 + x] = 2;
+        }
+    }
+    r
+}
+
+fn norm(v: &[f32]) -> f32 {
+    v.iter().map(|x| x * x).sum::<f32>().sqrt()
+}
+
+#[test]
+fn keypoint_on_near_and_far_from_a_mask() {
+    let r = two_boxes();
+    let o = AssignOptions::default();
+    let a = assign_keypoints(&r, &[kp(15.0, 15.0), kp(20.4, 15.0), kp(21.0, 14.6), kp(15.0, 24.0), kp(15.0, 5.0), kp(15.2, 8.0)], &o);
+    // On; 1 px outside; 2 px outside; 5 px away; far; 2 px above.
+    assert_eq!(a, vec![Some(0), Some(0), Some(0), None, None, Some(0)]);
+    // Diagonal: (21, 21) is sqrt(8) > 2 from the corner pixel (19, 19); (20, 20) is sqrt(2).
+    assert_eq!(assign_keypoints(&r, &[kp(21.0, 21.0), kp(20.0, 20.0)], &o), vec![None, Some(0)]);
+    // Radius 0: only the keypoint's own pixel counts.
+    assert_eq!(assign_keypoints(&r, &[kp(15.0, 15.0), kp(20.0, 15.0)], &AssignOptions { radius: 0 }), vec![Some(0), None]);
+}
+
+#[test]
+fn own_pixel_wins_then_nearest() {
+    let r = two_boxes();
+    let o = AssignOptions::default();
+    // Between the boxes (gap cols 20..26): col 24 is 2 from instance 1 (col 26) and 5 from 0.
+    assert_eq!(assign_keypoints(&r, &[kp(24.0, 12.0)], &o), vec![Some(1)]);
+    // Col 22: 3 from box 0 (col 19), 4 from box 1: neither within 2.
+    assert_eq!(assign_keypoints(&r, &[kp(22.0, 12.0)], &o), vec![None]);
+    // Overlap handling: put a pixel of instance 1 next to a keypoint sitting on instance 0.
+    let mut r2 = r.clone();
+    r2.as_raw_mut()[15 * 40 + 20] = 2;
+    assert_eq!(assign_keypoints(&r2, &[kp(19.0, 15.0), kp(21.0, 15.0), kp(22.0, 15.0)], &o), vec![Some(0), Some(1), Some(1)]);
+    // Equal distances: the first in row-major order wins (same row -> the left one).
+    let mut r3 = InstanceRaster::empty(12, 12);
+    r3.as_raw_mut()[5 * 12 + 5] = 1;
+    r3.as_raw_mut()[5 * 12 + 9] = 2;
+    r3.as_raw_mut()[3 * 12 + 7] = 3;
+    assert_eq!(assign_keypoints(&r3, &[kp(7.0, 5.0)], &o), vec![Some(2)], "row above comes first");
+    r3.as_raw_mut()[3 * 12 + 7] = 0;
+    assert_eq!(assign_keypoints(&r3, &[kp(7.0, 5.0)], &o), vec![Some(0)]);
+}
+
+#[test]
+fn keypoints_at_and_beyond_the_border_do_not_panic() {
+    let mut r = InstanceRaster::empty(10, 10);
+    r.as_raw_mut()[0] = 1;
+    let a = assign_keypoints(
+        &r,
+        &[kp(0.0, 0.0), kp(-1.5, -0.4), kp(-4.0, 0.0), kp(9.6, 9.6), kp(f32::NAN, 1.0), kp(1e9, -1e9)],
+        &AssignOptions::default(),
+    );
+    assert_eq!(a, vec![Some(0), Some(0), None, None, None, None]);
+    assert!(InstanceRaster::from_raw(3, 3, vec![0; 8]).is_err());
+    assert_eq!(assign_keypoints(&InstanceRaster::empty(0, 0), &[kp(0.0, 0.0)], &AssignOptions::default()), vec![None]);
+}
+
+#[test]
+fn area_downsampling_is_exact() {
+    let full = Mask::from_raw(1280, 720, vec![1; 1280 * 720]).expect("mask");
+    let g = downsample_area(&full, 128, 128).expect("grid");
+    assert!(g.iter().all(|&v| (v - 1.0).abs() < 1e-4));
+    // Left half: columns 0..640 -> cells 0..64 full, the rest empty.
+    let mut half = Mask::new(1280, 720);
+    for y in 0..720 {
+        for x in 0..640 {
+            half.set(x, y, true);
+        }
+    }
+    let g = downsample_area(&half, 128, 128).expect("grid");
+    assert!((g[5 * 128 + 63] - 1.0).abs() < 1e-4 && g[5 * 128 + 64] == 0.0);
+    // Mass is conserved for awkward ratios and tiny masks (upsampling).
+    for (w, h) in [(333u32, 97u32), (7, 5)] {
+        let mut m = Mask::new(w, h);
+        for (c, r) in [(0, 0), (3, 2), (w as i64 - 1, h as i64 - 1), (1, 4)] {
+            m.set(c, r, true);
+        }
+        let g = downsample_area(&m, 128, 128).expect("grid");
+        let mass: f64 = g.iter().map(|&v| v as f64).sum::<f64>() * (w as f64 * h as f64) / (128.0 * 128.0);
+        assert!((mass - m.area() as f64).abs() < 1e-3, "{w}x{h}: {mass} vs {}", m.area());
+        assert!(g.iter().all(|&v| (0.0..=1.0 + 1e-5).contains(&v)));
+    }
+    assert!(downsample_area(&Mask::new(0, 0), 128, 128).is_err());
+}
+
+fn ellipse(w: u32, h: u32, cx: f32, cy: f32, rx: f32, ry: f32) -> Mask {
+    let mut m = Mask::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let (u, v) = ((x as f32 - cx) / rx, (y as f32 - cy) / ry);
+            if u * u + v * v <= 1.0 {
+                m.set(x as i64, y as i64, true);
+            }
+        }
+    }
+    m
+}
+
+#[test]
+fn random_projection_embeddings() {
+    let enc = RandomProjectionEncoder::new(RandomProjectionConfig::default()).expect("encoder");
+    assert_eq!(enc.dim(), 128);
+    let a = ellipse(640, 360, 200.0, 180.0, 20.0, 120.0);
+    let b = ellipse(640, 360, 420.0, 180.0, 20.0, 120.0);
+    let ea = enc.encode(&a).expect("a");
+    let ea2 = RandomProjectionEncoder::new(RandomProjectionConfig::default()).expect("encoder").encode(&a.clone()).expect("a");
+    let eb = enc.encode(&b).expect("b");
+    assert_eq!(ea.len(), 128);
+    assert_eq!(ea, ea2, "same mask, same seed -> same embedding");
+    assert_ne!(ea, eb);
+    // Disjoint masks: nearly orthogonal embeddings.
+    let cos = ea.iter().zip(&eb).map(|(x, y)| x * y).sum::<f32>() / (norm(&ea) * norm(&eb));
+    assert!(cos.abs() < 0.35, "cos {cos}");
+    // Norm ~ sqrt(coverage / 0.03).
+    let f = a.area() as f32 / (640.0 * 360.0);
+    let expect = (f / 0.03).sqrt();
+    assert!((norm(&ea) / expect - 1.0).abs() < 0.35, "norm {} expected ~{expect}", norm(&ea));
+    // A shifted copy stays closer than a disjoint mask.
+    let a_shift = ellipse(640, 360, 206.0, 182.0, 20.0, 120.0);
+    let es = enc.encode(&a_shift).expect("shift");
+    let d = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q) * (p - q)).sum::<f32>().sqrt();
+    assert!(d(&ea, &es) < 0.6 * d(&ea, &eb));
+    // Empty mask -> zero embedding; batch = rows of single encodings; other seed differs.
+    assert!(enc.encode(&Mask::new(640, 360)).expect("empty").iter().all(|&v| v == 0.0));
+    assert_eq!(enc.encode_batch(&[&a, &b]).expect("batch"), [ea.clone(), eb].concat());
+    let other = RandomProjectionEncoder::new(RandomProjectionConfig { seed: 1, ..Default::default() }).expect("encoder");
+    assert_ne!(other.encode(&a).expect("a"), ea);
+    assert!(RandomProjectionEncoder::new(RandomProjectionConfig { dim: 0, ..Default::default() }).is_err());
+    assert!(RandomProjectionEncoder::new(RandomProjectionConfig { reference_coverage: 0.0, ..Default::default() }).is_err());
+}
+
+#[test]
+fn float_enrichment_rule_and_switches() {
+    // Two keypoints: one on instance 0, one background.
+    let d = vec![3.0f32, 4.0, 0.0, 0.0, 2.0, 0.0];
+    let e = vec![0.0f32, 0.0, 2.0];
+    let a = vec![Some(0), None];
+    let out = enrich_float(&d, 3, &a, &e, 3, &EnrichOptions::default()).expect("enrich");
+    // d' = L2([0.6, 0.8, 0] + [0, 0, 2]) = [0.6, 0.8, 2] / sqrt(5).
+    let s = 5f32.sqrt();
+    for (x, y) in out[..3].iter().zip([0.6 / s, 0.8 / s, 2.0 / s]) {
+        assert!((x - y).abs() < 1e-6);
+    }
+    assert_eq!(&out[3..], &[0.0, 1.0, 0.0], "background = L2(d)");
+    // SN: embedding normalised -> [0.6, 0.8, 1] / sqrt(2); alpha scales after SN.
+    let out = enrich_float(&d, 3, &a, &e, 3, &EnrichOptions { normalize_embedding: true, alpha: 0.5, ..Default::default() }).expect("sn");
+    let s = (0.36f32 + 0.64 + 0.25).sqrt();
+    assert!((out[2] - 0.5 / s).abs() < 1e-6);
+    // KN off: raw d + e = [3, 4, 2] / sqrt(29).
+    let out = enrich_float(&d, 3, &a, &e, 3, &EnrichOptions { normalize_descriptor: false, ..Default::default() }).expect("kn");
+    assert!((out[0] - 3.0 / 29f32.sqrt()).abs() < 1e-6);
+    assert_eq!(&out[3..], &[0.0, 1.0, 0.0]);
+    // Concatenation: width 2D, background zero-padded, all unit length.
+    let o = EnrichOptions { fusion: Fusion::Concat, ..Default::default() };
+    let out = enrich_float(&d, 3, &a, &e, 3, &o).expect("concat");
+    assert_eq!(o.output_dim(3, 3), 6);
+    assert_eq!(out.len(), 12);
+    assert!((norm(&out[..6]) - 1.0).abs() < 1e-6 && (norm(&out[6..]) - 1.0).abs() < 1e-6);
+    assert_eq!(&out[6..], &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+    // Zero descriptor on background stays zero; errors name the problem.
+    let z = enrich_float(&[0.0; 3], 3, &[None], &e, 3, &EnrichOptions::default()).expect("zero");
+    assert_eq!(z, vec![0.0; 3]);
+    let err = enrich_float(&d, 3, &[Some(1), None], &e, 3, &EnrichOptions::default()).expect_err("unknown");
+    assert!(err.to_string().contains("instance 1"), "{err}");
+    assert!(enrich_float(&d, 3, &[None], &e, 3, &EnrichOptions::default()).is_err());
+    assert!(enrich_float(&d, 3, &a, &[0.0; 4], 4, &EnrichOptions::default()).is_err());
+    assert!(enrich_float(&d, 3, &a, &[0.0; 4], 4, &o).is_ok());
+}
+
+#[test]
+fn enriched_random_descriptors_are_unit_length() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let (n, dim, m) = (300, 128, 4);
+    let d: Vec<f32> = (0..n * dim).map(|_| rng.random::<f32>() * 100.0).collect();
+    let e: Vec<f32> = (0..m * dim).map(|_| rng.random::<f32>() - 0.5).collect();
+    let a: Vec<Option<u32>> = (0..n).map(|i| (i % 3 != 0).then_some((i % m) as u32)).collect();
+    for fusion in [Fusion::Add, Fusion::Concat] {
+        let o = EnrichOptions { fusion, ..Default::default() };
+        let out = enrich_float(&d, dim, &a, &e, dim, &o).expect("enrich");
+        let w = o.output_dim(dim, dim);
+        for (i, row) in out.chunks_exact(w).enumerate() {
+            assert!((norm(row) - 1.0).abs() < 1e-5);
+            if a[i].is_none() {
+                let mut l2 = d[i * dim..(i + 1) * dim].to_vec();
+                l2_normalize(&mut l2);
+                assert_eq!(&row[..dim], &l2[..]);
+            }
+        }
+    }
+}
+
+#[test]
+fn binary_enrichment() {
+    let code = SignCode::new(8, 256, 3).expect("code");
+    let e = vec![1.0f32, -2.0, 0.5, 0.0, 3.0, -1.0, 0.2, 0.9, -1.0, 2.0, -0.5, 0.0, -3.0, 1.0, -0.2, -0.9];
+    let codes = code.codes(&e).expect("codes");
+    assert_eq!(codes.len(), 64);
+    // Opposite embeddings -> complementary codes (no plane is exactly orthogonal here).
+    let h: u32 = codes[..32].iter().zip(&codes[32..]).map(|(a, b)| (a ^ b).count_ones()).sum();
+    assert!(h > 240, "{h}");
+    let d: Vec<u8> = (0..4 * 32).map(|i| (i * 37 % 251) as u8).collect();
+    let a = vec![Some(0), Some(0), None, Some(1)];
+    let out = enrich_binary(&d, 32, &a, &codes, 32, BinaryFusion::Xor).expect("xor");
+    let ham = |x: &[u8], y: &[u8]| x.iter().zip(y).map(|(p, q)| (p ^ q).count_ones()).sum::<u32>();
+    assert_eq!(ham(&out[..32], &out[32..64]), ham(&d[..32], &d[32..64]), "same instance keeps its distance");
+    assert_eq!(&out[64..96], &d[64..96], "background unchanged");
+    assert_eq!(&out[..32], &d[..32].iter().zip(&codes[..32]).map(|(x, c)| x ^ c).collect::<Vec<_>>()[..]);
+    let app = enrich_binary(&d, 32, &a, &codes, 32, BinaryFusion::Append).expect("append");
+    assert_eq!(app.len(), 4 * 64);
+    assert_eq!(&app[64 * 2 + 32..64 * 3], &[0u8; 32]);
+    assert_eq!(&app[64 * 3 + 32..], &codes[32..]);
+    assert!(enrich_binary(&d, 32, &a, &codes[..32], 32, BinaryFusion::Xor).is_err(), "instance 1 has no code");
+    assert!(enrich_binary(&d, 32, &a, &codes, 16, BinaryFusion::Xor).is_err(), "code length must equal descriptor length");
+    assert!(SignCode::new(8, 12, 0).is_err());
+}
+
+#[test]
+fn class_sets() {
+    let s = ClassSet::default();
+    assert_eq!(s.classes(), vec![ksi_core::Class::Building, ksi_core::Class::Trunk]);
+    assert!(ClassSet::of(&[ksi_core::Class::Pole]).contains(ksi_core::Class::Pole));
+    assert!(ClassSet::none().classes().is_empty() && ClassSet::all().classes().len() == 6);
+}
+
+#[test]
+fn synthetic_session_end_to_end() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let cfg = ksi_sim::SimConfig { max_frames: 3, months: vec![ksi_sim::Month::March], ..ksi_sim::SimConfig::quick() };
+    ksi_sim::write_world(&cfg, dir.path(), false).expect("world");
+    let session = ksi_core::Session::open(dir.path().join("march")).expect("session");
+    let enc = RandomProjectionEncoder::new(RandomProjectionConfig::default()).expect("encoder");
+    let mut on_mask = 0;
+    for i in 0..session.len().min(2) {
+        let ann = session.read_annotations(i).expect("read").expect("annotations");
+        let img = image::DynamicImage::ImageRgb8(session.read_image(i).expect("image")).to_luma8();
+        let sem = SemanticImage::from_annotations(&ann, &ClassSet::default(), &enc).expect("semantic");
+        assert!(!sem.instances.is_empty(), "frame {i}: no trunk or building");
+        assert!(sem.instances.iter().all(|s| s.class.semantic_by_default() && s.track_id.is_some()));
+        assert_eq!(sem.embeddings.len(), sem.instances.len() * 128);
+        // The raster only marks pixels of selected instances' masks.
+        let masks: Vec<_> =
+            sem.instances.iter().map(|s| ann.instances[s.annotation_index].mask(ann.width, ann.height).expect("mask")).collect();
+        for (p, &v) in sem.raster.as_raw().iter().enumerate().step_by(97) {
+            if v != 0 {
+                assert_eq!(masks[v as usize - 1].as_raw()[p], 1);
+            }
+        }
+        let f = ksi_features::sift(&img, &ksi_features::SiftOptions { max_keypoints: 1500, ..Default::default() }).expect("sift");
+        let (g, a) = sem.enrich(&f, &AssignOptions::default(), &EnrichOptions::default()).expect("enrich");
+        assert_eq!((g.len(), g.dim), (f.len(), 128));
+        for (k, row) in g.descriptors.chunks_exact(128).enumerate() {
+            assert!((norm(row) - 1.0).abs() < 1e-4 || norm(f.descriptor(k)) == 0.0);
+            if let Some(s) = a[k] {
+                on_mask += 1;
+                let (x, y) = (f.keypoints[k].x.round() as i64, f.keypoints[k].y.round() as i64);
+                let m = &masks[s as usize];
+                assert!((-2..=2).any(|dy| (-2..=2).any(|dx| m.get(x + dx, y + dy))), "keypoint {k} is not near its mask");
+            } else {
+                let mut l2 = f.descriptor(k).to_vec();
+                l2_normalize(&mut l2);
+                assert_eq!(&row[..], &l2[..]);
+            }
+        }
+        let o = ksi_features::orb(&img, &ksi_features::OrbOptions::default()).expect("orb");
+        let code = SignCode::new(128, 256, 9).expect("code");
+        let (ob, oa) = sem.enrich_binary(&o, &AssignOptions::default(), &code, BinaryFusion::Xor).expect("binary");
+        assert_eq!((ob.len(), ob.bytes), (o.len(), 32));
+        assert!(oa.iter().any(|x| x.is_some()));
+    }
+    assert!(on_mask > 10, "only {on_mask} SIFT keypoints on trunks/buildings");
+}

@@ -19,8 +19,8 @@ pub fn overlay(session: &Session, frame: usize) -> Result<RgbImage> {
             }
             let c = ann.instances[k as usize - 1].class.colour();
             let p = img.get_pixel_mut((i % w) as u32, (i / w) as u32);
-            for ch in 0..3 {
-                p.0[ch] = ((p.0[ch] as u16 * 2 + c[ch] as u16 * 3) / 5) as u8;
+            for (v, cc) in p.0.iter_mut().zip(c) {
+                *v = ((*v as u16 * 2 + cc as u16 * 3) / 5) as u8;
             }
         }
     }

@@ -201,10 +201,10 @@ impl ImageAnnotations {
                     ));
                 }
                 let m = rle.decode().map_err(|e| CoreError::invalid(path, format!("instances[{k}].rle.counts: {e}")))?;
-                if let Some(area) = inst.area {
-                    if area != m.area() {
-                        return Err(CoreError::invalid(path, format!("instances[{k}].area: {area} but the mask has {} pixels", m.area())));
-                    }
+                if let Some(area) = inst.area
+                    && area != m.area()
+                {
+                    return Err(CoreError::invalid(path, format!("instances[{k}].area: {area} but the mask has {} pixels", m.area())));
                 }
             }
         }

@@ -311,13 +311,13 @@ fn validators_catch_broken_files() {
 fn cli_helpers_print_summaries() {
     let w = world();
     let tmp = tempfile::tempdir().expect("tmp");
-    let s = export_cmd("yolo", &[w.session.clone()], &tmp.path().join("y")).expect("export");
+    let s = export_cmd("yolo", std::slice::from_ref(&w.session), &tmp.path().join("y")).expect("export");
     assert!(s.contains("yolo validation") && s.contains("OK"), "{s}");
     let s = import_cmd("yolo", &tmp.path().join("y"), &tmp.path().join("s")).expect("import");
     assert!(s.contains("imported 3 images"), "{s}");
-    let s = stats_cmd(&[w.session.clone()]).expect("stats");
+    let s = stats_cmd(std::slice::from_ref(&w.session)).expect("stats");
     assert!(s.contains("march") && s.contains("trunk"), "{s}");
-    assert!(export_cmd("voc", &[w.session.clone()], tmp.path()).is_err());
+    assert!(export_cmd("voc", std::slice::from_ref(&w.session), tmp.path()).is_err());
     assert!(import_cmd("yolo", &tmp.path().join("y"), &tmp.path().join("s")).is_err(), "no clobber");
 }
 

@@ -279,7 +279,7 @@ fn synthetic_session_end_to_end() {
             } else {
                 let mut l2 = f.descriptor(k).to_vec();
                 l2_normalize(&mut l2);
-                assert_eq!(&row[..], &l2[..]);
+                assert_eq!(row, &l2[..]);
             }
         }
         let o = ksi_features::orb(&img, &ksi_features::OrbOptions::default()).expect("orb");

@@ -216,6 +216,9 @@ pub fn write_world(config: &SimConfig, out: &Path, progress: bool) -> Result<Wor
     Ok(summary)
 }
 
+/// One rendered frame: the render, its depth in millimetres and its annotations.
+type Rendered = (RenderOutput, Vec<u16>, ImageAnnotations);
+
 fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary: &mut WorldSummary) -> Result<usize, SimError> {
     let config = &world.config;
     let scene = MonthScene::new(world, month);
@@ -251,7 +254,7 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     let mut session_frames = Vec::with_capacity(frames.len());
     let chunk = rayon::current_num_threads().max(1) * 2;
     for (ci, group) in frames.chunks(chunk).enumerate() {
-        let rendered: Vec<Result<(RenderOutput, Vec<u16>, ImageAnnotations), SimError>> = group
+        let rendered: Vec<Result<Rendered, SimError>> = group
             .par_iter()
             .enumerate()
             .map(|(k, f)| {

@@ -257,7 +257,7 @@ impl Shader {
         if wall != 0 && (1.1..1.95).contains(&v) {
             let um = u % 3.0;
             if (1.0..2.0).contains(&um) {
-                let frame = um < 1.06 || um > 1.94 || v < 1.16 || v > 1.89 || (um - 1.5).abs() < 0.025;
+                let frame = !(1.06..=1.94).contains(&um) || !(1.16..=1.89).contains(&v) || (um - 1.5).abs() < 0.025;
                 return if frame { [0.7, 0.7, 0.68] } else { [0.03, 0.04, 0.05] };
             }
         }

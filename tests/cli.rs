@@ -35,8 +35,50 @@ fn bad_input_gets_a_clear_error_not_a_panic() {
     let err = String::from_utf8_lossy(&bad_cfg.stderr);
     assert!(!bad_cfg.status.success() && err.contains("`rows`"), "{err}");
 
+    // A truncated image is found by decoding, not just by its header.
+    let sim =
+        ksi().args(["sim", "--quick", "--months", "march", "--frames", "2", "--out"]).arg(dir.path().join("w")).output().expect("run");
+    assert!(sim.status.success());
+    let img = dir.path().join("w/march/images/000001.png");
+    let bytes = std::fs::read(&img).expect("read");
+    std::fs::write(&img, &bytes[..bytes.len() / 2]).expect("truncate");
+    let v = ksi().arg("validate").arg(dir.path().join("w/march")).output().expect("run");
+    let err = String::from_utf8_lossy(&v.stderr);
+    assert!(!v.status.success() && err.contains("images/000001.png"), "{err}");
+
     let missing = ksi().arg("validate").arg(dir.path().join("nope")).output().expect("run");
     let err = String::from_utf8_lossy(&missing.stderr);
     assert!(!missing.status.success() && err.contains("session.json"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn sim_mcap_ingests_back_to_an_equivalent_session() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out =
+        ksi().args(["sim", "--quick", "--months", "march", "--frames", "3", "--mcap", "--out"]).arg(dir.path()).output().expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let info = ksi().args(["data", "info"]).arg(dir.path().join("march.mcap")).output().expect("run");
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(info.status.success() && text.contains("/camera/color/image_raw"), "{text}");
+    let ing = ksi()
+        .args(["data", "ingest"])
+        .arg(dir.path().join("march.mcap"))
+        .arg("--out")
+        .arg(dir.path().join("ingested"))
+        .output()
+        .expect("run");
+    assert!(ing.status.success(), "{}", String::from_utf8_lossy(&ing.stderr));
+    let a = ksi_core::Session::open(dir.path().join("march")).expect("sim session");
+    let b = ksi_core::Session::open(dir.path().join("ingested")).expect("ingested session");
+    assert_eq!(a.len(), b.len());
+    assert_eq!(a.camera().width, b.camera().width);
+    assert!((a.camera().fx - b.camera().fx).abs() < 1e-9);
+    let (pa, pb) = (a.read_poses().expect("a").expect("a"), b.read_poses().expect("b").expect("b"));
+    for i in 0..a.len() {
+        assert_eq!(a.read_image(i).expect("a").into_raw(), b.read_image(i).expect("b").into_raw(), "frame {i} pixels");
+        let d = (pa[i].world_from_camera.translation.vector - pb[i].world_from_camera.translation.vector).norm();
+        assert!(d < 1e-6, "frame {i} pose differs by {d}");
+        assert_eq!(a.read_depth(i).expect("a"), b.read_depth(i).expect("b"), "frame {i} depth");
+    }
 }

@@ -11,8 +11,8 @@ use anyhow::Result;
 use ksi_core::Session;
 use ksi_core::session::ValidationReport;
 
-/// Opens a session and checks every file it names.
+/// Opens a session and checks every file it names, decoding every image and depth file.
 pub fn validate_session(dir: &Path) -> Result<ValidationReport> {
     let s = Session::open(dir)?;
-    Ok(s.validate_files()?)
+    Ok(s.validate(true)?)
 }

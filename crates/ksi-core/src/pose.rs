@@ -120,6 +120,14 @@ pub fn interpolate(poses: &[StampedPose], t: f64, tolerance: f64, max_gap: f64) 
     }
     let i = poses.partition_point(|p| p.timestamp <= t);
     let (a, b) = (&poses[i - 1], &poses[i]);
+    // A pose stamped at `t` itself needs no interpolation, however far its neighbours are.
+    const SAME_STAMP: f64 = 1e-6;
+    if (t - a.timestamp).abs() <= SAME_STAMP {
+        return Some(a.world_from_camera);
+    }
+    if (b.timestamp - t).abs() <= SAME_STAMP {
+        return Some(b.world_from_camera);
+    }
     let dt = b.timestamp - a.timestamp;
     if dt > max_gap {
         return None;
@@ -175,6 +183,10 @@ mod tests {
         let m = interpolate(&[a.clone(), b.clone()], 0.5, 0.01, 2.0).expect("inside");
         assert!((m.translation.x - 1.0).abs() < 1e-12);
         assert!(interpolate(&[a.clone(), b.clone()], 1.5, 0.01, 2.0).is_none());
-        assert!(interpolate(&[a, b], 0.5, 0.01, 0.5).is_none());
+        assert!(interpolate(&[a.clone(), b.clone()], 0.5, 0.01, 0.5).is_none());
+        // Exact stamps are used as they are, even across a long gap.
+        let c = StampedPose { timestamp: 5.0, world_from_camera: Pose::translation(9.0, 0.0, 0.0) };
+        let p = interpolate(&[a, b, c], 1.0, 0.01, 0.5).expect("exact stamp");
+        assert!((p.translation.x - 2.0).abs() < 1e-12);
     }
 }

@@ -276,14 +276,26 @@ impl Session {
     /// Checks every file the manifest names: images exist with the camera's size (header only),
     /// depth images are 16-bit with that size, annotation files validate, poses match frames.
     pub fn validate_files(&self) -> Result<ValidationReport> {
+        self.validate(false)
+    }
+
+    /// Like [`Session::validate_files`], and with `decode` also decodes every image and depth
+    /// file completely (finds truncated or corrupt files, not just bad headers).
+    pub fn validate(&self, decode: bool) -> Result<ValidationReport> {
         let mut report = ValidationReport { frames: self.len(), ..Default::default() };
         for i in 0..self.len() {
             let path = self.image_path(i);
             let (w, h) = image_io::image_size(&path)?;
             self.check_size(&path, w, h)?;
+            if decode {
+                self.read_image(i)?;
+            }
             if let Some(dp) = self.depth_path(i) {
                 let (w, h) = image_io::image_size(&dp)?;
                 self.check_size(&dp, w, h)?;
+                if decode {
+                    self.read_depth(i)?;
+                }
                 report.depth += 1;
             }
             if let Some(a) = self.read_annotations(i)? {

@@ -88,6 +88,41 @@ pub enum RecordError {
         /// What is wrong.
         message: String,
     },
+    /// A ROS 1 bag is malformed or truncated.
+    #[error("{path}: byte {offset}: {message}")]
+    Bag {
+        /// File concerned.
+        path: PathBuf,
+        /// Byte offset of the record (or of its chunk) in the file.
+        offset: u64,
+        /// What is wrong.
+        message: String,
+    },
+    /// A ROS 1 message could not be decoded.
+    #[error("{what}: ROS1: {message}")]
+    Ros1 {
+        /// Message type, topic and position.
+        what: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing the session failed.
+    #[error("{context}: {source}")]
+    Core {
+        /// What was being written.
+        context: String,
+        /// Underlying error.
+        #[source]
+        source: ksi_core::CoreError,
+    },
+    /// Ingest could not proceed (no usable topic, no frame kept, ...).
+    #[error("{path}: {message}")]
+    Ingest {
+        /// Recording concerned.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 impl RecordError {

@@ -1,4 +1,5 @@
-//! Robot recordings: ROS 2 message structs (CDR), MCAP writing and reading.
+//! Robot recordings: ROS message structs (ROS 2 CDR and ROS 1), MCAP writing and reading, ROS 1
+//! bag reading, and ingest of MCAP / bag recordings into session folders.
 //!
 //! In: camera intrinsics, mounting, and per-frame images and poses from the simulator or a
 //! recording. Out: ROS 2 MCAP files (what `ros2 bag record -s mcap` writes) that Foxglove and
@@ -8,16 +9,26 @@
 //! - [`mcap_writer`]: [`SessionMcapWriter`], one session -> one `.mcap`, written atomically.
 //! - [`mcap_reader`]: [`summarize`] and typed per-topic reading.
 //! - [`geo`]: local ENU <-> WGS84 around a [`GeoOrigin`].
+//! - [`bag`]: ROS 1 bag v2.0 reader (hand-written; see its docs for why).
+//! - [`ros1`]: ROS 1 decoding of the ingest message types into the [`ros`] structs.
+//! - [`ingest`](mod@ingest): [`info`] (topics, counts, rates of an MCAP or bag) and [`ingest()`](fn@ingest) (recording ->
+//!   session folder), plus the CLI-ready [`info_cmd`] and [`ingest_cmd`].
 
 #![warn(missing_docs)]
 
+pub mod bag;
 pub mod error;
 pub mod geo;
+pub mod ingest;
 pub mod mcap_reader;
 pub mod mcap_writer;
 pub mod ros;
+pub mod ros1;
 
 pub use error::{RecordError, Result};
 pub use geo::GeoOrigin;
+pub use ingest::{
+    IngestOptions, IngestSummary, RecordingFormat, RecordingInfo, TopicInfo, TopicOverrides, info, info_cmd, ingest, ingest_cmd,
+};
 pub use mcap_reader::{McapFile, McapSummary, summarize};
 pub use mcap_writer::{Compression, FrameIds, ImageFormat, McapOptions, RecordedFrame, SessionMcapWriter};

@@ -89,7 +89,7 @@ impl McapFile {
         &self.path
     }
 
-    fn stream(&self) -> Result<mcap::MessageStream<'_>> {
+    pub(crate) fn stream(&self) -> Result<mcap::MessageStream<'_>> {
         mcap::MessageStream::new(&self.bytes).map_err(|e| RecordError::mcap(&self.path, "reading the header (is this an MCAP file?)", e))
     }
 

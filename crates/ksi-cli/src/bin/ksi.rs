@@ -63,6 +63,41 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum DataCmd {
+    /// Topics, message types, counts, time span and rates of an MCAP or ROS1 .bag file.
+    Info {
+        /// Recording file.
+        file: PathBuf,
+    },
+    /// Turn an MCAP or ROS1 .bag recording into a session folder (defaults: the BLT topic names,
+    /// then the names `ksi sim --mcap` writes).
+    Ingest {
+        /// Recording file.
+        file: PathBuf,
+        /// New session folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Colour image topic (Image or CompressedImage).
+        #[arg(long)]
+        image_topic: Option<String>,
+        /// CameraInfo topic.
+        #[arg(long)]
+        camera_info_topic: Option<String>,
+        /// Depth topic (Image 16UC1/32FC1 or compressedDepth); "" disables depth.
+        #[arg(long)]
+        depth_topic: Option<String>,
+        /// Odometry topic (ground-truth poses).
+        #[arg(long)]
+        odometry_topic: Option<String>,
+        /// NavSatFix topic (used when there is no odometry).
+        #[arg(long)]
+        gps_topic: Option<String>,
+        /// Keep every N-th image.
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+        /// Keep an image only after the robot moved at least this far (metres).
+        #[arg(long, default_value_t = 0.0)]
+        min_distance: f64,
+    },
     /// Export sessions as a COCO instance-segmentation or ultralytics YOLO-seg dataset.
     Export {
         /// `coco` or `yolo`.
@@ -241,6 +276,28 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Data { what } => {
             let text = match what {
+                DataCmd::Info { file } => ksi_record::info_cmd(&file)?,
+                DataCmd::Ingest {
+                    file,
+                    out,
+                    image_topic,
+                    camera_info_topic,
+                    depth_topic,
+                    odometry_topic,
+                    gps_topic,
+                    stride,
+                    min_distance,
+                } => {
+                    let topics = ksi_record::TopicOverrides {
+                        image: image_topic,
+                        camera_info: camera_info_topic,
+                        depth: depth_topic,
+                        odometry: odometry_topic,
+                        gps: gps_topic,
+                        ..Default::default()
+                    };
+                    ksi_record::ingest_cmd(&file, &out, &topics, stride, min_distance)?
+                }
                 DataCmd::Export { format, sessions, out } => ksi_dataset::export_cmd(&format, &sessions, &out)?,
                 DataCmd::Import { format, input, out } => ksi_dataset::import_cmd(&format, &input, &out)?,
                 DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,

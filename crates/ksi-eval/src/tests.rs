@@ -1,0 +1,223 @@
+//! Hand-built checks of the scoring and end-to-end runs on a small synthetic world.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ksi_core::image_io::DepthImage;
+use ksi_core::{Camera, Pose};
+use ksi_features::Keypoint;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+
+use super::*;
+
+fn kp(x: f32, y: f32) -> Keypoint {
+    Keypoint { x, y, size: 4.0, angle: 0.0, response: 1.0 }
+}
+
+fn translation(x: f64, y: f64, z: f64) -> Pose {
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::identity())
+}
+
+/// 100 x 80 camera, f = 50, depth 2 m everywhere except pixel (10, 10). Camera B sits 0.5 m to
+/// the right of A, so a point seen by A at u appears in B at u - 50 * 0.5 / 2 = u - 12.5.
+fn tiny_geometry() -> (Camera, DepthImage) {
+    let cam = Camera::pinhole(100, 80, 50.0, 50.0, 50.0, 40.0);
+    let mut depth = DepthImage { width: 100, height: 80, mm: vec![2000; 100 * 80] };
+    depth.mm[10 * 100 + 10] = 0;
+    (cam, depth)
+}
+
+#[test]
+fn scoring_on_a_hand_built_pair() {
+    let (cam, depth) = tiny_geometry();
+    let (pa, pb) = (translation(0.0, 0.0, 0.0), translation(0.5, 0.0, 0.0));
+    let g = PairGeometry { camera: &cam, depth_a: &depth, world_from_camera_a: &pa, world_from_camera_b: &pb };
+    let ka = [kp(30.0, 20.0), kp(60.0, 40.0), kp(70.0, 60.0), kp(10.0, 10.0), kp(80.0, 70.0)];
+    // Correct, correct, 5 px off, anywhere (no depth in A), correct.
+    let kb = [kp(17.5, 20.0), kp(47.5, 40.0), kp(62.5, 60.0), kp(0.0, 0.0), kp(67.5, 70.0)];
+    // A: instance 0 = track 7, 1 = track 8, 2 = untracked. B: 0 = track 7, 1 = track 9.
+    let (ia, ta) = ([Some(0), Some(1), None, Some(0), Some(2)], [Some(7), Some(8), None]);
+    let (ib, tb) = ([Some(0), Some(1), Some(0), None, Some(0)], [Some(7), Some(9)]);
+    let a = Side { keypoints: &ka, instance: &ia, tracks: &ta };
+    let b = Side { keypoints: &kb, instance: &ib, tracks: &tb };
+    let pairs = [(0, 0), (1, 1), (2, 2), (3, 3), (4, 4)];
+    let c = score_matches(&a, &b, &pairs, Some(&g), 3.0);
+    assert_eq!((c.pairs, c.matches), (1, 5));
+    // Domains: (0,0), (1,1), (4,4) sem-sem; (2,2) bg-sem; (3,3) sem-bg.
+    assert_eq!((c.sem_sem, c.sem_bg, c.bg_sem, c.bg_bg), (3, 1, 1, 0));
+    // (a): (4,4) has an untracked instance and is not scored; (0,0) same track, (1,1) not.
+    assert_eq!((c.sem_sem_tracked, c.sem_sem_same_track), (2, 1));
+    assert_eq!(c.instance_accuracy(), Some(0.5));
+    // (b): (3,3) has no depth; (0,0), (1,1), (4,4) within 3 px; (2,2) 5 px off.
+    assert_eq!((c.with_depth, c.without_depth, c.precise), (4, 1, 3));
+    assert_eq!(c.precision(), Some(0.75));
+    assert_eq!((c.sem_sem_with_depth, c.sem_sem_precise), (3, 3));
+    let e = reprojection_error(&g, &ka[2], &kb[2]).expect("depth");
+    assert!((e - 5.0).abs() < 1e-4, "{e}");
+    assert!(reprojection_error(&g, &ka[0], &kb[0]).expect("depth") < 1e-4);
+    assert_eq!(reprojection_error(&g, &ka[3], &kb[3]), None);
+    // Camera B 3 m ahead: the point (z = 2) is behind it, which counts as wrong, not excluded.
+    let ahead = translation(0.0, 0.0, 3.0);
+    let g2 = PairGeometry { world_from_camera_b: &ahead, ..g };
+    assert_eq!(reprojection_error(&g2, &ka[0], &kb[0]), Some(f64::INFINITY));
+    let c2 = score_matches(&a, &b, &pairs[..1], Some(&g2), 3.0);
+    assert_eq!((c2.with_depth, c2.precise), (1, 0));
+    // Without geometry every match is excluded from (b), and (b) is undefined.
+    let c3 = score_matches(&a, &b, &pairs, None, 3.0);
+    assert_eq!((c3.with_depth, c3.without_depth, c3.precision()), (0, 5, None));
+    assert_eq!(c3.instance_accuracy(), Some(0.5));
+    // Shares and accumulation.
+    let sh = c.domain_shares();
+    assert_eq!(sh, [Some(0.6), Some(0.2), Some(0.2), Some(0.0)]);
+    let mut sum = c;
+    sum.add(&c3);
+    assert_eq!((sum.pairs, sum.matches, sum.without_depth, sum.precise), (2, 10, 6, 3));
+    assert_eq!(MatchCounts::default().instance_accuracy(), None);
+}
+
+#[test]
+fn variants_extend_the_paper_rows() {
+    let o = EvalOptions::default();
+    assert_eq!(o.configs.len(), 4);
+    let names: Vec<String> = o.configs.iter().map(|c| c.name()).collect();
+    assert_eq!(names[0], "SIFT + MNN");
+    assert_eq!(names[1], "SIFT + MNN + KSI (RP, a=1, KN on, SN off, add)");
+    assert_eq!(names[2], "ORB + MNN");
+    assert_eq!(names[3], "ORB + MNN + KSI (RP sign code, XOR)");
+    let v = o.with_variants(&Variants { alphas: vec![0.5, 1.0, 2.0], normalisation: true, concat: true, orb_append: true });
+    let d: Vec<Descriptor> = v.configs.iter().map(|c| c.descriptor).collect();
+    // a = 1 is not duplicated; SIFT rows stay together before the ORB rows.
+    assert_eq!(v.configs.len(), 4 + 2 + 3 + 1 + 1);
+    assert!(d.windows(2).all(|w| !(w[0] == Descriptor::Orb && w[1] == Descriptor::Sift)));
+}
+
+/// One small world for all end-to-end tests: March and September, 3 frames each.
+fn world() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let cfg = ksi_sim::SimConfig {
+            max_frames: 3,
+            months: vec![ksi_sim::Month::March, ksi_sim::Month::September],
+            ..ksi_sim::SimConfig::quick()
+        };
+        ksi_sim::write_world(&cfg, dir.path(), false).expect("world");
+        dir
+    })
+    .path()
+}
+
+fn sessions() -> Vec<PathBuf> {
+    vec![world().join("march"), world().join("september")]
+}
+
+fn in_unit(x: Option<f64>) -> bool {
+    x.is_none_or(|v| (0.0..=1.0).contains(&v))
+}
+
+#[test]
+fn synthetic_world_end_to_end() {
+    let out = tempfile::tempdir().expect("out");
+    let opts = EvalOptions::default();
+    let report = eval_matching(&sessions(), &opts).expect("eval");
+    assert_eq!(report.months.len(), 2);
+    assert_eq!(report.months[0].label, "March");
+    assert_eq!(report.months[1].label, "September");
+    for m in &report.months {
+        assert_eq!((m.frames, m.pairs), (3, 2));
+        assert!(m.precision_available, "{:?}", m.notes);
+        assert_eq!(m.counts.len(), report.configs.len());
+        for (c, k) in m.counts.iter().enumerate() {
+            let name = &report.configs[c].name;
+            assert_eq!(k.pairs, 2);
+            assert_eq!(k.sem_sem + k.sem_bg + k.bg_sem + k.bg_bg, k.matches, "{name}: domains must sum to the matches");
+            assert_eq!(k.with_depth + k.without_depth, k.matches, "{name}");
+            assert!(k.sem_sem_tracked <= k.sem_sem && k.sem_sem_same_track <= k.sem_sem_tracked);
+            assert!(k.precise <= k.with_depth && k.sem_sem_precise <= k.sem_sem_with_depth);
+            assert!(k.sem_sem_with_depth <= k.sem_sem);
+            assert!(in_unit(k.instance_accuracy()) && in_unit(k.precision()) && in_unit(k.sem_sem_precision()), "{name}");
+            assert!(k.domain_shares().iter().all(|s| in_unit(*s)));
+            assert!(k.matches > 20, "{name} in {}: only {} matches", m.label, k.matches);
+        }
+        // Synthetic GT: every selected instance has a track id.
+        assert!(m.counts.iter().all(|k| k.sem_sem_tracked == k.sem_sem));
+    }
+    // SIFT without KSI on consecutive frames is far above chance.
+    let sift = &report.months[0].counts[0];
+    assert!(sift.precision().expect("precision") > 0.3, "March SIFT precision {:?}", sift.precision());
+    assert!(sift.sem_sem > 0, "no semantic-semantic SIFT matches");
+    // Output files.
+    report.write(out.path()).expect("write");
+    let md = std::fs::read_to_string(out.path().join("matching.md")).expect("md");
+    assert_eq!(md, report.to_markdown());
+    assert!(md.contains("| SIFT | MNN (ratio 0.8, mutual), L2 | - |"), "{md}");
+    assert!(md.contains("March (a)") && md.contains("September (b)") && md.contains("sem<->bg"));
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.path().join("matching.json")).expect("json")).expect("parse");
+    assert_eq!(json["months"][0]["counts"][0]["matches"].as_u64(), Some(sift.matches));
+    assert_eq!(json["months"][0]["metrics"][0]["precision"].as_f64(), sift.precision());
+    assert_eq!(json["configs"].as_array().map(|a| a.len()), Some(4));
+}
+
+#[test]
+fn windows_and_pair_steps_agree() {
+    let one = vec![world().join("march")];
+    // ORB only: cheap in debug builds, and the windowing does not depend on the descriptor.
+    let base = EvalOptions { configs: vec![ConfigSpec::orb(), ConfigSpec::orb_ksi(Default::default())], ..EvalOptions::default() };
+    let wide = eval_matching(&one, &base).expect("eval");
+    let narrow = eval_matching(&one, &EvalOptions { window: 2, ..base.clone() }).expect("eval");
+    assert_eq!(wide.months[0].counts, narrow.months[0].counts, "window size must not change the result");
+    let step2 = eval_matching(&one, &EvalOptions { pair_step: 2, window: 2, ..base.clone() }).expect("eval");
+    assert_eq!(step2.months[0].pairs, 1);
+    assert_eq!(step2.months[0].counts[0].pairs, 1);
+    let err = eval_matching(&one, &EvalOptions { frames_limit: 1, ..base }).expect_err("one frame");
+    assert!(err.to_string().contains("at least 2"), "{err:#}");
+}
+
+/// Copies a session without depth and poses.
+fn strip_geometry(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst.join("images")).expect("mkdir");
+    std::fs::create_dir_all(dst.join("annotations")).expect("mkdir");
+    for sub in ["images", "annotations"] {
+        for e in std::fs::read_dir(src.join(sub)).expect("ls") {
+            let e = e.expect("entry");
+            std::fs::copy(e.path(), dst.join(sub).join(e.file_name())).expect("copy");
+        }
+    }
+    let mut meta: serde_json::Value = serde_json::from_slice(&std::fs::read(src.join("session.json")).expect("read")).expect("json");
+    for f in meta["frames"].as_array_mut().expect("frames") {
+        f.as_object_mut().expect("frame").remove("depth");
+    }
+    std::fs::write(dst.join("session.json"), serde_json::to_vec_pretty(&meta).expect("ser")).expect("write");
+}
+
+#[test]
+fn session_without_geometry_excludes_precision_or_fails_clearly() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let s = tmp.path().join("march-nogeo");
+    strip_geometry(&world().join("march"), &s);
+    let opts = EvalOptions { frames_limit: 2, configs: vec![ConfigSpec::orb()], ..EvalOptions::default() };
+    let report = eval_matching(std::slice::from_ref(&s), &opts).expect("eval without geometry");
+    let m = &report.months[0];
+    assert!(!m.precision_available);
+    assert!(m.notes.iter().any(|n| n.contains("precision (b) excluded") && n.contains("no poses.tum and no depth")), "{:?}", m.notes);
+    let k = &m.counts[0];
+    assert_eq!((k.with_depth, k.without_depth, k.precision()), (0, k.matches, None));
+    assert!(k.instance_accuracy().is_some(), "(a) needs only annotations");
+    let md = report.to_markdown();
+    assert!(md.contains("| excluded |") && md.contains("precision (b) excluded"), "{md}");
+    let json = report.to_json();
+    assert!(json["months"][0]["metrics"][0]["precision"].is_null());
+    let err = eval_matching(&[s], &EvalOptions { require_geometry: true, ..opts }).expect_err("must fail");
+    let msg = format!("{err:#}");
+    assert!(msg.contains("precision (b) needs GT depth and poses") && msg.contains("march-nogeo"), "{msg}");
+}
+
+#[test]
+fn cmd_writes_files_and_returns_markdown() {
+    let out = tempfile::tempdir().expect("out");
+    let md = eval_matching_cmd(&[world().join("september")], Some(out.path()), 2).expect("cmd");
+    assert!(md.starts_with("## Matching accuracy"));
+    assert_eq!(std::fs::read_to_string(out.path().join("matching.md")).expect("md"), md);
+    assert!(out.path().join("matching.json").exists());
+    assert!(eval_matching_cmd(&[out.path().join("missing")], None, 2).is_err());
+}

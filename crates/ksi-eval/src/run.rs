@@ -84,12 +84,15 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
         None => None,
     };
     let depth = s.read_depth(i).with_context(name)?;
-    let mut sift = if ctx.need_sift { Some(ksi_features::sift(&gray, &opts.sift).with_context(name)?) } else { None };
-    if let Some(f) = sift.as_mut() {
-        // The plain baseline matches unit descriptors, like the enriched ones (ratio test and
-        // MNN are unchanged by a common scale; this only removes per-keypoint norm differences).
-        f.descriptors.chunks_exact_mut(f.dim.max(1)).for_each(l2_normalize);
-    }
+    // Raw descriptors are kept for enrichment (so that the KN switch means what it says); the
+    // plain baseline matches unit descriptors, like the enriched ones (ratio test and MNN are
+    // unchanged by a common scale; this only removes per-keypoint norm differences).
+    let sift_raw = if ctx.need_sift { Some(ksi_features::sift(&gray, &opts.sift).with_context(name)?) } else { None };
+    let sift = sift_raw.as_ref().map(|f| {
+        let mut n = f.clone();
+        n.descriptors.chunks_exact_mut(f.dim.max(1)).for_each(l2_normalize);
+        n
+    });
     let orb = if ctx.need_orb { Some(ksi_features::orb(&gray, &opts.orb).with_context(name)?) } else { None };
     let assign = |kps: &[ksi_features::Keypoint]| match &sem {
         Some(se) => se.assign(kps, &opts.assign),
@@ -103,7 +106,7 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
         let d = match (c.ksi, &sem) {
             (Ksi::Off, _) => Desc::Base,
             (Ksi::Float(eo), se) => {
-                let f = sift.as_ref().context("internal: SIFT features missing")?;
+                let f = sift_raw.as_ref().context("internal: SIFT features missing")?;
                 let (emb, emb_dim) = se.as_ref().map_or((&[][..], ctx.encoder_dim()), |se| (&se.embeddings[..], se.dim));
                 let out = enrich_float(&f.descriptors, f.dim, &sift_instance, emb, emb_dim, &eo).with_context(name)?;
                 Desc::Float(out, eo.output_dim(f.dim, emb_dim))

@@ -635,6 +635,12 @@ mod tests {
     use super::*;
 
     #[test]
+    fn schema_file_declares_this_version_and_application_id() {
+        assert!(SCHEMA_SQL.contains(&format!("PRAGMA user_version = {SCHEMA_VERSION};")));
+        assert!(SCHEMA_SQL.contains(&format!("PRAGMA application_id = {APPLICATION_ID};")));
+    }
+
+    #[test]
     fn connection_settings() {
         let dir = tempfile::tempdir().expect("tmp");
         let meta = MapMeta {

@@ -99,7 +99,7 @@ fn killed_writer_leaves_complete_images_only() {
         // just after its commit.
         let mut started: Option<(usize, Instant)> = None;
         let mut took = Vec::new();
-        let mut last_started = None;
+        let mut last_started: usize;
         let deadline = Instant::now() + Duration::from_secs(120);
         loop {
             let ev = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())).unwrap_or_else(|_| {
@@ -107,7 +107,7 @@ fn killed_writer_leaves_complete_images_only() {
             });
             match ev {
                 Event::Start(k, t) => {
-                    last_started = Some(k);
+                    last_started = k;
                     if took.len() >= 3 {
                         let mean = took.iter().sum::<Duration>() / took.len() as u32;
                         let wait = mean.mul_f64((round + 1) as f64 / (rounds + 2) as f64);
@@ -129,7 +129,7 @@ fn killed_writer_leaves_complete_images_only() {
         let status = child.wait().expect("wait");
         assert!(!status.success(), "the child should have been killed, not finished: {status:?}");
         reader.join().expect("reader");
-        let in_flight = last_started.expect("started");
+        let in_flight = last_started;
         let finished = rx.try_iter().any(|ev| matches!(ev, Event::Done(k, _) if k == in_flight));
 
         let db = MapDb::open(&path).expect("reopen after kill");

@@ -1,5 +1,6 @@
 //! `ksi demo`: the main job on the embedded synthetic default. At this stage it generates a small
-//! two-month world (March and September), validates it and prints a summary; the mapping and
+//! two-month world (March and September), validates it, prints a summary, and runs the
+//! matching-accuracy experiment with and without KSI (`demo-out/matching.md`); the mapping and
 //! localisation stages extend it.
 
 use std::path::Path;
@@ -55,5 +56,12 @@ pub fn run(out: &Path, seed: u64) -> Result<()> {
     }
     println!();
     println!("sessions validated against schemas/session.schema.json and schemas/annotations.schema.json");
+    println!();
+    println!("matching accuracy on consecutive frames, with and without KSI (random-projection mask encoder):");
+    let sessions: Vec<std::path::PathBuf> = summary.sessions.iter().map(|(_, d, _)| d.clone()).collect();
+    let t = std::time::Instant::now();
+    let md = ksi_eval::eval_matching_cmd(&sessions, Some(out), 0)?;
+    println!("{md}");
+    println!("(evaluated in {:.1} s; tables written to {})", t.elapsed().as_secs_f64(), out.join("matching.md").display());
     Ok(())
 }

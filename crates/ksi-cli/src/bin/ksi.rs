@@ -54,6 +54,11 @@ enum Cmd {
         #[command(subcommand)]
         what: DataCmd,
     },
+    /// Evaluation experiments.
+    Eval {
+        #[command(subcommand)]
+        what: EvalCmd,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -134,6 +139,33 @@ enum DataCmd {
         /// Session folders.
         #[arg(required = true)]
         sessions: Vec<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum EvalCmd {
+    /// Matching accuracy with and without KSI on consecutive frames of each session (month):
+    /// the paper's instance metric, keypoint precision (< 3 px with GT depth and poses), match
+    /// counts and the match-domain table. Writes matching.md and matching.json with --out.
+    Matching {
+        /// Session folders (one column per month).
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// Output folder for matching.md / matching.json.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Use at most this many frames per session (0 = all).
+        #[arg(long, default_value_t = 0)]
+        frames: usize,
+        /// Lowe ratio (1.0 = mutual nearest neighbour only).
+        #[arg(long, default_value_t = 0.8)]
+        ratio: f32,
+        /// Extra alpha values for SIFT + KSI, comma separated.
+        #[arg(long, value_delimiter = ',')]
+        alphas: Vec<f32>,
+        /// Add the ablation rows (KN/SN switches, concatenation, ORB append).
+        #[arg(long)]
+        ablation: bool,
     },
 }
 
@@ -304,6 +336,13 @@ fn run(cli: Cli) -> Result<()> {
                 DataCmd::Stats { sessions } => ksi_dataset::stats_cmd(&sessions)?,
             };
             println!("{text}");
+            Ok(())
+        }
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation } } => {
+            let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
+            opts.matching.ratio = ratio;
+            let opts = opts.with_variants(&ksi_eval::Variants { alphas, normalisation: ablation, concat: ablation, orb_append: ablation });
+            println!("{}", ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),

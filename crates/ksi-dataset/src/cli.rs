@@ -65,3 +65,40 @@ pub fn validate_cmd(format: &str, path: &Path) -> Result<String> {
 pub fn stats_cmd(sessions: &[PathBuf]) -> Result<String> {
     Ok(crate::stats::summary(&refs(sessions))?.to_string())
 }
+
+/// `ksi data stats SESSIONS... [--png FILE]`: the table, and the grouped bar chart when `png`
+/// is given (the text then names the file).
+pub fn stats_cmd_png(sessions: &[PathBuf], png: Option<&Path>) -> Result<String> {
+    let st = crate::stats::summary(&refs(sessions))?;
+    let mut text = st.to_string();
+    if let Some(p) = png {
+        crate::plot::stats_png(&st, p)?;
+        let (w, h) = crate::plot::stats_png_size(&st);
+        text.push_str(&format!("\nwrote {} ({w}x{h})", p.display()));
+    }
+    Ok(text)
+}
+
+/// `ksi data split SESSIONS... --out PLAN.json [--seed N] [--ratios TRAIN,VAL,TEST]`: a
+/// scene-level split plan (default options otherwise), written atomically; returns its summary.
+/// Export with it via [`crate::SplitPlan::read`] + [`crate::SplitPlan::rule`].
+pub fn split_cmd(sessions: &[PathBuf], out_json: &Path, seed: u64, ratios: [f64; 3]) -> Result<String> {
+    if sessions.is_empty() {
+        return Err(DatasetError::Usage("no sessions given".into()));
+    }
+    let plan = crate::split::plan_to_json(sessions, out_json, seed, ratios)?;
+    Ok(format!("{plan}\nwrote {}", out_json.display()))
+}
+
+/// `ksi data dups SESSIONS...`: near-duplicate frame pairs with default options, one per line.
+pub fn dups_cmd(sessions: &[PathBuf]) -> Result<String> {
+    if sessions.is_empty() {
+        return Err(DatasetError::Usage("no sessions given".into()));
+    }
+    let pairs = crate::dups::near_duplicates(&refs(sessions), &crate::dups::NearDupOptions::default())?;
+    let mut text = format!("{} near-duplicate pairs", pairs.len());
+    for (a, b, r) in &pairs {
+        text.push_str(&format!("\n{a}  {b}  ({r})"));
+    }
+    Ok(text)
+}

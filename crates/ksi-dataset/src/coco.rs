@@ -303,7 +303,12 @@ pub struct ImportOptions {
 /// Parses a COCO JSON file, naming line and column on malformed input.
 pub fn read_coco(path: &Path) -> Result<CocoDataset> {
     let bytes = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
-    serde_json::from_slice(&bytes).map_err(|e| DatasetError::json(path, &e))
+    parse_coco(path, &bytes)
+}
+
+/// Parses COCO JSON bytes; `path` only names the source in errors.
+pub fn parse_coco(path: &Path, bytes: &[u8]) -> Result<CocoDataset> {
+    serde_json::from_slice(bytes).map_err(|e| DatasetError::json(path, &e))
 }
 
 /// Category id -> class (`None` for a category that is no KSI class).

@@ -4,7 +4,8 @@
 //! ([`export_coco`]) and ultralytics YOLO-seg ([`export_yolo`]) datasets, each with a strict
 //! validator ([`validate_coco`], [`validate_yolo`]); back in: [`import_coco`] and [`import_yolo`]
 //! write a new session folder. [`summary`] counts images, instances and pixel area per class and
-//! month. The `*_cmd` functions in [`cli`] return printable text for `ksi data ...`.
+//! month, [`stats_png`] plots it. [`split`] makes leak-free scene-level train/val/test plans,
+//! [`near_duplicates`] finds near-duplicate frames (poses or image hashes). The `*_cmd` functions in [`cli`] return printable text for `ksi data ...`.
 
 #![warn(missing_docs)]
 
@@ -12,15 +13,23 @@ pub mod cli;
 pub mod coco;
 pub mod common;
 pub mod contour;
+pub mod dups;
 pub mod error;
+#[doc(hidden)]
+pub mod fuzzing;
+pub mod plot;
 pub mod report;
+pub mod split;
 pub mod stats;
 pub mod yolo;
 
-pub use cli::{export_cmd, import_cmd, stats_cmd, validate_cmd};
+pub use cli::{dups_cmd, export_cmd, import_cmd, split_cmd, stats_cmd, stats_cmd_png, validate_cmd};
 pub use coco::{ImportOptions, export_coco, import_coco, validate_coco};
 pub use common::{ExportOptions, ExportSummary, ImportSummary, LinkMode};
+pub use dups::{DupReason, FrameRef, NearDupOptions, dhash, near_duplicates};
 pub use error::{DatasetError, Result};
+pub use plot::{stats_png, stats_png_size};
 pub use report::{Problem, Report};
+pub use split::{Scene, SplitBy, SplitOptions, SplitPlan, split};
 pub use stats::{Stats, summary};
 pub use yolo::{Split, SplitFn, SplitRule, export_yolo, import_yolo, validate_yolo};

@@ -405,6 +405,12 @@ fn parse_row(line: &str, nc: usize) -> std::result::Result<Row, String> {
     Ok(Row { class, coords })
 }
 
+/// Parses one YOLO-seg label line against `nc` classes: `(class id, normalised coordinates)`, or
+/// what is wrong with it (the checks of [`import_yolo`] and [`validate_yolo`]).
+pub fn parse_label_line(line: &str, nc: usize) -> std::result::Result<(usize, Vec<f64>), String> {
+    parse_row(line, nc).map(|r| (r.class, r.coords))
+}
+
 /// Imports an ultralytics YOLO-seg dataset folder (with `data.yaml`) into a new session folder.
 /// Split folders are read relative to `dataset_dir` (the `path` key is ignored so a moved dataset
 /// still imports); classes are matched by name.

@@ -121,6 +121,9 @@ pub struct Variants {
     pub orb_append: bool,
 }
 
+/// Blur radius (grid cells) of the random-projection encoder used by default in the experiment.
+pub const DEFAULT_SMOOTHING: usize = 16;
+
 /// Options of [`crate::eval_matching`].
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
@@ -165,7 +168,10 @@ impl Default for EvalOptions {
             matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
             assign: AssignOptions { radius: 2 },
             classes: ClassSet::default(),
-            encoder: RandomProjectionConfig::default(),
+            // Blurred input (16 cells = 80 px at 640 wide): measured on the default world, the
+            // unblurred projection gives the same trunk unrelated embeddings in consecutive
+            // frames and KSI then loses matches; with the blur it gains (see the README).
+            encoder: RandomProjectionConfig { smoothing: DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() },
             sign_code_seed: 0x5349_474E,
             reprojection_threshold_px: 3.0,
             require_geometry: false,

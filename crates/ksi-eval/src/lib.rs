@@ -22,7 +22,7 @@ mod report;
 mod run;
 mod score;
 
-pub use config::{ConfigSpec, Descriptor, EvalOptions, Ksi, Variants};
+pub use config::{ConfigSpec, DEFAULT_SMOOTHING, Descriptor, EvalOptions, Ksi, Variants};
 pub use report::{ConfigRow, EvalReport, MonthResult, Settings};
 pub use run::{eval_matching, eval_matching_cmd, eval_matching_cmd_with};
 pub use score::{MatchCounts, PairGeometry, Side, reprojection_error, score_matches};

@@ -108,8 +108,8 @@ impl EvalReport {
             sift_max_keypoints: opts.sift.max_keypoints,
             orb_max_keypoints: opts.orb.max_keypoints,
             encoder: format!(
-                "random projection (dim {}, seed {:#x}, reference coverage {})",
-                opts.encoder.dim, opts.encoder.seed, opts.encoder.reference_coverage
+                "random projection (dim {}, seed {:#x}, reference coverage {}, input blur {} cells)",
+                opts.encoder.dim, opts.encoder.seed, opts.encoder.reference_coverage, opts.encoder.smoothing
             ),
             reprojection_threshold_px: opts.reprojection_threshold_px,
         };

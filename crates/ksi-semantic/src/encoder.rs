@@ -124,12 +124,54 @@ pub struct RandomProjectionConfig {
     /// Mask coverage (fraction of the image) whose embedding has norm ~1. Default 0.03 (a
     /// typical trunk close to the camera). See [`RandomProjectionEncoder`].
     pub reference_coverage: f32,
+    /// Box-blur radius, in grid cells, applied to the coverage grid before projecting (0 = none).
+    /// A random projection is not smooth in the mask's position: a trunk shifted by a few cells
+    /// gets a nearly unrelated embedding. Blurring first makes the embeddings of slightly moved
+    /// masks correlated (at the price of separating neighbouring instances less). The blurred
+    /// grid is rescaled to the original grid's L2 norm, so `reference_coverage` keeps its meaning.
+    pub smoothing: usize,
 }
 
 impl Default for RandomProjectionConfig {
     fn default() -> Self {
-        Self { dim: 128, seed: 0x4B5349, reference_coverage: 0.03 }
+        Self { dim: 128, seed: 0x4B5349, reference_coverage: 0.03, smoothing: 0 }
     }
+}
+
+/// Separable box blur of a square `side` x `side` grid with radius `r`, rescaled to keep the L2
+/// norm of the input.
+fn blur_keep_norm(grid: &[f32], side: usize, r: usize) -> Vec<f32> {
+    if r == 0 || grid.is_empty() {
+        return grid.to_vec();
+    }
+    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
+        let mut out = vec![0f32; src.len()];
+        for a in 0..side {
+            // Running sum along one line (row if horizontal, column otherwise).
+            let at = |b: usize| if horizontal { a * side + b } else { b * side + a };
+            let mut sum = 0f32;
+            for b in 0..=r.min(side - 1) {
+                sum += src[at(b)];
+            }
+            for b in 0..side {
+                out[at(b)] = sum / (2 * r + 1) as f32;
+                if b + r + 1 < side {
+                    sum += src[at(b + r + 1)];
+                }
+                if b >= r {
+                    sum -= src[at(b - r)];
+                }
+            }
+        }
+        out
+    };
+    let blurred = pass(&pass(grid, true), false);
+    let n0: f32 = grid.iter().map(|v| v * v).sum::<f32>().sqrt();
+    let n1: f32 = blurred.iter().map(|v| v * v).sum::<f32>().sqrt();
+    if n1 <= 0.0 {
+        return blurred;
+    }
+    blurred.into_iter().map(|v| v * n0 / n1).collect()
 }
 
 /// Training-free baseline encoder: the mask is area-resampled to 128 x 128 coverage values `x`
@@ -215,10 +257,19 @@ impl MaskEncoder for RandomProjectionEncoder {
         self.config.dim
     }
     fn name(&self) -> String {
+        if self.config.smoothing > 0 {
+            return format!(
+                "random-projection(dim {}, seed {:#x}, blur {} cells)",
+                self.config.dim, self.config.seed, self.config.smoothing
+            );
+        }
         format!("random-projection(dim {}, seed {:#x})", self.config.dim, self.config.seed)
     }
     fn encode(&self, mask: &Mask) -> Result<Vec<f32>> {
         let grid = downsample_area(mask, ENCODER_SIDE, ENCODER_SIDE)?;
+        if self.config.smoothing > 0 {
+            return self.encode_grid(&blur_keep_norm(&grid, ENCODER_SIDE as usize, self.config.smoothing));
+        }
         self.encode_grid(&grid)
     }
     /// Masks are encoded in parallel (rayon); the output order is the input order.

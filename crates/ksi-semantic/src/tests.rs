@@ -290,3 +290,30 @@ fn synthetic_session_end_to_end() {
     }
     assert!(on_mask > 10, "only {on_mask} SIFT keypoints on trunks/buildings");
 }
+
+#[test]
+fn smoothing_makes_shifted_masks_correlated() {
+    use ksi_core::Mask;
+    let bar = |x0: i64| {
+        let mut m = Mask::new(640, 360);
+        for r in 150..330 {
+            for c in x0..x0 + 14 {
+                m.set(c, r, true);
+            }
+        }
+        m
+    };
+    let cos = |a: &[f32], b: &[f32]| {
+        let d: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+        d / (a.iter().map(|x| x * x).sum::<f32>().sqrt() * b.iter().map(|x| x * x).sum::<f32>().sqrt())
+    };
+    let plain = RandomProjectionEncoder::new(RandomProjectionConfig::default()).expect("enc");
+    let smooth = RandomProjectionEncoder::new(RandomProjectionConfig { smoothing: 6, ..Default::default() }).expect("enc");
+    let (a, b) = (bar(300), bar(320));
+    let (pa, pb) = (plain.encode(&a).expect("e"), plain.encode(&b).expect("e"));
+    let (sa, sb) = (smooth.encode(&a).expect("e"), smooth.encode(&b).expect("e"));
+    assert!(cos(&sa, &sb) > cos(&pa, &pb) + 0.3, "plain {} smooth {}", cos(&pa, &pb), cos(&sa, &sb));
+    // The norm is kept: blurring does not weaken the embedding.
+    let n = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    assert!((n(&sa) / n(&pa) - 1.0).abs() < 0.25, "{} vs {}", n(&sa), n(&pa));
+}

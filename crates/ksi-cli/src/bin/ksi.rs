@@ -166,6 +166,10 @@ enum EvalCmd {
         /// Add the ablation rows (KN/SN switches, concatenation, ORB append).
         #[arg(long)]
         ablation: bool,
+        /// Blur radius (cells of the 128x128 grid) of the random-projection encoder's input
+        /// (0 = the plain projection).
+        #[arg(long, default_value_t = ksi_eval::DEFAULT_SMOOTHING)]
+        smooth: usize,
     },
 }
 
@@ -338,9 +342,10 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation } } => {
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth } } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
             opts.matching.ratio = ratio;
+            opts.encoder.smoothing = smooth;
             let opts = opts.with_variants(&ksi_eval::Variants { alphas, normalisation: ablation, concat: ablation, orb_append: ablation });
             println!("{}", ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?);
             Ok(())

@@ -1,0 +1,200 @@
+//! Scene-level splits, near-duplicate detection and the stats chart on a small synthetic world.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ksi_core::{Class, Session};
+use ksi_dataset::*;
+
+struct World {
+    _dir: tempfile::TempDir,
+    march: PathBuf,
+    september: PathBuf,
+    /// A copy of March without poses, frame 1's image replaced by frame 0's.
+    no_poses: PathBuf,
+}
+
+fn world() -> &'static World {
+    static W: OnceLock<World> = OnceLock::new();
+    W.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tmp");
+        let cfg = ksi_sim::SimConfig { width: 128, height: 72, depth: false, ..ksi_sim::SimConfig::quick() };
+        ksi_sim::write_world(&cfg, dir.path(), false).expect("sim");
+        let march = dir.path().join("march");
+        let no_poses = dir.path().join("march-noposes");
+        copy_dir(&march, &no_poses);
+        std::fs::remove_file(no_poses.join("poses.tum")).expect("rm poses");
+        let mut s = Session::open(&no_poses).expect("open copy");
+        s.meta.name = "march-noposes".into();
+        s.save().expect("save");
+        std::fs::copy(s.image_path(0), s.image_path(1)).expect("dup image");
+        World { march, september: dir.path().join("september"), no_poses, _dir: dir }
+    })
+}
+
+fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).expect("mkdir");
+    for e in std::fs::read_dir(src).expect("read_dir") {
+        let p = e.expect("entry").path();
+        let d = dst.join(p.file_name().expect("name"));
+        if p.is_dir() { copy_dir(&p, &d) } else { std::fs::copy(&p, &d).map(|_| ()).expect("copy") }
+    }
+}
+
+fn sessions(w: &World) -> Vec<&Path> {
+    vec![w.march.as_path(), w.september.as_path(), w.no_poses.as_path()]
+}
+
+#[test]
+fn scenes_never_straddle_splits_and_respect_the_gap() {
+    let w = world();
+    let plan = split(&sessions(w), &SplitOptions::default()).expect("split");
+    eprintln!("{plan}");
+    // Every frame in exactly one scene; scenes are consecutive runs.
+    let mut seen = HashSet::new();
+    for sc in &plan.scenes {
+        let s = Session::open(if sc.session == "march-noposes" {
+            &w.no_poses
+        } else if sc.month == "march" {
+            &w.march
+        } else {
+            &w.september
+        })
+        .expect("open");
+        for (k, stem) in sc.frames.iter().enumerate() {
+            assert_eq!(&s.meta.frames[sc.first + k].stem(), stem);
+            assert!(seen.insert((sc.session.clone(), stem.clone())), "frame {stem} in two scenes");
+        }
+        if sc.by_pose {
+            let p = s.read_poses().expect("poses").expect("poses");
+            let c0 = p[sc.first].world_from_camera.translation.vector;
+            for k in 0..sc.frames.len() {
+                assert!((p[sc.first + k].world_from_camera.translation.vector - c0).norm() <= 5.0);
+            }
+        } else {
+            assert!(sc.frames.len() <= 10);
+        }
+    }
+    let total: usize = sessions(w).iter().map(|p| Session::open(p).expect("open").len()).sum();
+    assert_eq!(seen.len(), total);
+    assert!(plan.scenes.iter().any(|s| s.by_pose) && plan.scenes.iter().any(|s| !s.by_pose));
+    // Exporting with the plan's rule puts every scene in one split folder.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("yolo");
+    export_yolo(&[&w.march], &out, &ExportOptions::default(), &plan.rule()).expect("export");
+    let mut where_: HashMap<String, &str> = HashMap::new();
+    for sp in ["train", "val", "test"] {
+        for e in std::fs::read_dir(out.join("labels").join(sp)).expect("labels") {
+            let name = e.expect("e").path().file_stem().expect("stem").to_string_lossy().into_owned();
+            where_.insert(name, sp);
+        }
+    }
+    for sc in plan.scenes.iter().filter(|s| s.session == "march") {
+        let splits: HashSet<&str> = sc.frames.iter().filter_map(|f| where_.get(&format!("march_{f}")).copied()).collect();
+        assert!(splits.len() <= 1, "scene at {} straddles {splits:?}", sc.first);
+        if let Some(sp) = splits.iter().next() {
+            assert_eq!(*sp, sc.split.name());
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_plan_and_json_round_trip() {
+    let w = world();
+    let opts = SplitOptions { seed: 42, ..SplitOptions::default() };
+    let a = split(&sessions(w), &opts).expect("a");
+    let b = split(&sessions(w), &opts).expect("b");
+    assert_eq!(a, b);
+    let tmp = tempfile::tempdir().expect("tmp");
+    let p = tmp.path().join("plan.json");
+    a.write(&p).expect("write");
+    assert_eq!(SplitPlan::read(&p).expect("read"), a);
+    let text = split_cmd(&[w.march.clone()], &tmp.path().join("cmd.json"), 42, [0.6, 0.2, 0.2]).expect("cmd");
+    assert!(text.contains("march: train"), "{text}");
+    // Different seeds give some different assignment (over a few seeds).
+    let differs = (0..8u64).any(|s| split(&sessions(w), &SplitOptions { seed: s, ..opts.clone() }).expect("s").scenes != a.scenes);
+    assert!(differs);
+}
+
+#[test]
+fn ratios_within_one_scene_per_month() {
+    let w = world();
+    for by in [SplitBy::Scene, SplitBy::Sequence] {
+        for (seed, ratios, gap) in [(0, [0.7, 0.2, 0.1], 5.0), (3, [0.5, 0.5, 0.0], 2.0), (9, [0.6, 0.2, 0.2], 1.5)] {
+            let plan = split(&sessions(w), &SplitOptions { seed, ratios, by, scene_gap_m: gap, scene_frames: 3 }).expect("split");
+            for (m, c) in &plan.counts {
+                let n: usize = c.iter().sum();
+                let max = plan.scenes.iter().filter(|s| &s.month == m).map(|s| s.frames.len()).max().expect("max");
+                for k in 0..3 {
+                    let target = plan.ratios[k] * n as f64;
+                    assert!((c[k] as f64 - target).abs() <= max as f64 + 1e-9, "{by:?} {m}: {c:?} vs {:?} (scene {max})", plan.ratios);
+                }
+            }
+        }
+    }
+    // By month: every month entirely in one split.
+    let plan = split(&sessions(w), &SplitOptions { by: SplitBy::Month, ..SplitOptions::default() }).expect("month");
+    for c in plan.counts.values() {
+        assert_eq!(c.iter().filter(|&&x| x > 0).count(), 1, "{c:?}");
+    }
+    assert!(split(&sessions(w), &SplitOptions { ratios: [0.0, 0.0, 0.0], ..SplitOptions::default() }).is_err());
+}
+
+#[test]
+fn near_duplicates_by_hash_and_pose() {
+    let w = world();
+    let pairs = near_duplicates(&sessions(w), &NearDupOptions::default()).expect("dups");
+    for (a, b, r) in &pairs {
+        eprintln!("{a} {b} {r}");
+    }
+    // The two identical images are flagged by hash.
+    assert!(
+        pairs
+            .iter()
+            .any(|(a, b, r)| a.session == "march-noposes" && (a.index, b.index) == (0, 1) && matches!(r, DupReason::Hash { bits: 0 }))
+    );
+    // No pose pair 6 frames (6 m) apart.
+    assert!(!pairs.iter().any(|(a, b, _)| a.session == b.session && b.index.abs_diff(a.index) == 6));
+    // Hashes of distinct frames 6 m apart differ by more than the threshold.
+    let s = Session::open(&w.march).expect("open");
+    let th = NearDupOptions::default().hash_threshold;
+    for i in 0..s.len().saturating_sub(6) {
+        let (h0, h1) = (dhash(&s.read_image(i).expect("i")), dhash(&s.read_image(i + 6).expect("j")));
+        assert!((h0 ^ h1).count_ones() > th, "frames {i} and {} hash alike", i + 6);
+    }
+    // Pose duplicates: a huge distance and angle tolerance flags everything within a session.
+    let loose = NearDupOptions { max_distance_m: 1e9, max_angle_deg: 180.0, hash_threshold: 0 };
+    let n = s.len();
+    let p = near_duplicates(&[&w.march], &loose).expect("loose");
+    assert_eq!(p.len(), n * (n - 1) / 2);
+    assert!(dups_cmd(&[w.no_poses.clone()]).expect("cmd").contains("image hash: 0 of 64"));
+}
+
+#[test]
+fn stats_png_size_and_colours() {
+    let w = world();
+    let st = summary(&sessions(w)).expect("stats");
+    let tmp = tempfile::tempdir().expect("tmp");
+    let p = tmp.path().join("stats.png");
+    let text = stats_cmd_png(&[w.march.clone(), w.september.clone()], Some(&p)).expect("cmd");
+    assert!(text.contains("wrote"));
+    stats_png(&st, &p).expect("png");
+    let img = image::open(&p).expect("decode").to_rgb8();
+    assert_eq!(img.dimensions(), stats_png_size(&st));
+    let months = st.images.len() as u32;
+    assert_eq!(img.width(), 48 + months * (6 * 12 + 24) + 96);
+    let colours: HashMap<[u8; 3], usize> = img.pixels().fold(HashMap::new(), |mut m, p| {
+        *m.entry(p.0).or_default() += 1;
+        m
+    });
+    for c in Class::ALL {
+        let legend_only = st.class_total(c).instances == 0;
+        let n = colours.get(&c.colour()).copied().unwrap_or(0);
+        // The legend swatch is 8x8; classes with instances also have bars.
+        assert!(n >= 64, "{c:?} colour missing");
+        if !legend_only {
+            assert!(n > 64, "{c:?} has instances but no bar");
+        }
+    }
+}

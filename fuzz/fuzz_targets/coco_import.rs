@@ -1,0 +1,8 @@
+//! COCO JSON parsing and segmentation decoding on arbitrary bytes.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    ksi_dataset::fuzzing::coco(data);
+});

@@ -8,6 +8,8 @@
 //! - [`transform`]: [`ScreenFromImage`] / [`ImageFromScreen`] (zoom + pan), zoom about the cursor.
 //! - [`autosave`]: the [`Autosave`] state machine (`Dirty`/`Saving`/`Clean`/`Failed`), the recovery
 //!   journal and [`recover`].
+//! - [`propagate`]: carry labels forward: per-instance affine (RANSAC on SIFT matches) from frame
+//!   t to t+1, chained over a session and scored against its GT.
 //! - [`nav`]: next/previous/unlabelled/unreviewed frame over a [`ksi_core::Session`], image status.
 //!
 //! Pixel conventions are the suite's: polygon vertices and brush centres are in the continuous
@@ -18,9 +20,11 @@ pub mod autosave;
 pub mod doc;
 pub mod error;
 pub mod nav;
+pub mod propagate;
 pub mod transform;
 
 pub use autosave::{Autosave, AutosavePaths, RecoverySource, SaveState, recover, recover_with_source};
 pub use doc::{Doc, RingRef, VertexRef};
 pub use error::{EditError, Result};
+pub use propagate::{PropagateOptions, PropagateReport, StepReport, propagate, propagate_cmd, propagate_session, propagate_session_write};
 pub use transform::{ImageFromScreen, ScreenFromImage};

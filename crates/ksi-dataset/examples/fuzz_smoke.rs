@@ -3,7 +3,8 @@
 //! samples, splices, random bytes) to the same entry points and reports executions and panics.
 //!
 //! `cargo run --release -p ksi-dataset --example fuzz_smoke -- [ITERS_PER_TARGET] [SECONDS_PER_TARGET] [SEED]`
-//! (defaults 200000, 120, 1). Each target stops at whichever limit comes first. A panicking
+//! (defaults 200000, 120, 1). With `FUZZ_SMOKE_TRACE=1` each input is first written to
+//! `fuzz-smoke-current-<target>.bin`, so a hang or abort leaves its input behind. Each target stops at whichever limit comes first. A panicking
 //! input is written to `fuzz-smoke-crash-<target>-<n>.bin` in the current folder.
 
 use std::collections::BTreeMap;
@@ -202,12 +203,17 @@ fn ros_seeds() -> Vec<Vec<u8>> {
 }
 
 fn ros_target(data: &[u8]) {
-    let _ = ros::decode::<ros::Image>(data);
-    let _ = ros::decode::<ros::CompressedImage>(data);
-    let _ = ros::decode::<ros::CameraInfo>(data);
-    let _ = ros::decode::<ros::Odometry>(data);
-    let _ = ros::decode::<ros::NavSatFix>(data);
-    let _ = ros::decode::<ros::TfMessage>(data);
+    // FUZZ_SMOKE_NO_CDR=1: only the ROS 1 decoders (ksi_record::ros::decode, via the `cdr`
+    // crate, allocates a declared string/sequence length up front: a 4-byte length of ~4e9 makes
+    // it allocate and zero gigabytes, which stalls the loop; reported, not fixed here).
+    if std::env::var_os("FUZZ_SMOKE_NO_CDR").is_none() {
+        let _ = ros::decode::<ros::Image>(data);
+        let _ = ros::decode::<ros::CompressedImage>(data);
+        let _ = ros::decode::<ros::CameraInfo>(data);
+        let _ = ros::decode::<ros::Odometry>(data);
+        let _ = ros::decode::<ros::NavSatFix>(data);
+        let _ = ros::decode::<ros::TfMessage>(data);
+    }
     let _ = ksi_record::ros1::decode::<ros::Image>(data);
     let _ = ksi_record::ros1::decode::<ros::CompressedImage>(data);
     let _ = ksi_record::ros1::decode::<ros::CameraInfo>(data);
@@ -217,15 +223,24 @@ fn ros_target(data: &[u8]) {
 }
 
 fn run(name: &str, f: fn(&[u8]), seeds: &[Vec<u8>], iters: u64, secs: u64, seed: u64) -> bool {
+    // FUZZ_SMOKE_ONLY=<target>: run just that target.
+    if std::env::var("FUZZ_SMOKE_ONLY").is_ok_and(|o| o != name) {
+        return true;
+    }
     let mut rng = Rng(seed ^ name.len() as u64 * 0x1234_5678);
     let start = Instant::now();
     let budget = Duration::from_secs(secs);
     let (mut execs, mut panics) = (0u64, 0u64);
     let mut sites: BTreeMap<String, u64> = BTreeMap::new();
+    // FUZZ_SMOKE_TRACE=1: write each input before running it, to catch hangs and aborts.
+    let trace = std::env::var_os("FUZZ_SMOKE_TRACE").is_some();
     // Seeds first, then mutations.
     while execs < iters {
         let input = if (execs as usize) < seeds.len() { seeds[execs as usize].clone() } else { mutate(&mut rng, seeds) };
         execs += 1;
+        if trace {
+            let _ = std::fs::write(format!("fuzz-smoke-current-{name}.bin"), &input);
+        }
         if panic::catch_unwind(AssertUnwindSafe(|| f(&input))).is_err() {
             panics += 1;
             let site = LAST_PANIC.lock().map(|g| g.clone().unwrap_or_default()).unwrap_or_default();
@@ -268,6 +283,36 @@ fn main() {
             *g = Some(format!("{loc}: {msg}"));
         }
     }));
+    // FUZZ_SMOKE_REPLAY=<file>: run each ROS decoder on the file, naming it first (hang hunting).
+    if let Some(f) = std::env::var_os("FUZZ_SMOKE_REPLAY") {
+        let d = std::fs::read(f).expect("replay file");
+        eprintln!("cdr Image");
+        let _ = ros::decode::<ros::Image>(&d);
+        eprintln!("cdr CompressedImage");
+        let _ = ros::decode::<ros::CompressedImage>(&d);
+        eprintln!("cdr CameraInfo");
+        let _ = ros::decode::<ros::CameraInfo>(&d);
+        eprintln!("cdr Odometry");
+        let _ = ros::decode::<ros::Odometry>(&d);
+        eprintln!("cdr NavSatFix");
+        let _ = ros::decode::<ros::NavSatFix>(&d);
+        eprintln!("cdr TfMessage");
+        let _ = ros::decode::<ros::TfMessage>(&d);
+        eprintln!("ros1 Image");
+        let _ = ksi_record::ros1::decode::<ros::Image>(&d);
+        eprintln!("ros1 CompressedImage");
+        let _ = ksi_record::ros1::decode::<ros::CompressedImage>(&d);
+        eprintln!("ros1 CameraInfo");
+        let _ = ksi_record::ros1::decode::<ros::CameraInfo>(&d);
+        eprintln!("ros1 Odometry");
+        let _ = ksi_record::ros1::decode::<ros::Odometry>(&d);
+        eprintln!("ros1 NavSatFix");
+        let _ = ksi_record::ros1::decode::<ros::NavSatFix>(&d);
+        eprintln!("ros1 TfMessage");
+        let _ = ksi_record::ros1::decode::<ros::TfMessage>(&d);
+        eprintln!("done");
+        return;
+    }
     let mut ok = true;
     ok &= run("coco_import", ksi_dataset::fuzzing::coco, &coco_seeds(), iters, secs, seed);
     ok &= run("yolo_labels", ksi_dataset::fuzzing::yolo, &yolo_seeds(), iters, secs, seed);

@@ -37,7 +37,11 @@ pub fn encode<T: RosMessage>(msg: &T) -> Result<Vec<u8>> {
 ///
 /// Trailing bytes are ignored: some middlewares pad messages to a multiple of 4 bytes.
 pub fn decode<T: RosMessage>(bytes: &[u8]) -> Result<T> {
-    cdr::deserialize::<T>(bytes).map_err(|source| RecordError::Cdr { what: T::TYPE_NAME.to_string(), source })
+    // Bound reads by the input length. Known gap (found by fuzzing): cdr 0.2 zero-fills a
+    // string's declared length before checking this bound, so a corrupt string length in 16
+    // bytes still costs one large allocation before the error (it does not panic).
+    cdr::deserialize_from::<_, T, _>(bytes, cdr::Bounded(bytes.len() as u64))
+        .map_err(|source| RecordError::Cdr { what: T::TYPE_NAME.to_string(), source })
 }
 
 /// Serde helpers for fixed-size arrays longer than 32 elements (CDR: elements only, no count).

@@ -134,8 +134,46 @@ enum DataCmd {
         /// COCO JSON file or YOLO dataset folder.
         path: PathBuf,
     },
-    /// Images, instances and pixel areas per class and month.
+    /// Carry the instances of frame --from forward frame by frame (SIFT matches + per-instance
+    /// affine/similarity RANSAC) and report mean mask IoU against the session's own annotations.
+    /// Does not overwrite the session's annotations.
+    Propagate {
+        /// Session folder.
+        session: PathBuf,
+        /// Start frame (its annotations are the source).
+        #[arg(long, default_value_t = 0)]
+        from: usize,
+        /// Number of frames to propagate.
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+    },
+    /// Images, instances and pixel areas per class and month (table, and a PNG bar chart with --png).
     Stats {
+        /// Session folders.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// Also write a bar chart of instances per class and month.
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+    /// Split frames into train/val/test by scene (runs of frames within 5 m) per month, so
+    /// near-duplicate frames never straddle splits; writes the plan as JSON.
+    Split {
+        /// Session folders.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// Output plan.
+        #[arg(long, default_value = "split.json")]
+        out: PathBuf,
+        /// Seed of the scene shuffle.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Ratios train,val,test.
+        #[arg(long, value_delimiter = ',', default_value = "0.7,0.2,0.1")]
+        ratios: Vec<f64>,
+    },
+    /// Near-duplicate frames (by pose distance and viewing angle, or by image hash without poses).
+    Dups {
         /// Session folders.
         #[arg(required = true)]
         sessions: Vec<PathBuf>,
@@ -337,7 +375,14 @@ fn run(cli: Cli) -> Result<()> {
                 DataCmd::Export { format, sessions, out } => ksi_dataset::export_cmd(&format, &sessions, &out)?,
                 DataCmd::Import { format, input, out } => ksi_dataset::import_cmd(&format, &input, &out)?,
                 DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,
-                DataCmd::Stats { sessions } => ksi_dataset::stats_cmd(&sessions)?,
+                DataCmd::Propagate { session, from, steps } => ksi_annotate_core::propagate_cmd(&session, from, steps)?,
+                DataCmd::Stats { sessions, png } => ksi_dataset::stats_cmd_png(&sessions, png.as_deref())?,
+                DataCmd::Split { sessions, out, seed, ratios } => {
+                    let r: [f64; 3] =
+                        ratios.as_slice().try_into().map_err(|_| anyhow::anyhow!("--ratios needs three values train,val,test"))?;
+                    ksi_dataset::split_cmd(&sessions, &out, seed, r)?
+                }
+                DataCmd::Dups { sessions } => ksi_dataset::dups_cmd(&sessions)?,
             };
             println!("{text}");
             Ok(())

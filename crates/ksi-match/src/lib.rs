@@ -283,30 +283,35 @@ pub fn match_binary(query: &[u8], train: &[u8], bytes: usize, opts: &MatchOption
     Ok(select(&nn, opts, |d| d))
 }
 
+/// Shared checks of [`match_descriptors`] for (buffer length, width) of both sides: a width
+/// mismatch is an error unless one side is empty (an empty set may carry any width); an empty
+/// side gives `Some(no matches)` after validating each side against its own width.
+fn empty_or_mismatch(query: (usize, usize), train: (usize, usize), opts: &MatchOptions) -> Result<Option<Matches>, MatchError> {
+    let ((ql, a), (tl, b)) = (query, train);
+    if ql == 0 || tl == 0 {
+        opts.validate()?;
+        rows("query", ql, a)?;
+        rows("train", tl, b)?;
+        return Ok(Some(Matches::default()));
+    }
+    if a != b {
+        return Err(MatchError::DimensionMismatch { query: a, train: b });
+    }
+    Ok(None)
+}
+
 /// Matches two descriptor matrices of the same kind and width.
 pub fn match_descriptors(query: Descriptors<'_>, train: Descriptors<'_>, opts: &MatchOptions) -> Result<Matches, MatchError> {
     match (query, train) {
         (Descriptors::Float { dim: a, data: q }, Descriptors::Float { dim: b, data: t }) => {
-            if a != b && !(q.is_empty() || t.is_empty()) {
-                return Err(MatchError::DimensionMismatch { query: a, train: b });
-            }
-            if q.is_empty() || t.is_empty() {
-                opts.validate()?;
-                rows("query", q.len(), a)?;
-                rows("train", t.len(), b)?;
-                return Ok(Matches::default());
+            if let Some(m) = empty_or_mismatch((q.len(), a), (t.len(), b), opts)? {
+                return Ok(m);
             }
             match_float(q, t, a, opts)
         }
         (Descriptors::Binary { bytes: a, data: q }, Descriptors::Binary { bytes: b, data: t }) => {
-            if a != b && !(q.is_empty() || t.is_empty()) {
-                return Err(MatchError::DimensionMismatch { query: a, train: b });
-            }
-            if q.is_empty() || t.is_empty() {
-                opts.validate()?;
-                rows("query", q.len(), a)?;
-                rows("train", t.len(), b)?;
-                return Ok(Matches::default());
+            if let Some(m) = empty_or_mismatch((q.len(), a), (t.len(), b), opts)? {
+                return Ok(m);
             }
             match_binary(q, t, a, opts)
         }

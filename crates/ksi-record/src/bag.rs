@@ -61,10 +61,10 @@ pub struct BagMessage<'a> {
     pub offset: u64,
 }
 
-/// A bag file held in memory.
+/// A bag file, memory-mapped.
 pub struct BagFile {
     path: PathBuf,
-    bytes: Vec<u8>,
+    bytes: crate::filebytes::FileBytes,
 }
 
 fn field<'a>(fields: &'a [(String, &'a [u8])], name: &str) -> Option<&'a [u8]> {
@@ -83,9 +83,9 @@ struct Record<'a> {
 }
 
 impl BagFile {
-    /// Reads the whole file and checks the `#ROSBAG V2.0` magic.
+    /// Maps the file and checks the `#ROSBAG V2.0` magic.
     pub fn open(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+        let bytes = crate::filebytes::FileBytes::open(path)?;
         let f = Self { path: path.to_path_buf(), bytes };
         if !f.bytes.starts_with(MAGIC) {
             let what = if f.bytes.starts_with(b"#ROSBAG V") { "an unsupported bag version (only 2.0 is read)" } else { "not a ROS bag" };

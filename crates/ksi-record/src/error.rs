@@ -29,13 +29,12 @@ pub enum RecordError {
         source: mcap::McapError,
     },
     /// A ROS message could not be CDR-encoded or decoded.
-    #[error("{what}: CDR: {source}")]
+    #[error("{what}: CDR: {message}")]
     Cdr {
         /// Message type and, when reading, topic and log time.
         what: String,
-        /// Underlying error.
-        #[source]
-        source: cdr::Error,
+        /// What went wrong (for decoding, with the byte offset in the message).
+        message: String,
     },
     /// A message decoded but a field holds an unusable value.
     #[error("{what}: field `{field}`: {message}")]

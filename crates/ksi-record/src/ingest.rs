@@ -200,7 +200,7 @@ fn decode<T: RosMessage + Ros1Decode>(path: &Path, m: &RawMsg<'_>) -> Result<T> 
     }
     match m.encoding {
         Encoding::Cdr => ros::decode::<T>(m.data).map_err(|e| match e {
-            RecordError::Cdr { what: w, source } => RecordError::Cdr { what: format!("{}: {w}", what()), source },
+            RecordError::Cdr { what: w, message } => RecordError::Cdr { what: format!("{}: {w}", what()), message },
             other => other,
         }),
         Encoding::Ros1 => {

@@ -17,7 +17,9 @@
 #![warn(missing_docs)]
 
 pub mod bag;
+pub mod cdr_de;
 pub mod error;
+pub mod filebytes;
 pub mod geo;
 pub mod ingest;
 pub mod mcap_reader;

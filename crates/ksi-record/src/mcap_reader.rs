@@ -64,10 +64,10 @@ pub struct TimedMessage<T> {
     pub msg: T,
 }
 
-/// An MCAP file held in memory.
+/// An MCAP file, memory-mapped.
 pub struct McapFile {
     path: PathBuf,
-    bytes: Vec<u8>,
+    bytes: crate::filebytes::FileBytes,
 }
 
 fn scan_context(count: u64, last_log_time: Option<u64>) -> String {
@@ -78,9 +78,9 @@ fn scan_context(count: u64, last_log_time: Option<u64>) -> String {
 }
 
 impl McapFile {
-    /// Reads the whole file.
+    /// Maps the file (see `filebytes`).
     pub fn open(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+        let bytes = crate::filebytes::FileBytes::open(path)?;
         Ok(Self { path: path.to_path_buf(), bytes })
     }
 
@@ -192,9 +192,9 @@ impl McapFile {
             return Err(topic_err(format!("has message encoding `{encoding}`, expected `cdr`")));
         }
         let msg = ros::decode::<T>(data).map_err(|e| match e {
-            RecordError::Cdr { what, source } => RecordError::Cdr {
+            RecordError::Cdr { what, message } => RecordError::Cdr {
                 what: format!("{}: topic {topic}: message at log time {log_time} ns: {what}", self.path.display()),
-                source,
+                message,
             },
             other => other,
         })?;

@@ -30,18 +30,17 @@ pub trait RosMessage: Serialize + DeserializeOwned {
 
 /// Encodes a message as CDR little-endian with the encapsulation header (MCAP `cdr` encoding).
 pub fn encode<T: RosMessage>(msg: &T) -> Result<Vec<u8>> {
-    cdr::serialize::<_, _, cdr::CdrLe>(msg, cdr::Infinite).map_err(|source| RecordError::Cdr { what: T::TYPE_NAME.to_string(), source })
+    cdr::serialize::<_, _, cdr::CdrLe>(msg, cdr::Infinite)
+        .map_err(|e| RecordError::Cdr { what: T::TYPE_NAME.to_string(), message: e.to_string() })
 }
 
 /// Decodes a CDR message (either byte order, as the encapsulation header says).
 ///
 /// Trailing bytes are ignored: some middlewares pad messages to a multiple of 4 bytes.
 pub fn decode<T: RosMessage>(bytes: &[u8]) -> Result<T> {
-    // Bound reads by the input length. Known gap (found by fuzzing): cdr 0.2 zero-fills a
-    // string's declared length before checking this bound, so a corrupt string length in 16
-    // bytes still costs one large allocation before the error (it does not panic).
-    cdr::deserialize_from::<_, T, _>(bytes, cdr::Bounded(bytes.len() as u64))
-        .map_err(|source| RecordError::Cdr { what: T::TYPE_NAME.to_string(), source })
+    // Our own bounded decoder (see `cdr_de`): the `cdr` crate's zero-fills a corrupt string
+    // length (up to 4 GiB) before it checks the bound.
+    crate::cdr_de::from_bytes::<T>(bytes).map_err(|e| RecordError::Cdr { what: T::TYPE_NAME.to_string(), message: e.to_string() })
 }
 
 /// Serde helpers for fixed-size arrays longer than 32 elements (CDR: elements only, no count).

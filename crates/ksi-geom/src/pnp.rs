@@ -285,7 +285,7 @@ fn refine_lm(prob: &Problem, inliers: &[bool], mut m: Model, iters: usize) -> Mo
             let dpu = Vector3::new(iz, 0.0, -u * iz) * prob.fx;
             let dpv = Vector3::new(0.0, iz, -v * iz) * prob.fy;
             let row = |d: Vector3<f64>| -> SMatrix<f64, 1, 6> {
-                let w = p.coords.cross(&d); // d^T (-[p]x) = (p x d)^T
+                let w = p.cross(&d); // d^T (-[p]x) = (p x d)^T
                 SMatrix::<f64, 1, 6>::from_row_slice(&[w.x, w.y, w.z, d.x, d.y, d.z])
             };
             let (ju, jv) = (row(dpu), row(dpv));

@@ -257,7 +257,7 @@ fn refine(prep: &[Prepared<'_>], idx: &[usize], origin: Vector3<f64>, x: &mut Ve
         let Some(step) = h.try_inverse().map(|hi| -(hi * g)) else { return };
         let cand = *x + step;
         let cc = cost(&cand);
-        if !(cc <= c) {
+        if cc.is_nan() || cc > c {
             return;
         }
         let done = step.norm() < 1e-12 * (1.0 + x.norm());

@@ -3,6 +3,7 @@
 //!
 //! - [`triangulate`]: one track, known poses -> 3D point with angle / depth / reprojection filters.
 //! - [`pnp`]: 2D-3D correspondences -> `world_from_camera` (P3P LO-RANSAC + LM refinement).
+//! - [`relpose`]: 2D-2D matches -> `cam2_from_cam1` (5-point LO-RANSAC, cheirality, refinement).
 //! - [`traj`]: RPE / APE with evo's definitions, SE(3) chaining of relative motions.
 //!
 //! Conventions are ksi-core's: poses are `Isometry3<f64>` named by the way they map
@@ -16,10 +17,12 @@
 pub mod cam;
 mod error;
 pub mod pnp;
+pub mod relpose;
 pub mod traj;
 pub mod triangulate;
 
 pub use error::{GeomError, Result};
 pub use pnp::{PnpOptions, PnpResult, pnp_ransac};
+pub use relpose::{RelPose, RelPoseOptions, relative_pose};
 pub use traj::{ErrorStats, ape_trans, chain, rpe_trans};
 pub use triangulate::{Triangulated, TriangulationOptions, View, triangulate_track};

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use crate::coco::{self, ImportOptions};
 use crate::common::ExportOptions;
 use crate::error::{DatasetError, Result};
+use crate::panoptic;
 use crate::yolo::{self, SplitRule};
 
 fn refs(sessions: &[PathBuf]) -> Vec<&Path> {
@@ -28,8 +29,12 @@ pub fn export_cmd(format: &str, sessions: &[PathBuf], out: &Path) -> Result<Stri
             let s = yolo::export_yolo(&refs(sessions), out, &opts, &SplitRule::default())?;
             (s, yolo::validate_yolo(out)?)
         }
+        "panoptic" | "coco-panoptic" => {
+            let s = panoptic::export_panoptic(&refs(sessions), out, &opts)?;
+            (s, panoptic::validate_panoptic(&out.join(panoptic::PANOPTIC_FILE))?)
+        }
         other => {
-            return Err(DatasetError::Usage(format!("unknown export format `{other}` (expected coco or yolo)")));
+            return Err(DatasetError::Usage(format!("unknown export format `{other}` (expected coco, yolo or panoptic)")));
         }
     };
     Ok(format!("{summary}\n{report}"))
@@ -54,8 +59,12 @@ pub fn validate_cmd(format: &str, path: &Path) -> Result<String> {
     let r = match format.to_ascii_lowercase().as_str() {
         "coco" => coco::validate_coco(path)?,
         "yolo" => yolo::validate_yolo(path)?,
+        "panoptic" | "coco-panoptic" => {
+            let json = if path.is_dir() { path.join(panoptic::PANOPTIC_FILE) } else { path.to_path_buf() };
+            panoptic::validate_panoptic(&json)?
+        }
         other => {
-            return Err(DatasetError::Usage(format!("unknown dataset format `{other}` (expected coco or yolo)")));
+            return Err(DatasetError::Usage(format!("unknown dataset format `{other}` (expected coco, yolo or panoptic)")));
         }
     };
     if r.is_ok() { Ok(r.to_string()) } else { Err(DatasetError::Usage(r.to_string())) }

@@ -146,6 +146,8 @@ pub(crate) struct ExportInstance {
     pub class: Class,
     pub track_id: Option<u64>,
     pub mask: Mask,
+    /// Drawing order: higher is in front (panoptic export resolves overlaps with it).
+    pub z_order: i32,
 }
 
 /// One frame ready for export.
@@ -212,7 +214,7 @@ pub(crate) fn gather(sessions: &[&Path], opts: &ExportOptions, summary: &mut Exp
                     summary.skipped_instances += 1;
                     continue;
                 }
-                out.push(ExportInstance { class: inst.class, track_id: inst.track_id, mask });
+                out.push(ExportInstance { class: inst.class, track_id: inst.track_id, mask, z_order: inst.z_order });
             }
             let src = s.image_path(i);
             let ext = src.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_else(|| "png".into());

@@ -17,6 +17,7 @@ pub mod dups;
 pub mod error;
 #[doc(hidden)]
 pub mod fuzzing;
+pub mod panoptic;
 pub mod plot;
 pub mod report;
 pub mod split;
@@ -28,6 +29,7 @@ pub use coco::{ImportOptions, export_coco, import_coco, validate_coco};
 pub use common::{ExportOptions, ExportSummary, ImportSummary, LinkMode};
 pub use dups::{DupReason, FrameRef, NearDupOptions, dhash, near_duplicates};
 pub use error::{DatasetError, Result};
+pub use panoptic::{export_panoptic, validate_panoptic};
 pub use plot::{stats_png, stats_png_size};
 pub use report::{Problem, Report};
 pub use split::{Scene, SplitBy, SplitOptions, SplitPlan, split};

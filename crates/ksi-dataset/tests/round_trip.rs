@@ -346,3 +346,43 @@ fn simplification_reduces_vertices_and_keeps_iou() {
     assert!(v5 < v0, "{v5} vs {v0}");
     assert!(worst > 0.9, "{worst}");
 }
+
+#[test]
+fn panoptic_export_matches_the_front_most_instances() {
+    let w = world();
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("pan");
+    let summary = export_panoptic(&[&w.session], &out, &ExportOptions::default()).expect("export");
+    let json = out.join(panoptic::PANOPTIC_FILE);
+    let report = validate_panoptic(&json).expect("validate");
+    assert!(report.is_ok(), "{report}");
+    assert!(summary.instances > 0);
+    let ds: panoptic::PanopticDataset = serde_json::from_slice(&std::fs::read(&json).expect("read")).expect("parse");
+    assert!(ds.categories.iter().all(|c| c.isthing == 1));
+    // Every pixel's category equals the class of the front-most instance of the session's own annotations.
+    let s = Session::open(&w.session).expect("open");
+    let mut checked = 0;
+    for (i, frame) in s.meta.frames.iter().enumerate() {
+        let Some(a) = s.read_annotations(i).expect("ann") else { continue };
+        let raster = a.index_raster().expect("raster");
+        let rec = ds.annotations.iter().find(|r| r.file_name.ends_with(&format!("{}.png", frame.stem()))).expect("record for frame");
+        let cat_of: HashMap<u32, u64> = rec.segments_info.iter().map(|s| (s.id, s.category_id)).collect();
+        let png = image::open(out.join(panoptic::PANOPTIC_DIR).join(&rec.file_name)).expect("png").to_rgb8();
+        for (k, p) in png.pixels().enumerate() {
+            let id = panoptic::rgb_to_id(p.0);
+            let want = match raster[k] {
+                0 => None,
+                j => Some(a.instances[j as usize - 1].class.index() as u64 + 1),
+            };
+            assert_eq!(if id == 0 { None } else { Some(cat_of[&id]) }, want, "pixel {k} of {}", rec.file_name);
+            checked += 1;
+        }
+    }
+    assert!(checked > 0);
+    // A segment whose area disagrees with its PNG is reported.
+    let mut broken = ds.clone();
+    broken.annotations[0].segments_info[0].area += 1;
+    std::fs::write(&json, serde_json::to_vec(&broken).expect("json")).expect("write");
+    let r = validate_panoptic(&json).expect("validate");
+    assert!(!r.is_ok() && r.to_string().contains("area"), "{r}");
+}

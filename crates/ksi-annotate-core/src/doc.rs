@@ -144,6 +144,11 @@ impl Doc {
     pub fn instance_at(&self, col: u32, row: u32) -> Option<u32> {
         let (w, h) = (self.ann.width, self.ann.height);
         draw_order(&self.ann.instances).into_iter().rev().map(|k| &self.ann.instances[k]).find_map(|inst| {
+            // Cheap box test first: decoding every mask of a busy frame on each click is slow.
+            let (x, y) = (col as f64 + 0.5, row as f64 + 0.5);
+            if inst.bbox.is_some_and(|b| x < b[0] || y < b[1] || x > b[0] + b[2] || y > b[1] + b[3]) {
+                return None;
+            }
             let m = (!inst.hidden).then(|| inst.mask(w, h).ok()).flatten()?;
             m.get(col as i64, row as i64).then_some(inst.id)
         })
@@ -538,6 +543,176 @@ impl Doc {
     }
 }
 
+/// Editing operations the annotator's tools need beyond single-vertex edits: new raster
+/// instances (brush, model), moving a whole instance, brush strokes, holes on either kind of
+/// instance, accepting pending instances.
+impl Doc {
+    /// Adds a raster instance with `mask` (RLE), e.g. the first dab of a brush stroke or a model
+    /// prediction (`source`, `score`); returns its id. Put in front of every other instance.
+    pub fn add_mask_instance(&mut self, class: Class, source: Source, score: Option<f32>, mask: &Mask) -> Result<u32> {
+        self.transact(|ann| {
+            if (mask.width(), mask.height()) != (ann.width, ann.height) {
+                return Err(EditError::Invalid(format!(
+                    "mask is {}x{} but the image is {}x{}",
+                    mask.width(),
+                    mask.height(),
+                    ann.width,
+                    ann.height
+                )));
+            }
+            let id = next_id(ann);
+            let mut inst = Instance::from_mask(id, class, None, source, mask);
+            inst.score = score;
+            inst.z_order = ann.instances.iter().map(|i| i.z_order).max().unwrap_or(0).max(0);
+            ann.instances.push(inst);
+            Ok(id)
+        })
+    }
+
+    /// Moves a whole instance by `delta` image pixels. Polygon vertices move exactly (then are
+    /// clamped into the image); a raster mask moves by the rounded delta (pixels pushed out of the
+    /// image are lost).
+    pub fn translate(&mut self, id: u32, delta: [f64; 2]) -> Result<()> {
+        if !(delta[0].is_finite() && delta[1].is_finite()) {
+            return Err(EditError::Invalid(format!("move by {delta:?} is not finite")));
+        }
+        self.edit_instance(id, |inst, w, h| {
+            if inst.rle.is_some() {
+                let (dx, dy) = (delta[0].round() as i64, delta[1].round() as i64);
+                if dx == 0 && dy == 0 {
+                    return Ok(());
+                }
+                let m = inst.mask(w, h)?;
+                let mut out = Mask::new(w, h);
+                for row in 0..h as i64 {
+                    for col in 0..w as i64 {
+                        if m.get(col, row) {
+                            out.set(col + dx, row + dy, true);
+                        }
+                    }
+                }
+                inst.rle = Some(out.to_rle());
+                inst.bbox = out.bbox();
+                inst.area = Some(out.area());
+                return Ok(());
+            }
+            for p in &mut inst.polygons {
+                for ring in std::iter::once(&mut p.outer).chain(p.holes.iter_mut()) {
+                    for v in ring.iter_mut() {
+                        *v = clamp_point([v[0] + delta[0], v[1] + delta[1]], w, h)?;
+                    }
+                }
+            }
+            update_stats(inst, w, h)
+        })
+    }
+
+    /// Paints (or erases) a stroke segment: every pixel whose centre lies within `radius` of the
+    /// segment `from`-`to` (a capsule; `from == to` is a disc, like [`Doc::paint`]). One mask
+    /// decode/encode per call, so a GUI calls it once per frame with the pointer's motion.
+    pub fn paint_line(&mut self, id: u32, from: [f64; 2], to: [f64; 2], radius: f64, erase: bool) -> Result<()> {
+        let finite = from.iter().chain(&to).all(|v| v.is_finite());
+        if !(radius.is_finite() && radius >= 0.0 && finite) {
+            return Err(EditError::Invalid(format!("bad brush stroke: {from:?} -> {to:?}, radius {radius}")));
+        }
+        self.edit_instance(id, |inst, w, h| {
+            let mut m = inst.mask(w, h)?;
+            let changed = stamp_capsule(&mut m, from, to, radius, !erase);
+            if !changed && inst.rle.is_some() {
+                return Ok(());
+            }
+            inst.rle = Some(m.to_rle());
+            inst.polygons.clear();
+            inst.bbox = m.bbox();
+            inst.area = Some(m.area());
+            Ok(())
+        })
+    }
+
+    /// The hole tool: removes the area of `ring` from instance `id`. On a polygon instance the
+    /// ring becomes a hole of the part whose outer ring contains the ring's centroid (part 0 if
+    /// none does); on a raster instance the filled ring is cleared from the mask.
+    pub fn subtract_ring(&mut self, id: u32, ring: Vec<[f64; 2]>) -> Result<()> {
+        self.edit_instance(id, |inst, w, h| {
+            let mut ring = ring;
+            check_ring(id, &mut ring, w, h)?;
+            if inst.rle.is_some() {
+                let mut m = inst.mask(w, h)?;
+                let cut = Polygon { outer: ring, holes: vec![] }.rasterize(w, h);
+                m.subtract(&cut)?;
+                inst.rle = Some(m.to_rle());
+                inst.bbox = m.bbox();
+                inst.area = Some(m.area());
+                return Ok(());
+            }
+            if inst.polygons.is_empty() {
+                return Err(EditError::geometry(id, "has no polygon to cut a hole into"));
+            }
+            let c = crate::polyops::centroid(&ring);
+            let part = inst.polygons.iter().position(|p| crate::polyops::point_in_ring(c, &p.outer)).unwrap_or(0);
+            inst.polygons[part].holes.push(ring);
+            update_stats(inst, w, h)
+        })
+    }
+
+    /// Accepts every pending instance that came from propagation or a model (review becomes
+    /// `accepted`; `source` keeps the provenance). One undo step; returns how many changed.
+    pub fn accept_pending(&mut self) -> Result<usize> {
+        self.transact(|ann| {
+            let mut n = 0;
+            for inst in &mut ann.instances {
+                if !inst.locked && inst.review == Review::Pending && matches!(inst.source, Source::Propagated | Source::Model) {
+                    inst.review = Review::Accepted;
+                    n += 1;
+                }
+            }
+            Ok(n)
+        })
+    }
+
+    /// Gives every instance without a track id a new one, `first`, `first + 1`, ... (so
+    /// propagation can follow it and later merges recognise it). One undo step; returns the
+    /// number assigned.
+    pub fn assign_missing_track_ids(&mut self, first: u64) -> Result<usize> {
+        self.transact(|ann| {
+            let mut next = first;
+            let mut n = 0;
+            for inst in ann.instances.iter_mut().filter(|i| i.track_id.is_none()) {
+                inst.track_id = Some(next);
+                next += 1;
+                n += 1;
+            }
+            Ok(n)
+        })
+    }
+
+    /// Instances waiting for acceptance (propagated or model, review pending).
+    pub fn pending_count(&self) -> usize {
+        self.ann.instances.iter().filter(|i| i.review == Review::Pending && matches!(i.source, Source::Propagated | Source::Model)).count()
+    }
+}
+
+/// Sets pixels whose centre is within `radius` of segment `a`-`b` to `value`; true if any changed.
+pub(crate) fn stamp_capsule(m: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64, value: bool) -> bool {
+    let (w, h) = (m.width() as f64, m.height() as f64);
+    let c0 = (a[0].min(b[0]) - radius - 0.5).floor().max(0.0) as i64;
+    let c1 = (a[0].max(b[0]) + radius - 0.5).ceil().min(w - 1.0) as i64;
+    let r0 = (a[1].min(b[1]) - radius - 0.5).floor().max(0.0) as i64;
+    let r1 = (a[1].max(b[1]) + radius - 0.5).ceil().min(h - 1.0) as i64;
+    let r2 = radius * radius;
+    let mut changed = false;
+    for row in r0..=r1 {
+        for col in c0..=c1 {
+            let p = [col as f64 + 0.5, row as f64 + 0.5];
+            if crate::polyops::segment_distance2(p, a, b) <= r2 && m.get(col, row) != value {
+                m.set(col, row, value);
+                changed = true;
+            }
+        }
+    }
+    changed
+}
+
 fn draw_order(instances: &[Instance]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..instances.len()).collect();
     order.sort_by_key(|&k| (instances[k].z_order, k));
@@ -867,5 +1042,127 @@ mod tests {
         assert_eq!(d.undo_len(), 3);
         while d.undo() {}
         assert_eq!(d.instance(3).map(|i| i.class), Some(Class::Robot));
+    }
+}
+
+#[cfg(test)]
+mod tool_tests {
+    use super::*;
+
+    fn doc() -> Doc {
+        Doc::new(ImageAnnotations::new("images/a.png", 60, 40))
+    }
+
+    fn square(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<[f64; 2]> {
+        vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+    }
+
+    #[test]
+    fn brush_stroke_capsule_new_instance_and_one_undo_step() {
+        let mut d = doc();
+        d.begin_group();
+        let id = d.add_mask_instance(Class::Building, Source::Manual, None, &Mask::new(60, 40)).expect("new");
+        d.paint_line(id, [10.0, 20.0], [30.0, 20.0], 3.0, false).expect("stroke");
+        d.end_group();
+        let inst = d.instance(id).expect("inst").clone();
+        let m = inst.mask(60, 40).expect("mask");
+        // Capsule: rows 17..=22 (pixel centres within 3 of y = 20) over columns 10..30, plus caps.
+        assert!(m.get(20, 17) && m.get(20, 22) && !m.get(20, 16) && !m.get(20, 23));
+        assert!(m.get(7, 19) && !m.get(6, 19), "left cap reaches x = 7");
+        assert!(m.get(32, 19) && !m.get(33, 20), "right cap");
+        assert_eq!(inst.area, Some(m.area()));
+        assert_eq!(inst.bbox, m.bbox());
+        assert_eq!(d.undo_len(), 1, "new instance + stroke = one step");
+        // Erasing along the middle row splits it; a no-op erase is not a step.
+        d.paint_line(id, [0.0, 19.5], [60.0, 19.5], 0.5, true).expect("erase");
+        let m2 = d.instance(id).expect("inst").mask(60, 40).expect("mask");
+        assert!(!m2.get(20, 19) && m2.get(20, 18) && m2.get(20, 20));
+        let n = d.undo_len();
+        d.paint_line(id, [0.0, 19.5], [60.0, 19.5], 0.5, true).expect("erase again");
+        assert_eq!(d.undo_len(), n);
+        assert!(d.paint_line(id, [f64::NAN, 0.0], [1.0, 1.0], 2.0, false).is_err());
+        assert!(d.add_mask_instance(Class::Pole, Source::Model, Some(0.5), &Mask::new(10, 10)).is_err(), "size mismatch");
+        while d.undo() {}
+        assert!(d.annotations().instances.is_empty());
+    }
+
+    #[test]
+    fn translate_polygon_and_raster() {
+        let mut d = doc();
+        let p = d.add_polygon_instance(Class::Pole, vec![Polygon { outer: square(10.0, 10.0, 20.0, 20.0), holes: vec![] }]).expect("add");
+        d.translate(p, [2.0, -3.0]).expect("move");
+        assert_eq!(d.instance(p).expect("p").polygons[0].outer[0], [12.0, 7.0]);
+        assert_eq!(d.instance(p).expect("p").area, Some(100));
+        // Clamped at the border.
+        d.translate(p, [100.0, 0.0]).expect("move");
+        assert_eq!(d.instance(p).expect("p").polygons[0].outer[1], [60.0, 7.0]);
+        assert_eq!(d.instance(p).expect("p").area, Some(0), "squashed onto the right border");
+        let mut m = Mask::new(60, 40);
+        m.set(5, 5, true);
+        m.set(6, 5, true);
+        let r = d.add_mask_instance(Class::Robot, Source::Manual, None, &m).expect("raster");
+        d.translate(r, [3.4, 1.6]).expect("move");
+        let moved = d.instance(r).expect("r").mask(60, 40).expect("mask");
+        assert!(moved.get(8, 7) && moved.get(9, 7) && moved.area() == 2, "moved by the rounded delta (3, 2)");
+        let n = d.undo_len();
+        d.translate(r, [0.2, -0.3]).expect("rounds to zero");
+        assert_eq!(d.undo_len(), n, "no change, no step");
+        d.translate(r, [-100.0, 0.0]).expect("off the image");
+        assert_eq!(d.instance(r).expect("r").area, Some(0));
+        assert!(d.translate(r, [f64::INFINITY, 0.0]).is_err());
+    }
+
+    #[test]
+    fn hole_tool_on_polygon_and_raster_instances() {
+        let mut d = doc();
+        let p = d
+            .add_polygon_instance(
+                Class::Building,
+                vec![
+                    Polygon { outer: square(0.0, 0.0, 20.0, 20.0), holes: vec![] },
+                    Polygon { outer: square(30.0, 0.0, 50.0, 20.0), holes: vec![] },
+                ],
+            )
+            .expect("add");
+        d.subtract_ring(p, square(35.0, 5.0, 45.0, 15.0)).expect("hole");
+        let inst = d.instance(p).expect("p");
+        assert!(inst.polygons[0].holes.is_empty(), "the hole goes to the part that contains it");
+        assert_eq!(inst.polygons[1].holes.len(), 1);
+        assert_eq!(inst.area, Some(400 + 400 - 100));
+        let mut m = Mask::new(60, 40);
+        for r in 0..10 {
+            for c in 0..10 {
+                m.set(c, r, true);
+            }
+        }
+        let r = d.add_mask_instance(Class::Trunk, Source::Manual, None, &m).expect("raster");
+        d.subtract_ring(r, square(0.0, 0.0, 5.0, 10.0)).expect("cut");
+        assert_eq!(d.instance(r).expect("r").area, Some(50));
+        assert!(d.subtract_ring(r, vec![[1.0, 1.0], [2.0, 2.0]]).is_err(), "needs 3 vertices");
+        d.set_locked(r, true).expect("lock");
+        assert!(matches!(d.subtract_ring(r, square(0.0, 0.0, 5.0, 5.0)), Err(EditError::Locked(_))));
+    }
+
+    #[test]
+    fn accept_pending_and_track_ids() {
+        let mut d = doc();
+        let mut m = Mask::new(60, 40);
+        m.set(1, 1, true);
+        let a = d.add_mask_instance(Class::Trunk, Source::Propagated, None, &m).expect("a");
+        let b = d.add_mask_instance(Class::Pole, Source::Model, Some(0.8), &m).expect("b");
+        let c = d.add_mask_instance(Class::Pole, Source::Manual, None, &m).expect("c");
+        assert_eq!(d.pending_count(), 2);
+        assert_eq!(d.instance(b).and_then(|i| i.score), Some(0.8));
+        assert_eq!(d.accept_pending().expect("accept"), 2);
+        assert_eq!(d.pending_count(), 0);
+        assert_eq!(d.instance(a).map(|i| (i.review, i.source)), Some((Review::Accepted, Source::Propagated)));
+        assert_eq!(d.instance(c).map(|i| i.review), Some(Review::Pending), "manual instances are not touched");
+        d.undo();
+        assert_eq!(d.pending_count(), 2);
+        d.set_track_id(b, Some(7)).expect("track");
+        assert_eq!(d.assign_missing_track_ids(100).expect("assign"), 2);
+        let tracks: Vec<Option<u64>> = [a, b, c].iter().map(|&i| d.instance(i).and_then(|x| x.track_id)).collect();
+        assert_eq!(tracks, vec![Some(100), Some(7), Some(101)]);
+        assert_eq!(d.assign_missing_track_ids(200).expect("none left"), 0);
     }
 }

@@ -10,6 +10,8 @@
 //!   journal and [`recover`].
 //! - [`propagate`]: carry labels forward: per-instance affine (RANSAC on SIFT matches) from frame
 //!   t to t+1, chained over a session and scored against its GT.
+//! - [`polyops`]: vertex / edge hit tests, point-in-ring, segment distances (polygon tools).
+//! - [`stats`]: per-class counts and labelling progress over a session (dataset panel).
 //! - [`nav`]: next/previous/unlabelled/unreviewed frame over a [`ksi_core::Session`], image status.
 //!
 //! Pixel conventions are the suite's: polygon vertices and brush centres are in the continuous
@@ -20,11 +22,17 @@ pub mod autosave;
 pub mod doc;
 pub mod error;
 pub mod nav;
+pub mod polyops;
 pub mod propagate;
+pub mod raster;
+pub mod stats;
 pub mod transform;
 
 pub use autosave::{Autosave, AutosavePaths, RecoverySource, SaveState, recover, recover_with_source};
 pub use doc::{Doc, RingRef, VertexRef};
 pub use error::{EditError, Result};
-pub use propagate::{PropagateOptions, PropagateReport, StepReport, propagate, propagate_cmd, propagate_session, propagate_session_write};
+pub use propagate::{
+    ForwardStep, PropagateOptions, PropagateReport, StepReport, propagate, propagate_cmd, propagate_forward, propagate_session,
+    propagate_session_write,
+};
 pub use transform::{ImageFromScreen, ScreenFromImage};

@@ -756,6 +756,87 @@ pub fn propagate_session_write(
     Ok(reports)
 }
 
+/// One target frame of [`propagate_forward`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForwardStep {
+    /// Target frame index.
+    pub frame: usize,
+    /// Propagated instances added to the frame.
+    pub added: usize,
+    /// Propagated instances not added because the frame already has their track id.
+    pub kept_existing: usize,
+    /// Instances lost by the propagation in this step.
+    pub dropped: usize,
+    /// The frame was rejected and left alone.
+    pub skipped_rejected: bool,
+}
+
+/// The annotator's propagation: carries `start` (the annotations of frame `from`, e.g. the open
+/// document with unsaved edits) over the next `steps` frames, chaining each step from the previous
+/// propagated result, and merges the results into the frames' annotation files: existing
+/// instances stay untouched, a propagated instance is added (new id, `source: propagated`,
+/// review pending) unless the frame already has its track id. Rejected frames are skipped (the
+/// chain goes on through them). Files are written atomically; `progress(done, total)` is called
+/// after each step.
+pub fn propagate_forward(
+    session: &Session,
+    from: usize,
+    start: &ImageAnnotations,
+    steps: usize,
+    opts: &PropagateOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<ForwardStep>> {
+    let n = session.len();
+    if from >= n {
+        return Err(EditError::Invalid(format!("frame {from} is out of range (the session has {n} frames)")));
+    }
+    let last = (from + steps).min(n - 1);
+    let total = last - from;
+    let mut prev_feat = features(&session.read_image(from)?, opts)?;
+    let mut cur = start.clone();
+    let mut out = Vec::with_capacity(total);
+    for frame in from + 1..=last {
+        let img = session.read_image(frame)?;
+        let feat = features(&img, opts)?;
+        let (next, report) = propagate_features(&prev_feat, &cur, &feat, img.width(), img.height(), opts)?;
+        let mut target = match crate::autosave::recover(session, frame) {
+            Some(a) => a,
+            None => ImageAnnotations::new(session.meta.frames[frame].image.clone(), img.width(), img.height()),
+        };
+        let mut step = ForwardStep { frame, added: 0, kept_existing: 0, dropped: report.dropped(), skipped_rejected: false };
+        if target.status == ImageStatus::Rejected {
+            step.skipped_rejected = true;
+        } else {
+            let tracks: std::collections::HashSet<u64> = target.instances.iter().filter_map(|i| i.track_id).collect();
+            let mut id = target.instances.iter().map(|i| i.id).max().unwrap_or(0);
+            for inst in &next.instances {
+                if inst.track_id.is_some_and(|t| tracks.contains(&t)) {
+                    step.kept_existing += 1;
+                    continue;
+                }
+                id += 1;
+                let mut inst = inst.clone();
+                inst.id = id;
+                inst.source = Source::Propagated;
+                inst.review = Review::Pending;
+                inst.locked = false;
+                inst.hidden = false;
+                target.instances.push(inst);
+                step.added += 1;
+            }
+            if step.added > 0 {
+                session.write_annotations(frame, &target)?;
+                let _ = std::fs::remove_file(crate::autosave::AutosavePaths::for_frame(session, frame).journal);
+            }
+        }
+        out.push(step);
+        progress(frame - from, total);
+        prev_feat = feat;
+        cur = next;
+    }
+    Ok(out)
+}
+
 fn fmt_opt(v: Option<f64>) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.3}"))
 }

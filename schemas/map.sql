@@ -1,4 +1,5 @@
--- KSI map database, schema version 1.
+-- KSI map database, schema version 2 (v2 added `vocabulary` and `global_descriptors`; v1 files are
+-- refused with a message asking to rebuild the map).
 --
 -- One SQLite file per reference map (`ksi-map build march/` -> `march.map.db`), written and read
 -- by the `ksi-mapdb` crate, which executes this file verbatim when it creates a map.
@@ -13,10 +14,10 @@
 -- is the centre of the top-left pixel). All blobs are little-endian and row-major.
 
 PRAGMA application_id = 1263749453; -- 0x4B53494D, "KSIM"
-PRAGMA user_version = 1;
+PRAGMA user_version = 2;
 
 -- Key/value metadata. Keys written by ksi-mapdb:
---   schema_version   "1"
+--   schema_version   "2"
 --   feature_type     e.g. "sift", "orb"
 --   descriptor_dim   e.g. "128"
 --   ksi_params       JSON object (class list, alpha, ... as the mapper chose)
@@ -24,6 +25,10 @@ PRAGMA user_version = 1;
 --   tool_version     e.g. "ksi-map 0.1.0"
 --   source_session   the session folder the map was built from
 --   created_unix     seconds since 1970 when the file was created
+-- Keys written by ksi-mapper (`ksi-map build`):
+--   build_state      "features" while images are being added, "points" once matching and
+--                    triangulation have committed, "complete" once the vocabulary is stored
+--   build_options    JSON of the build options (a resumed build must use the same ones)
 CREATE TABLE metadata (
     key   TEXT PRIMARY KEY NOT NULL,
     value TEXT NOT NULL
@@ -104,3 +109,23 @@ CREATE TABLE observations (
     PRIMARY KEY (image_id, keypoint)
 ) WITHOUT ROWID;
 CREATE INDEX observations_point ON observations(point_id);
+
+-- Bag-of-visual-words vocabulary for retrieval without a pose prior (`ksi-loc query` without
+-- `--prior`): `k` word centres of `dim` f32 (little-endian, row-major) learned by k-means from
+-- the map's plain descriptors (binary descriptors are unpacked to one 0/1 float per bit), and
+-- the idf weight of each word. At most one row.
+CREATE TABLE vocabulary (
+    id      INTEGER PRIMARY KEY CHECK (id = 1),
+    k       INTEGER NOT NULL CHECK (k > 0),
+    dim     INTEGER NOT NULL CHECK (dim > 0),
+    centres BLOB    NOT NULL CHECK (length(centres) = 4 * k * dim),
+    idf     BLOB    NOT NULL CHECK (length(idf) = 4 * k)
+);
+
+-- Global descriptor of each map image: its L2-normalised tf-idf word histogram over the
+-- vocabulary (`dim` = vocabulary k, f32 little-endian).
+CREATE TABLE global_descriptors (
+    image_id INTEGER PRIMARY KEY REFERENCES images(id) ON DELETE CASCADE,
+    dim      INTEGER NOT NULL CHECK (dim > 0),
+    data     BLOB    NOT NULL CHECK (length(data) = 4 * dim)
+);

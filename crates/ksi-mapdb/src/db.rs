@@ -13,7 +13,7 @@ use crate::error::{MapError, Result};
 use crate::types::*;
 
 /// Schema version this crate reads and writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 1;
+pub const SCHEMA_VERSION: i64 = 2;
 /// `PRAGMA application_id` of a KSI map: "KSIM".
 pub const APPLICATION_ID: i64 = 0x4B53_494D;
 /// The schema, as in `schemas/map.sql`.
@@ -533,6 +533,23 @@ impl MapDb {
             .collect()
     }
 
+    /// The object instances the points lie on: (class, instance track id, number of points),
+    /// ordered by class and track id.
+    pub fn instances(&self) -> Result<Vec<(Class, Option<u64>, u64)>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT class, instance_track, count(*) FROM points3d WHERE class IS NOT NULL GROUP BY class, instance_track ORDER BY class, instance_track")
+            .map_err(self.err("instances"))?;
+        let rows: Vec<(String, Option<i64>, i64)> =
+            st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?))).and_then(|rows| rows.collect()).map_err(self.err("instances"))?;
+        rows.into_iter()
+            .map(|(c, t, n)| {
+                let class = Class::from_name(&c).ok_or_else(|| MapError::corrupt(&self.path, format!("points3d: unknown class `{c}`")))?;
+                Ok((class, t.map(|t| t as u64), n as u64))
+            })
+            .collect()
+    }
+
     /// The observations in one image: keypoint index -> point id.
     pub fn observations_of_image(&self, image: ImageId) -> Result<BTreeMap<u32, PointId>> {
         let mut st = self
@@ -593,9 +610,115 @@ impl MapDb {
         Ok(StackedDescriptors { images: ranges, descriptors })
     }
 
+    // ---------------------------------------------------------------- metadata and retrieval
+
+    /// Sets a metadata key (insert or replace), e.g. the mapper's `build_state`.
+    pub fn set_metadata(&self, key: &str, value: &str) -> Result<()> {
+        self.conn
+            .execute("INSERT OR REPLACE INTO metadata(key, value) VALUES (?1, ?2)", params![key, value])
+            .map_err(self.err("write metadata"))?;
+        Ok(())
+    }
+
+    /// A metadata value, `None` if the key is not set.
+    pub fn metadata(&self, key: &str) -> Result<Option<String>> {
+        self.conn.query_row("SELECT value FROM metadata WHERE key = ?1", [key], |r| r.get(0)).optional().map_err(self.err("read metadata"))
+    }
+
+    /// Stores (replacing any earlier one) the retrieval vocabulary and every image's global
+    /// descriptor in ONE transaction. `globals` must name stored images and have `vocabulary.k`
+    /// values each.
+    pub fn set_vocabulary(&mut self, vocabulary: &Vocabulary, globals: &[(ImageId, Vec<f32>)]) -> Result<()> {
+        let (k, dim) = (vocabulary.k, vocabulary.dim);
+        if k == 0 || dim == 0 || vocabulary.centres.len() != k * dim || vocabulary.idf.len() != k {
+            return Err(MapError::invalid(
+                &self.path,
+                format!(
+                    "vocabulary: {} centre values and {} idf weights for k = {k}, dim = {dim}",
+                    vocabulary.centres.len(),
+                    vocabulary.idf.len()
+                ),
+            ));
+        }
+        if let Some((id, g)) = globals.iter().find(|(_, g)| g.len() != k) {
+            return Err(MapError::invalid(&self.path, format!("global descriptor of image {id}: {} values, vocabulary k is {k}", g.len())));
+        }
+        let f32_blob = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let path = self.path.clone();
+        let e = |what: &'static str| {
+            let path = path.clone();
+            move |err| MapError::sqlite(&path, what, err)
+        };
+        let tx = self.conn.transaction().map_err(e("begin"))?;
+        tx.execute_batch("DELETE FROM global_descriptors; DELETE FROM vocabulary;").map_err(e("clear the vocabulary"))?;
+        tx.execute(
+            "INSERT INTO vocabulary(id, k, dim, centres, idf) VALUES (1, ?1, ?2, ?3, ?4)",
+            params![k as i64, dim as i64, f32_blob(&vocabulary.centres), f32_blob(&vocabulary.idf)],
+        )
+        .map_err(e("vocabulary"))?;
+        {
+            let mut st =
+                tx.prepare("INSERT INTO global_descriptors(image_id, dim, data) VALUES (?1, ?2, ?3)").map_err(e("global descriptors"))?;
+            for (id, g) in globals {
+                st.execute(params![id.0, k as i64, f32_blob(g)]).map_err(|err| match &err {
+                    rusqlite::Error::SqliteFailure(f, _) if f.code == rusqlite::ErrorCode::ConstraintViolation => {
+                        MapError::invalid(&self.path, format!("global descriptor of image {id}: no such image, or given twice"))
+                    }
+                    _ => MapError::sqlite(&self.path, "global descriptors", err),
+                })?;
+            }
+        }
+        tx.commit().map_err(e("commit the vocabulary"))
+    }
+
+    /// The retrieval vocabulary, `None` if the map has none (an unfinished build).
+    pub fn vocabulary(&self) -> Result<Option<Vocabulary>> {
+        let row: Option<(i64, i64, Vec<u8>, Vec<u8>)> = self
+            .conn
+            .query_row("SELECT k, dim, centres, idf FROM vocabulary WHERE id = 1", [], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+            .optional()
+            .map_err(self.err("vocabulary"))?;
+        let Some((k, dim, c, idf)) = row else { return Ok(None) };
+        let (k, dim) = (k as usize, dim as usize);
+        if c.len() != 4 * k * dim || idf.len() != 4 * k {
+            return Err(MapError::corrupt(
+                &self.path,
+                format!("vocabulary blobs of {} and {} bytes for k = {k}, dim = {dim}", c.len(), idf.len()),
+            ));
+        }
+        Ok(Some(Vocabulary { k, dim, centres: decode_f32(&c), idf: decode_f32(&idf) }))
+    }
+
+    /// Every image's global descriptor, by image id.
+    pub fn global_descriptors(&self) -> Result<Vec<(ImageId, Vec<f32>)>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT image_id, dim, data FROM global_descriptors ORDER BY image_id")
+            .map_err(self.err("global descriptors"))?;
+        let rows: Vec<(i64, i64, Vec<u8>)> = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+            .and_then(|rows| rows.collect())
+            .map_err(self.err("global descriptors"))?;
+        rows.into_iter()
+            .map(|(id, dim, data)| {
+                if data.len() != 4 * dim as usize {
+                    return Err(MapError::corrupt(
+                        &self.path,
+                        format!("global descriptor of image {id}: {} bytes for dim {dim}", data.len()),
+                    ));
+                }
+                Ok((ImageId(id), decode_f32(&data)))
+            })
+            .collect()
+    }
+
     pub(crate) fn conn(&self) -> &Connection {
         &self.conn
     }
+}
+
+fn decode_f32(b: &[u8]) -> Vec<f32> {
+    b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
 }
 
 fn configure(conn: &Connection, path: &Path) -> Result<()> {

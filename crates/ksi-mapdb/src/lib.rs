@@ -26,5 +26,5 @@ pub use error::{MapError, Result};
 pub use export::{ExportStats, PlyColour, colmap_camera};
 pub use types::{
     CameraId, DType, DescriptorData, Descriptors, ImageId, ImageRecord, KEYPOINT_BYTES, Keypoint, MapMeta, Observation, Point3dRecord,
-    PointId, StackedDescriptors, StoredImage, StoredPoint,
+    PointId, StackedDescriptors, StoredImage, StoredPoint, Vocabulary,
 };

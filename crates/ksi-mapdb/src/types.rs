@@ -279,3 +279,16 @@ impl StackedDescriptors {
         self.images.get(i).filter(|(_, r)| r.contains(&row)).map(|(id, r)| (*id, (row - r.start) as u32))
     }
 }
+
+/// The bag-of-visual-words vocabulary of a map (see `schemas/map.sql`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vocabulary {
+    /// Number of words.
+    pub k: usize,
+    /// Values per centre.
+    pub dim: usize,
+    /// Row-major `k` x `dim` centres.
+    pub centres: Vec<f32>,
+    /// Inverse document frequency of each word.
+    pub idf: Vec<f32>,
+}

@@ -136,9 +136,12 @@ fn wrong_user_version_is_named() {
     MapDb::create(&path, &meta(8)).expect("create").close().expect("close");
     rusqlite::Connection::open(&path).expect("raw").execute_batch("PRAGMA user_version = 7").expect("set");
     let e = MapDb::open(&path).expect_err("version");
-    assert!(matches!(e, MapError::Version { found: 7, expected: 1, .. }), "{e:?}");
+    assert!(matches!(e, MapError::Version { found: 7, expected: ksi_mapdb::SCHEMA_VERSION, .. }), "{e:?}");
     let msg = e.to_string();
-    assert!(msg.contains("old.map.db") && msg.contains("version 7") && msg.contains("reads version 1"), "{msg}");
+    assert!(
+        msg.contains("old.map.db") && msg.contains("version 7") && msg.contains(&format!("reads version {}", ksi_mapdb::SCHEMA_VERSION)),
+        "{msg}"
+    );
 }
 
 #[test]

@@ -1,0 +1,106 @@
+//! The KSI mapper and localiser: `ksi-map build march/` and `ksi-loc query september/`.
+//!
+//! Build ([`build_map`]) takes a session with GT poses (and annotations, or another
+//! [`MaskSource`]) and gives a map database (`ksi-mapdb`): per image its keypoints with plain and
+//! KSI-enriched descriptors; image pairs from the poses (k nearest camera centres, viewing angle
+//! below 30 deg); matches verified against the known relative pose (Sampson distance); tracks by
+//! union-find; points triangulated from the known poses (`ksi_geom::triangulate_track`) with
+//! angle and reprojection filters, each labelled with the class and track id of the instance its
+//! keypoints lie on; and a bag-of-words vocabulary for retrieval.
+//!
+//! Query ([`localise_session`]) takes a session and a map and gives one [`QueryResult`] per
+//! frame: retrieval of the top-k map images (by a pose prior via kiddo, or by the global
+//! descriptor), 2D-3D correspondences by matching against the retrieved images' keypoints that
+//! carry 3D points, `ksi_geom::pnp_ransac`, an explicit status (never a fallback pose), and the
+//! semantic answer (row and trunk next to the camera). [`eval`] scores them against GT in the
+//! layout of the paper's localisation table; [`report`] writes PNG plots and an HTML page.
+//!
+//! Written here: the pipeline glue, pairs, union-find tracks, the k-means vocabulary (a few
+//! dozen lines; no maintained crate offers k-means over f32 rows without pulling in ndarray and
+//! BLAS) and the PNG plots (lines and dots; no plotting crate is needed for three figures).
+//! Wrapped: SIFT/ORB (`ksi-features`), KSI (`ksi-semantic`), matching (`ksi-match`), the k-d
+//! tree (`kiddo`), triangulation and PnP (`ksi-geom`), SQLite (`ksi-mapdb`).
+
+mod build;
+pub mod eval;
+mod extract;
+mod masks;
+mod pairs;
+mod plot;
+mod query;
+pub mod report;
+mod tracks;
+mod vocab;
+pub mod world;
+
+pub use build::{BuildOptions, BuildStats, build_map};
+pub use extract::{Extractor, FeatureKind, ImageFeatures, KsiOptions};
+pub use masks::{AnnotationMasks, MaskSource, NoMasks};
+pub use pairs::{PairOptions, pairs_from_poses};
+pub use query::{
+    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStatus, SemanticAnswer, localise_session, localise_with, localised_poses,
+    query_log,
+};
+pub use tracks::UnionFind;
+pub use vocab::{VocabOptions, learn_vocabulary};
+
+/// Errors of the mapper and localiser; each names the input at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum MapperError {
+    /// Session or file input.
+    #[error(transparent)]
+    Core(#[from] ksi_core::CoreError),
+    /// The map database.
+    #[error(transparent)]
+    Map(#[from] ksi_mapdb::MapError),
+    /// Feature extraction failed on an image.
+    #[error("{image}: features: {source}")]
+    Features {
+        /// The image.
+        image: String,
+        /// Why.
+        source: ksi_features::FeatureError,
+    },
+    /// KSI enrichment failed on an image.
+    #[error("{image}: KSI: {source}")]
+    Semantic {
+        /// The image.
+        image: String,
+        /// Why.
+        source: ksi_semantic::SemanticError,
+    },
+    /// Matching failed.
+    #[error("matching {what}: {source}")]
+    Match {
+        /// Which images.
+        what: String,
+        /// Why.
+        source: ksi_match::MatchError,
+    },
+    /// A geometric solver failed where the caller needs it to succeed.
+    #[error("{what}: {source}")]
+    Geom {
+        /// What was being solved.
+        what: String,
+        /// Why.
+        source: ksi_geom::GeomError,
+    },
+    /// The input cannot be used (missing poses, options out of range, map built differently, ...).
+    #[error("{0}")]
+    Input(String),
+    /// Writing an output file.
+    #[error("{path}: {message}")]
+    Output {
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// Result alias of this crate.
+pub type Result<T, E = MapperError> = std::result::Result<T, E>;
+
+pub(crate) fn input(msg: impl Into<String>) -> MapperError {
+    MapperError::Input(msg.into())
+}

@@ -1,0 +1,487 @@
+//! `ksi-loc query`: localise every frame of a session against a map.
+//!
+//! Per query: features (+ KSI when asked; the map must hold enriched descriptors), retrieval of
+//! the top-k map images (nearest centres to a pose prior through a kiddo k-d tree, or highest
+//! cosine similarity of the bag-of-words global descriptors), matching against each retrieved
+//! image (MNN + ratio over all its keypoints, then keeping matches whose map keypoint observes a
+//! 3D point; a query keypoint matched to several points keeps the closest descriptor), PnP
+//! RANSAC (`ksi_geom::pnp_ransac`). A query that fails gets status `failed` with the reason and
+//! NO pose: there is no fallback to the retrieved image's pose.
+//!
+//! The pose prior `gps` is synthetic: the GT camera centre plus isotropic horizontal Gaussian
+//! noise of `sigma` metres (seeded), standing in for a GNSS fix.
+
+use std::collections::HashMap;
+use std::num::NonZeroUsize;
+use std::path::Path;
+use std::time::Instant;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use ksi_core::{Camera, Class, Pose, Session};
+use ksi_geom::{PnpOptions, pnp_ransac};
+use ksi_mapdb::{Descriptors, MapDb};
+use ksi_match::MatchOptions;
+use nalgebra::{Point2, Point3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde::Serialize;
+
+use crate::extract::match_descriptors;
+use crate::vocab::global_descriptor;
+use crate::world::WorldInfo;
+use crate::{Extractor, FeatureKind, KsiOptions, MaskSource, Result, input};
+
+/// Where retrieval starts from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Prior {
+    /// No prior: bag-of-words retrieval.
+    None,
+    /// Synthetic GNSS: GT centre + horizontal Gaussian noise of `sigma_m` metres.
+    Gps {
+        /// Noise standard deviation per horizontal axis, metres.
+        sigma_m: f64,
+        /// Noise seed.
+        seed: u64,
+    },
+}
+
+/// Options of [`localise_session`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct QueryOptions {
+    /// Match with the KSI-enriched descriptors.
+    pub ksi: bool,
+    /// Retrieval prior.
+    pub prior: Prior,
+    /// Map images retrieved per query.
+    pub top_k: usize,
+    /// Keypoints per query image.
+    pub max_keypoints: usize,
+    /// MNN + ratio.
+    pub matching: MatchOptions,
+    /// PnP RANSAC.
+    pub pnp: PnpOptions,
+    /// Use at most this many frames (0 = all).
+    pub frames: usize,
+    /// Progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for QueryOptions {
+    fn default() -> Self {
+        Self {
+            ksi: false,
+            prior: Prior::None,
+            top_k: 5,
+            max_keypoints: 2000,
+            matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
+            pnp: PnpOptions::default(),
+            frames: 0,
+            progress: false,
+        }
+    }
+}
+
+/// Outcome of one query.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QueryStatus {
+    /// A pose was estimated.
+    Localised,
+    /// No pose (see the reason).
+    Failed,
+}
+
+/// Which row and trunk a localised query is next to (from the map's labelled points).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SemanticAnswer {
+    /// Lane (`rows a-b`) of the estimated position, when the world is known.
+    pub lane: Option<String>,
+    /// Track id of the nearest trunk instance in the map (centroid of its points).
+    pub trunk_track: Option<u64>,
+    /// Row of that trunk (world.json).
+    pub trunk_row: Option<usize>,
+    /// Horizontal distance from the estimated camera centre to that trunk, metres.
+    pub distance_m: Option<f64>,
+    /// GT: the trunk nearest to the GT camera centre (world.json).
+    pub gt_trunk_track: Option<u64>,
+    /// Whether the answer names the GT trunk.
+    pub correct: Option<bool>,
+}
+
+/// One query's result (one line of the per-query log).
+#[derive(Debug, Clone, Serialize)]
+pub struct QueryResult {
+    /// Frame index in the session.
+    pub frame: usize,
+    /// Image path.
+    pub image: String,
+    /// Stamp, seconds.
+    pub stamp: f64,
+    /// Localised or failed.
+    pub status: QueryStatus,
+    /// Why it failed (or `null`).
+    pub reason: Option<String>,
+    /// Retrieved map images, best first.
+    pub retrieved: Vec<String>,
+    /// Keypoints in the query.
+    pub keypoints: usize,
+    /// 2D-3D correspondences given to PnP.
+    pub matches: usize,
+    /// PnP inliers.
+    pub inliers: usize,
+    /// Wall time of the query (features, retrieval, matching, PnP), milliseconds.
+    pub time_ms: f64,
+    /// Estimated world_from_camera `[tx, ty, tz, qx, qy, qz, qw]` (only when localised).
+    pub pose: Option<[f64; 7]>,
+    /// Lane of the GT position (`all` without world.json).
+    pub gt_lane: String,
+    /// Translation error vs GT, metres.
+    pub t_err_m: Option<f64>,
+    /// Rotation error vs GT, degrees.
+    pub r_err_deg: Option<f64>,
+    /// Semantic answer.
+    pub semantic: Option<SemanticAnswer>,
+    /// Inlier correspondences: (query pixel, map image index, map pixel), for the match figure.
+    #[serde(skip)]
+    pub inlier_pairs: Vec<(Point2<f64>, usize, Point2<f64>)>,
+    /// Estimated pose.
+    #[serde(skip)]
+    pub world_from_camera: Option<Pose>,
+}
+
+/// Pose as `[tx, ty, tz, qx, qy, qz, qw]`.
+pub(crate) fn pose7(p: &Pose) -> [f64; 7] {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    [t.x, t.y, t.z, q.i, q.j, q.k, q.w]
+}
+
+struct MapImage {
+    name: String,
+    pose: Pose,
+    keypoints: Vec<Point2<f64>>,
+    desc: Descriptors,
+    /// keypoint index -> point index.
+    obs: HashMap<u32, usize>,
+}
+
+/// A map loaded for localisation.
+pub struct LocalisedMap {
+    /// The map's camera.
+    pub camera: Camera,
+    images: Vec<MapImage>,
+    /// Point positions.
+    pub points: Vec<Point3<f64>>,
+    /// Point labels.
+    pub labels: Vec<(Option<Class>, Option<u64>)>,
+    vocab: Option<ksi_mapdb::Vocabulary>,
+    globals: Vec<Vec<f32>>,
+    tree: ImmutableKdTree<f64, 3>,
+    /// Trunk instances: (track id, centroid).
+    trunks: Vec<(u64, Point3<f64>)>,
+    /// Feature type of the map.
+    pub feature: FeatureKind,
+    enriched: bool,
+}
+
+impl LocalisedMap {
+    /// Loads the map with its plain or enriched descriptors.
+    pub fn load(db: &MapDb, enriched: bool) -> Result<Self> {
+        let path = db.path().display().to_string();
+        let feature = FeatureKind::from_name(&db.meta().feature_type)
+            .ok_or_else(|| input(format!("{path}: feature type `{}` is not one ksi-loc knows", db.meta().feature_type)))?;
+        if let Some(state) = db.metadata("build_state")?
+            && state != "complete"
+        {
+            return Err(input(format!("{path}: the build did not finish (build_state `{state}`); run `ksi-map build --resume`")));
+        }
+        let camera = db.cameras()?.into_iter().next().map(|c| c.1).ok_or_else(|| input(format!("{path}: the map has no camera")))?;
+        let stored = db.images()?;
+        if stored.is_empty() {
+            return Err(input(format!("{path}: the map has no images")));
+        }
+        let points = db.points3d()?;
+        let index_of: HashMap<i64, usize> = points.iter().enumerate().map(|(k, p)| (p.id.0, k)).collect();
+        let mut images = Vec::with_capacity(stored.len());
+        let mut id_to_index = HashMap::new();
+        for s in &stored {
+            let desc = db.descriptors(s.id, enriched)?.ok_or_else(|| {
+                input(format!(
+                    "{path}: image `{}` has no KSI descriptors (the map was built with --no-ksi); query with --no-ksi",
+                    s.record.name
+                ))
+            })?;
+            let obs = db.observations_of_image(s.id)?.into_iter().filter_map(|(kp, pid)| index_of.get(&pid.0).map(|&k| (kp, k))).collect();
+            id_to_index.insert(s.id, images.len());
+            images.push(MapImage {
+                name: s.record.name.clone(),
+                pose: s.record.world_from_camera,
+                keypoints: db.keypoints(s.id)?.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect(),
+                desc,
+                obs,
+            });
+        }
+        let vocab = db.vocabulary()?;
+        let mut globals = vec![Vec::new(); images.len()];
+        for (id, g) in db.global_descriptors()? {
+            if let Some(&k) = id_to_index.get(&id) {
+                globals[k] = g;
+            }
+        }
+        let centres: Vec<[f64; 3]> = images.iter().map(|m| m.pose.translation.vector.into()).collect();
+        let tree = ImmutableKdTree::new_from_slice(&centres).map_err(|e| input(format!("{path}: k-d tree of image centres: {e:?}")))?;
+        let mut acc: HashMap<u64, (nalgebra::Vector3<f64>, usize)> = HashMap::new();
+        for p in &points {
+            if let (Some(Class::Trunk), Some(t)) = (p.record.class, p.record.track_id) {
+                let e = acc.entry(t).or_insert((nalgebra::Vector3::zeros(), 0));
+                e.0 += p.record.xyz.coords;
+                e.1 += 1;
+            }
+        }
+        let mut trunks: Vec<(u64, Point3<f64>)> = acc.into_iter().map(|(t, (s, n))| (t, Point3::from(s / n as f64))).collect();
+        trunks.sort_by_key(|t| t.0);
+        Ok(Self {
+            camera,
+            images,
+            labels: points.iter().map(|p| (p.record.class, p.record.track_id)).collect(),
+            points: points.into_iter().map(|p| p.record.xyz).collect(),
+            vocab,
+            globals,
+            tree,
+            trunks,
+            feature,
+            enriched,
+        })
+    }
+
+    /// Number of map images.
+    pub fn num_images(&self) -> usize {
+        self.images.len()
+    }
+
+    /// Name and pose of map image `k`.
+    pub fn image(&self, k: usize) -> (&str, &Pose) {
+        (&self.images[k].name, &self.images[k].pose)
+    }
+
+    /// Trunk instances of the map: (track id, centroid of its points).
+    pub fn trunks(&self) -> &[(u64, Point3<f64>)] {
+        &self.trunks
+    }
+
+    fn retrieve(&self, plain: &Descriptors, prior: Option<Point3<f64>>, top_k: usize) -> Result<Vec<usize>> {
+        let k = top_k.clamp(1, self.images.len());
+        if let Some(c) = prior {
+            let n = NonZeroUsize::new(k).unwrap_or(NonZeroUsize::MIN);
+            return Ok(self
+                .tree
+                .query(&[c.x, c.y, c.z])
+                .nearest_n::<SquaredEuclidean<f64>>(n)
+                .execute()
+                .into_iter()
+                .map(|r| r.item as usize)
+                .collect());
+        }
+        let vocab =
+            self.vocab.as_ref().ok_or_else(|| input("the map has no vocabulary; rebuild it, or give a pose prior (--prior gps)"))?;
+        let g = global_descriptor(vocab, plain);
+        let mut sims: Vec<(f32, usize)> =
+            self.globals.iter().enumerate().map(|(i, h)| (h.iter().zip(&g).map(|(a, b)| a * b).sum::<f32>(), i)).collect();
+        sims.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        Ok(sims.into_iter().take(k).map(|s| s.1).collect())
+    }
+
+    /// Nearest trunk instance to a position: (track id, horizontal distance).
+    pub fn nearest_trunk(&self, p: &Point3<f64>) -> Option<(u64, f64)> {
+        self.trunks.iter().map(|(t, c)| (*t, ((c.x - p.x).powi(2) + (c.y - p.y).powi(2)).sqrt())).min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
+/// Localises frames `0..n` of `session_dir` against the map at `map_path`. `world` (optional)
+/// groups results by lane and checks semantic answers.
+pub fn localise_session(
+    session_dir: &Path,
+    map_path: &Path,
+    masks: &dyn MaskSource,
+    world: Option<&WorldInfo>,
+    opts: &QueryOptions,
+) -> Result<Vec<QueryResult>> {
+    let session = Session::open(session_dir)?;
+    let db = MapDb::open_read_only(map_path)?;
+    let map = LocalisedMap::load(&db, opts.ksi)?;
+    drop(db);
+    localise_with(&session, &map, masks, world, opts)
+}
+
+/// [`localise_session`] with an opened session and a loaded map.
+pub fn localise_with(
+    session: &Session,
+    map: &LocalisedMap,
+    masks: &dyn MaskSource,
+    world: Option<&WorldInfo>,
+    opts: &QueryOptions,
+) -> Result<Vec<QueryResult>> {
+    if opts.ksi != map.enriched {
+        return Err(input("internal: map loaded with the other descriptor kind"));
+    }
+    let gt = session.read_poses()?;
+    if matches!(opts.prior, Prior::Gps { .. }) && gt.is_none() {
+        return Err(input(format!(
+            "{}: --prior gps needs poses.tum: the synthetic GPS prior is the GT centre plus noise",
+            session.root().display()
+        )));
+    }
+    if session.camera().width != map.camera.width || session.camera().height != map.camera.height {
+        return Err(input(format!(
+            "{}: images are {}x{} but the map's camera is {}x{}",
+            session.root().display(),
+            session.camera().width,
+            session.camera().height,
+            map.camera.width,
+            map.camera.height
+        )));
+    }
+    let extractor = Extractor::new(map.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?;
+    let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
+    let mut rng = match opts.prior {
+        Prior::Gps { seed, .. } => ChaCha8Rng::seed_from_u64(seed),
+        Prior::None => ChaCha8Rng::seed_from_u64(0),
+    };
+    let pb = crate::build::bar(opts.progress, n, "queries");
+    let camera = session.camera().clone();
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let gt_pose = gt.as_ref().map(|g| g[i].world_from_camera);
+        let prior = match (opts.prior, gt_pose) {
+            (Prior::Gps { sigma_m, .. }, Some(p)) => {
+                let c = p.translation.vector;
+                let (dx, dy) = (gauss(&mut rng) * sigma_m, gauss(&mut rng) * sigma_m);
+                Some(Point3::new(c.x + dx, c.y + dy, c.z))
+            }
+            _ => None,
+        };
+        let t = Instant::now();
+        let frame = &session.meta.frames[i];
+        let rgb = session.read_image(i)?;
+        let ann = masks.masks(session, i, &rgb)?;
+        let gray = image::DynamicImage::ImageRgb8(rgb).to_luma8();
+        let f = extractor.extract(&gray, ann.as_ref(), &frame.image)?;
+        let desc = f.descriptors(opts.ksi).ok_or_else(|| input("internal: enriched descriptors missing"))?;
+        let retrieved = map.retrieve(&f.plain, prior, opts.top_k)?;
+        // 2D-3D candidates: query keypoint -> (distance, point, map image, map keypoint).
+        let mut best: HashMap<u32, (f32, usize, usize, u32)> = HashMap::new();
+        for &r in &retrieved {
+            let m = &map.images[r];
+            let matches = match_descriptors(desc, &m.desc, &opts.matching, &format!("{} against map image `{}`", frame.image, m.name))?;
+            for (&(q, t), &d) in matches.pairs.iter().zip(&matches.distances) {
+                if let Some(&p) = m.obs.get(&t) {
+                    let e = best.entry(q).or_insert((f32::INFINITY, p, r, t));
+                    if d < e.0 {
+                        *e = (d, p, r, t);
+                    }
+                }
+            }
+        }
+        let mut corr: Vec<(u32, (f32, usize, usize, u32))> = best.into_iter().collect();
+        corr.sort_by_key(|c| c.0);
+        let world_pts: Vec<Point3<f64>> = corr.iter().map(|c| map.points[c.1.1]).collect();
+        let pixels: Vec<Point2<f64>> =
+            corr.iter().map(|c| Point2::new(f.keypoints[c.0 as usize].x as f64, f.keypoints[c.0 as usize].y as f64)).collect();
+        let pnp = if corr.len() < 4 {
+            Err(format!("{} 2D-3D correspondences, PnP needs at least 4", corr.len()))
+        } else {
+            pnp_ransac(&camera, &world_pts, &pixels, &opts.pnp).map_err(|e| format!("PnP: {e}"))
+        };
+        let time_ms = t.elapsed().as_secs_f64() * 1000.0;
+        let gt_lane = match (world, gt_pose) {
+            (Some(w), Some(p)) => w.lane_of(p.translation.vector.x, p.translation.vector.y),
+            _ => "all".into(),
+        };
+        let mut r = QueryResult {
+            frame: i,
+            image: frame.image.clone(),
+            stamp: frame.timestamp,
+            status: QueryStatus::Failed,
+            reason: None,
+            retrieved: retrieved.iter().map(|&k| map.images[k].name.clone()).collect(),
+            keypoints: f.keypoints.len(),
+            matches: corr.len(),
+            inliers: 0,
+            time_ms,
+            pose: None,
+            gt_lane,
+            t_err_m: None,
+            r_err_deg: None,
+            semantic: None,
+            inlier_pairs: Vec::new(),
+            world_from_camera: None,
+        };
+        match pnp {
+            Err(e) => r.reason = Some(e),
+            Ok(p) => {
+                r.status = QueryStatus::Localised;
+                r.inliers = p.num_inliers;
+                r.pose = Some(pose7(&p.world_from_camera));
+                r.world_from_camera = Some(p.world_from_camera);
+                r.inlier_pairs = corr
+                    .iter()
+                    .zip(&p.inliers)
+                    .filter(|(_, ok)| **ok)
+                    .map(|(c, _)| (pixels_of(&f.keypoints, c.0), c.1.2, map.images[c.1.2].keypoints[c.1.3 as usize]))
+                    .collect();
+                if let Some(g) = gt_pose {
+                    r.t_err_m = Some((p.world_from_camera.translation.vector - g.translation.vector).norm());
+                    r.r_err_deg = Some(p.world_from_camera.rotation.angle_to(&g.rotation).to_degrees());
+                }
+                let c = Point3::from(p.world_from_camera.translation.vector);
+                let near = map.nearest_trunk(&c);
+                let gt_trunk = match (world, gt_pose) {
+                    (Some(w), Some(g)) => w.nearest_trunk(g.translation.vector.x, g.translation.vector.y).map(|o| o.0.track_id),
+                    _ => None,
+                };
+                r.semantic = Some(SemanticAnswer {
+                    lane: world.map(|w| w.lane_of(c.x, c.y)),
+                    trunk_track: near.map(|n| n.0),
+                    trunk_row: near.and_then(|n| world.and_then(|w| w.row_of_track(n.0))),
+                    distance_m: near.map(|n| n.1),
+                    gt_trunk_track: gt_trunk,
+                    correct: match (near, gt_trunk) {
+                        (Some(n), Some(g)) => Some(n.0 == g),
+                        _ => None,
+                    },
+                });
+            }
+        }
+        out.push(r);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok(out)
+}
+
+fn pixels_of(kps: &[ksi_features::Keypoint], k: u32) -> Point2<f64> {
+    Point2::new(kps[k as usize].x as f64, kps[k as usize].y as f64)
+}
+
+/// Standard normal draw (Box-Muller).
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// The per-query log: one JSON object per line.
+pub fn query_log(results: &[QueryResult]) -> String {
+    let mut s = String::new();
+    for r in results {
+        s.push_str(&serde_json::to_string(r).unwrap_or_default());
+        s.push('\n');
+    }
+    s
+}
+
+/// The localised queries as TUM poses (failed queries are left out, never given a pose).
+pub fn localised_poses(results: &[QueryResult]) -> Vec<ksi_core::StampedPose> {
+    results.iter().filter_map(|r| r.world_from_camera.map(|p| ksi_core::StampedPose { timestamp: r.stamp, world_from_camera: p })).collect()
+}

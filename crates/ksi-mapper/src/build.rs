@@ -18,7 +18,7 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use ksi_core::{Camera, Class, Pose, Session};
 use ksi_geom::{TriangulationOptions, View, triangulate_track};
-use ksi_mapdb::{CameraId, Descriptors, ImageId, ImageRecord, MapDb, MapMeta, Observation, Point3dRecord};
+use ksi_mapdb::{Descriptors, ImageId, ImageRecord, MapDb, MapMeta, Observation, Point3dRecord};
 use ksi_match::MatchOptions;
 use nalgebra::{Matrix3, Point2, Vector3};
 use rayon::prelude::*;
@@ -256,7 +256,10 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
         let db = MapDb::open(map_path)?;
         let stored = db.metadata("build_options")?.unwrap_or_default();
         // An empty `build_options` means the first build was killed right after creating the file.
-        if (!stored.is_empty() && stored != identity) || db.meta().feature_type != meta.feature_type || db.meta().ksi_params != meta.ksi_params {
+        if (!stored.is_empty() && stored != identity)
+            || db.meta().feature_type != meta.feature_type
+            || db.meta().ksi_params != meta.ksi_params
+        {
             return Err(input(format!(
                 "{}: was built with options {stored} and KSI {}; this build asks for {identity} and KSI {}: resume with the same options or remove the map",
                 map_path.display(),

@@ -142,7 +142,8 @@ fn child_build() {
         return;
     };
     let resume = std::env::var("KSI_MAPPER_CHILD_RESUME").is_ok();
-    ksi_mapper::build_map(Path::new(&session), Path::new(&map), &AnnotationMasks, &BuildOptions { resume, ..small_build() }).expect("child build");
+    ksi_mapper::build_map(Path::new(&session), Path::new(&map), &AnnotationMasks, &BuildOptions { resume, ..small_build() })
+        .expect("child build");
 }
 
 #[test]
@@ -193,7 +194,8 @@ fn a_killed_build_resumes_and_the_map_checks() {
     let other = BuildOptions { resume: true, max_keypoints: 500, ..small_build() };
     let e = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &other).expect_err("other options");
     assert!(e.to_string().contains("same options"), "{e}");
-    let stats = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &BuildOptions { resume: true, ..small_build() }).expect("resume");
+    let stats =
+        ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &BuildOptions { resume: true, ..small_build() }).expect("resume");
     assert_eq!((stats.images, stats.resumed_images), (16, partial));
     let db = MapDb::open_read_only(&map).expect("open");
     let report = db.check().expect("check");

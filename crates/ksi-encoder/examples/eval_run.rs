@@ -28,8 +28,9 @@ fn main() -> Result<()> {
     let out = out.context("usage: eval_run <out_dir> --encoder enc.onnx <session>...")?;
     let path = encoder.context("--encoder is required")?;
     let enc = ksi_encoder::OnnxMaskEncoder::load(&path).with_context(|| format!("loading {}", path.display()))?;
-    let mut opts = EvalOptions { frames_limit: frames, progress: true, trained_encoder: Some(SharedEncoder(Arc::new(enc))), ..EvalOptions::default() }
-        .with_variants(&Variants { alphas, normalisation: true, concat: true, orb_append: true, trained: true, two_pass });
+    let mut opts =
+        EvalOptions { frames_limit: frames, progress: true, trained_encoder: Some(SharedEncoder(Arc::new(enc))), ..EvalOptions::default() }
+            .with_variants(&Variants { alphas, normalisation: true, concat: true, orb_append: true, trained: true, two_pass });
     opts.matching.ratio = ratio;
     let t = std::time::Instant::now();
     let md = eval_matching_cmd_with(&sessions, Some(&out), &opts)?;

@@ -70,7 +70,13 @@ fn main() -> Result<()> {
         .collect();
     let refs: Vec<&Mask> = masks.iter().collect();
     let kps: Vec<Keypoint> = (0..n_kp)
-        .map(|_| Keypoint { x: rng.random_range(0.0..width as f32), y: rng.random_range(0.0..height as f32), size: 4.0, angle: 0.0, response: 1.0 })
+        .map(|_| Keypoint {
+            x: rng.random_range(0.0..width as f32),
+            y: rng.random_range(0.0..height as f32),
+            size: 4.0,
+            angle: 0.0,
+            response: 1.0,
+        })
         .collect();
     let desc: Vec<f32> = (0..n_kp * dim).map(|_| rng.random::<f32>()).collect();
 

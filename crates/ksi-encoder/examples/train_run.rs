@@ -11,7 +11,8 @@ use ksi_encoder::{TrainEncoderOptions, TrainOptions, train_encoder};
 fn main() -> Result<()> {
     let mut args = std::env::args().skip(1);
     let (mut world, mut out, mut quick, mut max_frames) = (None, PathBuf::from("encoder.onnx"), false, 0usize);
-    let mut opts = TrainEncoderOptions { train: TrainOptions { progress: true, ..TrainOptions::default() }, ..TrainEncoderOptions::default() };
+    let mut opts =
+        TrainEncoderOptions { train: TrainOptions { progress: true, ..TrainOptions::default() }, ..TrainEncoderOptions::default() };
     while let Some(a) = args.next() {
         let mut val = |name: &str| args.next().with_context(|| format!("{name} needs a value"));
         match a.as_str() {
@@ -37,7 +38,13 @@ fn main() -> Result<()> {
         eprintln!("world generated in {:.1} s", t.elapsed().as_secs_f64());
     }
     let (report, meta) = train_encoder(&sessions, &out, &opts)?;
-    println!("trained on {} masks ({} available) in {:.1} s, {} steps", report.masks, meta.get("ksi.masks_available").unwrap_or("?"), report.seconds, report.step_losses.len());
+    println!(
+        "trained on {} masks ({} available) in {:.1} s, {} steps",
+        report.masks,
+        meta.get("ksi.masks_available").unwrap_or("?"),
+        report.seconds,
+        report.step_losses.len()
+    );
     for (e, l) in report.epoch_losses.iter().enumerate() {
         println!("epoch {:>3}: mean BCE {l:.5}", e + 1);
     }

@@ -49,7 +49,11 @@ impl MaskSet {
     /// A set from ready-made grids (tests, other sources).
     pub fn from_grids(grids: Vec<f32>) -> Result<Self> {
         if !grids.len().is_multiple_of(Self::CELLS) {
-            return Err(EncoderError::Shape { what: "mask grids: values, a multiple of 128 x 128".into(), expected: Self::CELLS, got: grids.len() });
+            return Err(EncoderError::Shape {
+                what: "mask grids: values, a multiple of 128 x 128".into(),
+                expected: Self::CELLS,
+                got: grids.len(),
+            });
         }
         let available = grids.len() / Self::CELLS;
         Ok(Self { grids, sessions: Vec::new(), available })
@@ -68,7 +72,9 @@ pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize,
     }
     let opened: Vec<Session> = sessions
         .iter()
-        .map(|p| Session::open(p).map_err(|e| EncoderError::Data { context: format!("opening session {}", p.display()), message: e.to_string() }))
+        .map(|p| {
+            Session::open(p).map_err(|e| EncoderError::Data { context: format!("opening session {}", p.display()), message: e.to_string() })
+        })
         .collect::<Result<_>>()?;
     // Pass 1: which (session, frame, instance) are selected.
     let mut refs: Vec<(usize, usize, usize)> = Vec::new();
@@ -91,7 +97,10 @@ pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize,
     }
     let available = refs.len();
     if available == 0 {
-        return Err(EncoderError::NoMasks { sessions: sessions.iter().map(|p| p.display().to_string()).collect(), classes: classes.classes().iter().map(|c| c.name()).collect::<Vec<_>>().join(",") });
+        return Err(EncoderError::NoMasks {
+            sessions: sessions.iter().map(|p| p.display().to_string()).collect(),
+            classes: classes.classes().iter().map(|c| c.name()).collect::<Vec<_>>().join(","),
+        });
     }
     if max_masks > 0 && refs.len() > max_masks {
         refs.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x4D41_534B));
@@ -107,7 +116,11 @@ pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize,
         }
     }
     let pb = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
-    pb.set_style(ProgressStyle::with_template("masks [{bar:30}] {pos}/{len} frames {elapsed_precise}").unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
+    pb.set_style(
+        ProgressStyle::with_template("masks [{bar:30}] {pos}/{len} frames {elapsed_precise}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
     let side = ENCODER_SIDE;
     let chunks: Vec<Vec<f32>> = frames
         .par_iter()
@@ -122,7 +135,9 @@ pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize,
             let mut out = Vec::with_capacity(ks.len() * MaskSet::CELLS);
             for &k in ks.iter() {
                 let inst = &ann.instances[k];
-                let m = inst.mask(ann.width, ann.height).map_err(|e| EncoderError::Data { context: format!("{}: instance {}", ctx(), inst.id), message: e.to_string() })?;
+                let m = inst
+                    .mask(ann.width, ann.height)
+                    .map_err(|e| EncoderError::Data { context: format!("{}: instance {}", ctx(), inst.id), message: e.to_string() })?;
                 if m.area() == 0 {
                     continue;
                 }
@@ -135,7 +150,10 @@ pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize,
     pb.finish_and_clear();
     let grids = chunks.concat();
     if grids.is_empty() {
-        return Err(EncoderError::NoMasks { sessions: sessions.iter().map(|p| p.display().to_string()).collect(), classes: "(all selected masks are empty)".into() });
+        return Err(EncoderError::NoMasks {
+            sessions: sessions.iter().map(|p| p.display().to_string()).collect(),
+            classes: "(all selected masks are empty)".into(),
+        });
     }
     Ok(MaskSet { grids, sessions: sessions.iter().map(|p| display(p)).collect(), available })
 }

@@ -110,7 +110,13 @@ pub fn encoder_onnx(model: &Autoencoder, metadata: &ExportMetadata) -> Result<Ve
             &conv_out,
             &[&prev, &wn, &bn],
             &conv_out,
-            vec![ints("kernel_shape", &[3, 3]), ints("strides", &[2, 2]), ints("pads", &[1, 1, 1, 1]), ints("dilations", &[1, 1]), int("group", 1)],
+            vec![
+                ints("kernel_shape", &[3, 3]),
+                ints("strides", &[2, 2]),
+                ints("pads", &[1, 1, 1, 1]),
+                ints("dilations", &[1, 1]),
+                int("group", 1),
+            ],
         ));
         let relu_out = format!("relu{}", k + 1);
         nodes.push(node("Relu", &relu_out, &[&conv_out], &relu_out, Vec::new()));
@@ -153,7 +159,8 @@ pub fn encoder_onnx(model: &Autoencoder, metadata: &ExportMetadata) -> Result<Ve
 /// Writes the encoder of `model` to `path` atomically.
 pub fn write_encoder_onnx(path: &Path, model: &Autoencoder, metadata: &ExportMetadata) -> Result<()> {
     let bytes = encoder_onnx(model, metadata)?;
-    ksi_core::io::write_atomic(path, &bytes).map_err(|e| EncoderError::Data { context: format!("writing {}", path.display()), message: e.to_string() })
+    ksi_core::io::write_atomic(path, &bytes)
+        .map_err(|e| EncoderError::Data { context: format!("writing {}", path.display()), message: e.to_string() })
 }
 
 /// `YYYY-MM-DDTHH:MM:SSZ` of the current UTC time (civil-from-days, no time-zone database).
@@ -172,4 +179,3 @@ pub fn utc_now_iso() -> String {
     let y = yoe + era * 400 + i64::from(m <= 2);
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
-

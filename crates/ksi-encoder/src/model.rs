@@ -172,7 +172,11 @@ impl Autoencoder {
     pub fn embed(&self, grids: &[f32]) -> Result<Vec<f32>> {
         let cells = SIDE * SIDE;
         if !grids.len().is_multiple_of(cells) {
-            return Err(EncoderError::Shape { what: "mask grids: values, a multiple of 128 x 128".into(), expected: cells, got: grids.len() });
+            return Err(EncoderError::Shape {
+                what: "mask grids: values, a multiple of 128 x 128".into(),
+                expected: cells,
+                got: grids.len(),
+            });
         }
         let n = grids.len() / cells;
         if n == 0 {

@@ -60,7 +60,11 @@ impl OnnxMaskEncoder {
         let input: &TensorInfo = match model.inputs() {
             [one] => one,
             many => many.iter().find(|t| t.name == INPUT_NAME).ok_or_else(|| {
-                bad(format!("{} inputs ({:?}) and none is called `{INPUT_NAME}`", many.len(), many.iter().map(|t| &t.name).collect::<Vec<_>>()))
+                bad(format!(
+                    "{} inputs ({:?}) and none is called `{INPUT_NAME}`",
+                    many.len(),
+                    many.iter().map(|t| &t.name).collect::<Vec<_>>()
+                ))
             })?,
         };
         let s = side();
@@ -76,7 +80,11 @@ impl OnnxMaskEncoder {
         let output: &TensorInfo = match model.outputs() {
             [one] => one,
             many => many.iter().find(|t| t.name == OUTPUT_NAME).ok_or_else(|| {
-                bad(format!("{} outputs ({:?}) and none is called `{OUTPUT_NAME}`", many.len(), many.iter().map(|t| &t.name).collect::<Vec<_>>()))
+                bad(format!(
+                    "{} outputs ({:?}) and none is called `{OUTPUT_NAME}`",
+                    many.len(),
+                    many.iter().map(|t| &t.name).collect::<Vec<_>>()
+                ))
             })?,
         };
         if output.shape.len() != 2 && !output.shape.is_empty() {
@@ -141,7 +149,11 @@ impl OnnxMaskEncoder {
     pub fn encode_grids(&self, grids: &[f32]) -> Result<Vec<f32>> {
         let cells = side() * side();
         if !grids.len().is_multiple_of(cells) {
-            return Err(EncoderError::Shape { what: "mask grids: values, a multiple of 128 x 128".into(), expected: cells, got: grids.len() });
+            return Err(EncoderError::Shape {
+                what: "mask grids: values, a multiple of 128 x 128".into(),
+                expected: cells,
+                got: grids.len(),
+            });
         }
         let n = grids.len() / cells;
         let mut out = Vec::with_capacity(n * self.dim);

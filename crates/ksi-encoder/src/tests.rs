@@ -166,7 +166,14 @@ fn options_and_data_are_checked() {
 #[test]
 fn train_encoder_on_a_tiny_synthetic_session() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let cfg = ksi_sim::SimConfig { max_frames: 2, months: vec![ksi_sim::Month::March], width: 320, height: 180, depth: false, ..ksi_sim::SimConfig::quick() };
+    let cfg = ksi_sim::SimConfig {
+        max_frames: 2,
+        months: vec![ksi_sim::Month::March],
+        width: 320,
+        height: 180,
+        depth: false,
+        ..ksi_sim::SimConfig::quick()
+    };
     ksi_sim::write_world(&cfg, dir.path(), false).expect("world");
     let session = dir.path().join("march");
     let all = collect_masks(std::slice::from_ref(&session), &ksi_semantic::ClassSet::default(), 0, 0, false).expect("masks");

@@ -133,7 +133,9 @@ impl OnnxExtractor {
                     (Layout::DenseMaps, (outs[i].name.clone(), None, d.name.clone()), d.shape[1].unwrap_or(0))
                 }
                 _ => {
-                    return Err(bad(format!("2 maps but neither is [1, 65, Hc, Wc] cell logits nor a [1, 1, H, W] score map: {described}")));
+                    return Err(bad(format!(
+                        "2 maps but neither is [1, 65, Hc, Wc] cell logits nor a [1, 1, H, W] score map: {described}"
+                    )));
                 }
             }
         } else {

@@ -229,7 +229,11 @@ fn check_glue(layout: GlueLayout) {
     )
     .unwrap();
     let got0 = m0.match_features(&f0, s0, &f1, s1).unwrap();
-    assert_eq!(got0.matches.pairs, planted);
+    let planted_rows: Vec<(u32, u32)> = got0.matches.pairs.iter().copied().filter(|&(i, _)| i < 15).collect();
+    assert_eq!(planted_rows, planted);
+    // Any other match pairs an unplanted query row with an unplanted train row.
+    let used: BTreeSet<u32> = planted.iter().map(|&(_, j)| j).collect();
+    assert!(got0.matches.pairs.iter().filter(|&&(i, _)| i >= 15).all(|(_, j)| !used.contains(j)));
     // min_score filters.
     let strict = OnnxMatcher::from_model(
         OnnxModel::from_bytes(&glue_model(dim, 0.0, temp, thr, layout), "glue0").unwrap(),

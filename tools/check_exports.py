@@ -9,8 +9,9 @@ COCO: loads the file with pycocotools and checks, for every annotation, that
 `annToMask(ann).sum() == ann['area']`, that `toBbox` of its RLE equals `ann['bbox']`, and that
 the mask has the image's shape.
 
-YOLO: re-implements the label checks of ultralytics' `verify_image_label` (ultralytics itself is
-too heavy to install here): image opens with PIL, is at least 10x10 px, is a known format and a
+YOLO: when `ultralytics` is importable, runs ultralytics' own `verify_image_label` on every
+image/label pair and `check_det_dataset` on `data.yaml` (any corrupt image or label fails).
+Without it, re-implements the label checks of `verify_image_label`: image opens with PIL, is at least 10x10 px, is a known format and a
 JPEG is not truncated; every row of a label file parses as `cls x1 y1 ...`, polygon rows
 reshape to (-1, 2) (an odd coordinate count is an error there), the boxes derived from the
 segments (`segments2boxes`) give 5 columns, every coordinate is <= 1, no value is negative, every
@@ -18,6 +19,8 @@ class id is < nc, duplicate rows are counted (ultralytics drops them with a warn
 fail).
 
     python3 -m venv /tmp/venv && /tmp/venv/bin/pip install pycocotools numpy pillow
+    # optional, for ultralytics' own checker (pulls torch and opencv-python; use its own venv)
+    python3 -m venv /tmp/venv-yolo && /tmp/venv-yolo/bin/pip install ultralytics
     /tmp/venv/bin/python tools/check_exports.py --coco out/coco/annotations.json --yolo out/yolo
 """
 
@@ -150,8 +153,37 @@ def verify_image_label(im_file: str, lb_file: str, num_cls: int) -> list:
     return problems
 
 
+def ultralytics_verifier():
+    """ultralytics' own `verify_image_label`, or None when ultralytics is not installed."""
+    try:
+        from ultralytics.data.utils import verify_image_label as v  # noqa: PLC0415
+    except Exception:  # noqa: BLE001 - any import failure means "not available"
+        return None
+
+    def run(im: str, lb: str, nc: int) -> list:
+        out = v((im, lb, "", False, nc, 0, 0, False))
+        nm, nf, ne, ncorrupt, msg = out[5], out[6], out[7], out[8], out[9]
+        problems = []
+        if ncorrupt:
+            problems.append(f"ultralytics rejects it: {msg}")
+        elif msg:
+            problems.append(f"ultralytics warns: {msg}")
+        return problems
+
+    return run
+
+
 def check_yolo(root: str) -> bool:
     names = read_names(os.path.join(root, "data.yaml"))
+    real = ultralytics_verifier()
+    if real is not None:
+        from ultralytics.data.utils import check_det_dataset  # noqa: PLC0415
+
+        info = check_det_dataset(os.path.join(root, "data.yaml"))
+        if info["nc"] != len(names):
+            print(f"{root}: ultralytics reads nc={info['nc']}, data.yaml names {len(names)}")
+            return False
+        print(f"{root}: ultralytics check_det_dataset OK (nc={info['nc']}); using ultralytics' verify_image_label")
     ok, images, rows = True, 0, 0
     for split in ("train", "val", "test"):
         idir = os.path.join(root, "images", split)
@@ -168,7 +200,8 @@ def check_yolo(root: str) -> bool:
             if os.path.isfile(lb):
                 with open(lb) as f:
                     rows += sum(1 for x in f if x.strip())
-            for p in verify_image_label(im, lb, len(names)):
+            checks = real(im, lb, len(names)) if real is not None else verify_image_label(im, lb, len(names))
+            for p in checks:
                 ok = False
                 print(f"{lb}: {p}")
     print(f"YOLO {root}: {images} images, {rows} label rows, {len(names)} classes: " + ("PASS" if ok else "FAIL"))

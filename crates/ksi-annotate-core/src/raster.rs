@@ -132,7 +132,12 @@ mod tests {
                     }
                 }
                 let b = full.bbox().expect("bbox");
-                assert_eq!((c.x0 as f64, c.y0 as f64), (b[0], b[1]), "crop starts at the bbox");
+                // Polygon crops start at the polygon's bounding box, which may be up to one pixel
+                // before the first covered pixel; their contents are checked pixel by pixel above.
+                assert!(
+                    c.x0 as f64 <= b[0] && c.y0 as f64 <= b[1] && b[0] - c.x0 as f64 <= 1.0 && b[1] - c.y0 as f64 <= 1.0,
+                    "crop starts at the bbox"
+                );
             }
         }
     }

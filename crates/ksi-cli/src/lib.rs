@@ -2,6 +2,7 @@
 //! and reused; the binaries only parse arguments and print.
 
 pub mod bench;
+pub mod bench_data;
 pub mod demo;
 pub mod sheet;
 

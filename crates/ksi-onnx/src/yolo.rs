@@ -683,7 +683,7 @@ mod tests {
         let d = resize_linear_u8(&src, 4, 2, 2, 1);
         // dst (0,0) channel 0 = mean of src pixels (0,0),(1,0),(0,1),(1,1) channel 0 = (0+30+120+150)/4 = 75.
         assert_eq!(d[0], 75);
-        assert_eq!(d[3], (60 + 90 + 180 + 210) / 4);
+        assert_eq!(u32::from(d[3]), (60 + 90 + 180 + 210) / 4);
     }
 
     #[test]

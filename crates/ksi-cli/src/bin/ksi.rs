@@ -103,9 +103,9 @@ enum DataCmd {
         #[arg(long, default_value_t = 0.0)]
         min_distance: f64,
     },
-    /// Export sessions as a COCO instance-segmentation or ultralytics YOLO-seg dataset.
+    /// Export sessions as a COCO instance-segmentation, COCO panoptic or ultralytics YOLO-seg dataset.
     Export {
-        /// `coco` or `yolo`.
+        /// `coco`, `panoptic` or `yolo`.
         #[arg(long)]
         format: String,
         /// Session folders.
@@ -126,12 +126,12 @@ enum DataCmd {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Check a COCO JSON or YOLO dataset folder against the rules its consumers apply (stricter).
+    /// Check a COCO JSON, panoptic export or YOLO dataset folder against the rules its consumers apply (stricter).
     Validate {
-        /// `coco` or `yolo`.
+        /// `coco`, `panoptic` or `yolo`.
         #[arg(long)]
         format: String,
-        /// COCO JSON file or YOLO dataset folder.
+        /// COCO JSON file, panoptic JSON (or its folder) or YOLO dataset folder.
         path: PathBuf,
     },
     /// Carry the instances of frame --from forward frame by frame (SIFT matches + per-instance
@@ -231,6 +231,36 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1)]
         every: usize,
     },
+    /// Ingest throughput: an MCAP of JPEG frames (one rendered vineyard frame, repeated) into a session.
+    Ingest {
+        /// Frames in the MCAP.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+        /// Image size WIDTHxHEIGHT.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+        /// JPEG quality.
+        #[arg(long, default_value_t = 90)]
+        quality: u8,
+    },
+    /// Export time of COCO, YOLO and COCO panoptic for a generated session.
+    Export {
+        /// Images in the session.
+        #[arg(long, default_value_t = 1000)]
+        images: usize,
+        /// Instances per image.
+        #[arg(long, default_value_t = 10)]
+        instances: usize,
+        /// Image size WIDTHxHEIGHT.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+    },
+}
+
+/// Parses `WIDTHxHEIGHT`.
+fn parse_size(sz: &str) -> Result<(u32, u32)> {
+    let (w, h) = sz.split_once('x').with_context(|| format!("`{sz}`: expected WIDTHxHEIGHT"))?;
+    Ok((w.parse().with_context(|| format!("`{sz}`: bad width"))?, h.parse().with_context(|| format!("`{sz}`: bad height"))?))
 }
 
 #[derive(clap::Args)]
@@ -396,6 +426,14 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
+        Cmd::Bench { what: BenchCmd::Ingest { frames, size, quality } } => {
+            let (w, h) = parse_size(&size)?;
+            ksi_cli::bench_data::ingest(frames, w, h, quality)
+        }
+        Cmd::Bench { what: BenchCmd::Export { images, instances, size } } => {
+            let (w, h) = parse_size(&size)?;
+            ksi_cli::bench_data::export(images, instances, w, h)
+        }
         Cmd::Bench { what: BenchCmd::Keypoints { sessions, every } } => {
             for s in &sessions {
                 bench::keypoints(s, every)?;

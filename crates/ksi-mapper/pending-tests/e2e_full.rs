@@ -1,0 +1,235 @@
+//! End-to-end tests of the mapper and localiser on small synthetic worlds that each test
+//! generates: map points agree with the world geometry (GT depth) and carry the right trunk;
+//! September localises against a March map and failures are explicit; a build killed with
+//! SIGKILL (in a child process) resumes into a sound map; corrupt and old-version maps give
+//! clear errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use ksi_core::{Class, Session};
+use ksi_mapdb::MapDb;
+use ksi_mapper::world::WorldInfo;
+use ksi_mapper::{AnnotationMasks, BuildOptions, QueryOptions, QueryStatus};
+use ksi_sim::{Month, SimConfig};
+
+/// A small world: 320x180, frames 0.5 m apart along the first alley.
+fn world(dir: &Path, months: Vec<Month>, frames: usize) -> Vec<PathBuf> {
+    let cfg = SimConfig {
+        months,
+        width: 320,
+        height: 180,
+        loop_length: 24.0,
+        frame_spacing: 0.5,
+        max_frames: frames,
+        mcap: false,
+        ..SimConfig::default()
+    };
+    let s = ksi_sim::write_world(&cfg, dir, false).expect("world");
+    s.sessions.into_iter().map(|(_, d, _)| d).collect()
+}
+
+fn small_build() -> BuildOptions {
+    BuildOptions { max_keypoints: 1000, ..BuildOptions::default() }
+}
+
+#[test]
+fn map_points_match_the_world_geometry_and_their_trunks() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March], 12);
+    let map = tmp.path().join("march.map.sqlite");
+    let stats = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
+    assert_eq!(stats.images, 12);
+    assert!(stats.points >= 300, "{stats}");
+    let db = MapDb::open_read_only(&map).expect("open");
+    assert!(db.check().expect("check").is_ok());
+    let session = Session::open(&sessions[0]).expect("session");
+    let poses = session.read_poses().expect("poses").expect("has poses");
+    let images = db.images().expect("images");
+    let frame_of = |name: &str| session.meta.frames.iter().position(|f| f.image == name).expect("frame");
+    let mut depth_cache = std::collections::HashMap::new();
+    let mut errors = Vec::new();
+    for p in db.points3d().expect("points") {
+        // The point against GT: its first observation's pixel unprojected with GT depth.
+        let o = p.record.observations[0];
+        let img = images.iter().find(|i| i.id == o.image).expect("image");
+        let f = frame_of(&img.record.name);
+        let depth = depth_cache.entry(f).or_insert_with(|| session.read_depth(f).expect("depth").expect("has depth"));
+        let kp = db.keypoints(o.image).expect("kps")[o.keypoint as usize];
+        let Some(z) = depth.metres(kp.x.round() as i64, kp.y.round() as i64) else { continue };
+        let gt = poses[f].world_from_camera * session.camera().unproject(kp.x as f64, kp.y as f64, z);
+        errors.push((p.record.xyz - gt).norm());
+    }
+    errors.sort_by(|a, b| a.total_cmp(b));
+    let median = errors[errors.len() / 2];
+    assert!(errors.len() >= 300, "{} points with depth", errors.len());
+    assert!(median < 0.03, "median 3D error {median:.4} m vs GT depth over {} points", errors.len());
+
+    // Trunk-labelled points lie on their own trunk (world.json position, within its radius +
+    // a margin), and `info` counts the instances.
+    let world = WorldInfo::find(&sessions[0]).expect("world.json").expect("present");
+    let mut offsets = Vec::new();
+    for p in db.points3d().expect("points") {
+        if let (Some(Class::Trunk), Some(t)) = (p.record.class, p.record.track_id) {
+            let o = world.objects.iter().find(|o| o.track_id == t).expect("trunk in world.json");
+            offsets.push(((p.record.xyz.x - o.position[0]).powi(2) + (p.record.xyz.y - o.position[1]).powi(2)).sqrt());
+        }
+    }
+    assert!(offsets.len() >= 30, "{} trunk points", offsets.len());
+    offsets.sort_by(|a, b| a.total_cmp(b));
+    assert!(
+        offsets[offsets.len() / 2] < 0.15,
+        "median horizontal offset of trunk points from their trunk: {:.3} m",
+        offsets[offsets.len() / 2]
+    );
+    let inst = db.instances().expect("instances");
+    assert!(inst.iter().filter(|i| i.0 == Class::Trunk).count() >= 5, "{inst:?}");
+}
+
+#[test]
+fn september_localises_against_a_march_map_and_failures_are_explicit() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March, Month::September], 12);
+    let map = tmp.path().join("march.map.sqlite");
+    ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
+    let world = WorldInfo::find(&sessions[1]).expect("world.json");
+    for ksi in [false, true] {
+        let opts = QueryOptions { ksi, max_keypoints: 1000, ..QueryOptions::default() };
+        let results = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, world.as_ref(), &opts).expect("query");
+        assert_eq!(results.len(), 12);
+        let within = results.iter().filter(|r| r.t_err_m.is_some_and(|e| e < 1.0)).count();
+        assert!(
+            within * 10 >= results.len() * 6,
+            "KSI {ksi}: {within}/12 within 1 m: {:#?}",
+            results.iter().map(|r| (r.t_err_m, &r.reason)).collect::<Vec<_>>()
+        );
+        for r in &results {
+            match r.status {
+                QueryStatus::Localised => assert!(r.pose.is_some() && r.reason.is_none() && r.inliers >= 12 && r.semantic.is_some()),
+                QueryStatus::Failed => assert!(r.pose.is_none() && r.world_from_camera.is_none() && r.reason.is_some(), "{r:?}"),
+            }
+            assert!(!r.retrieved.is_empty() && r.retrieved.len() <= 5);
+        }
+        let log = ksi_mapper::query_log(&results);
+        assert_eq!(log.lines().count(), 12);
+        let first: serde_json::Value = serde_json::from_str(log.lines().next().expect("line")).expect("json");
+        for key in ["retrieved", "matches", "inliers", "time_ms", "status"] {
+            assert!(first.get(key).is_some(), "log line lacks {key}: {first}");
+        }
+        assert_eq!(ksi_mapper::localised_poses(&results).len(), results.iter().filter(|r| r.status == QueryStatus::Localised).count());
+    }
+
+    // A query the map cannot serve fails explicitly instead of borrowing a pose: an image of
+    // pure noise has no correspondences.
+    let s = Session::open(&sessions[1]).expect("s");
+    let noise = image::RgbImage::from_fn(320, 180, |x, y| image::Rgb([((x * 7919 + y * 104729) % 251) as u8; 3]));
+    noise.save(s.image_path(0)).expect("overwrite frame 0");
+    let opts = QueryOptions { frames: 1, ..QueryOptions::default() };
+    let r = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, world.as_ref(), &opts).expect("query");
+    assert_eq!(r[0].status, QueryStatus::Failed, "{:?}", r[0]);
+    assert!(r[0].pose.is_none() && r[0].reason.as_deref().is_some_and(|m| !m.is_empty()));
+}
+
+fn map_count(path: &Path) -> usize {
+    MapDb::open_read_only(path).map(|db| db.images().map(|i| i.len()).unwrap_or(0)).unwrap_or(0)
+}
+
+/// Not a test on its own: when `KSI_MAPPER_CHILD_BUILD` names a session, builds its map into
+/// `KSI_MAPPER_CHILD_MAP` (the parent kills this process mid-build).
+#[test]
+fn child_build() {
+    let (Ok(session), Ok(map)) = (std::env::var("KSI_MAPPER_CHILD_BUILD"), std::env::var("KSI_MAPPER_CHILD_MAP")) else {
+        return;
+    };
+    let resume = std::env::var("KSI_MAPPER_CHILD_RESUME").is_ok();
+    ksi_mapper::build_map(Path::new(&session), Path::new(&map), &AnnotationMasks, &BuildOptions { resume, ..small_build() })
+        .expect("child build");
+}
+
+#[test]
+fn a_killed_build_resumes_and_the_map_checks() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March], 16);
+    let map = tmp.path().join("m.sqlite");
+    let exe = std::env::current_exe().expect("exe");
+    let mut child = Command::new(&exe)
+        .args(["--exact", "child_build", "--nocapture"])
+        .env("KSI_MAPPER_CHILD_BUILD", &sessions[0])
+        .env("KSI_MAPPER_CHILD_MAP", &map)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let t = std::time::Instant::now();
+    let mut killed_at = None;
+    while t.elapsed().as_secs() < 60 {
+        if let Some(st) = child.try_wait().expect("wait") {
+            panic!("the build finished ({st:?}) before it could be killed");
+        }
+        let n = map_count(&map);
+        if n >= 3 {
+            child.kill().expect("kill -9"); // SIGKILL on unix
+            child.wait().expect("reap");
+            killed_at = Some(n);
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let killed_at = killed_at.expect("the build never committed 3 images");
+    let partial = map_count(&map);
+    assert!(partial >= killed_at && partial < 16, "killed with {partial} of 16 images");
+    // The interrupted map is sound, says it is unfinished, and the localiser refuses it.
+    {
+        let db = MapDb::open_read_only(&map).expect("open after kill");
+        let report = db.check().expect("check");
+        assert!(report.is_ok(), "{report}");
+        assert_eq!(db.metadata("build_state").expect("state").as_deref(), Some("features"));
+    }
+    let e = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, None, &QueryOptions::default()).expect_err("unfinished");
+    assert!(e.to_string().contains("--resume"), "{e}");
+    // Without resume the existing file is refused.
+    let e = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect_err("exists");
+    assert!(e.to_string().contains("--resume"), "{e}");
+    // Different options are refused too.
+    let other = BuildOptions { resume: true, max_keypoints: 500, ..small_build() };
+    let e = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &other).expect_err("other options");
+    assert!(e.to_string().contains("same options"), "{e}");
+    let stats =
+        ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &BuildOptions { resume: true, ..small_build() }).expect("resume");
+    assert_eq!((stats.images, stats.resumed_images), (16, partial));
+    let db = MapDb::open_read_only(&map).expect("open");
+    let report = db.check().expect("check");
+    assert!(report.is_ok(), "{report}");
+    assert_eq!(db.images().expect("images").len(), 16);
+    assert!(db.info().expect("info").points > 100);
+    assert_eq!(db.metadata("build_state").expect("state").as_deref(), Some("complete"));
+}
+
+#[test]
+fn corrupt_and_old_version_maps_give_clear_errors() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March], 4);
+    let map = tmp.path().join("m.sqlite");
+    ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
+    let loc = |m: &Path| {
+        ksi_mapper::localise_session(&sessions[0], m, &AnnotationMasks, None, &QueryOptions::default()).expect_err("bad map").to_string()
+    };
+    // Not a database at all.
+    let junk = tmp.path().join("junk.sqlite");
+    std::fs::write(&junk, b"definitely not sqlite, just some bytes here").expect("w");
+    let e = loc(&junk);
+    assert!(e.contains("junk.sqlite") && e.contains("not a KSI map database"), "{e}");
+    // A schema-version-1 map (user_version is the big-endian u32 at byte 60 of the header).
+    let mut bytes = std::fs::read(&map).expect("read");
+    let old = tmp.path().join("old.sqlite");
+    bytes[60..64].copy_from_slice(&1u32.to_be_bytes());
+    std::fs::write(&old, &bytes).expect("w");
+    let e = loc(&old);
+    assert!(e.contains("old.sqlite") && e.contains("schema version 1") && e.contains("rebuild"), "{e}");
+    // A truncated map: the error names the file and says it is damaged.
+    let bytes = std::fs::read(&map).expect("read");
+    let cut = tmp.path().join("cut.sqlite");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("w");
+    let e = loc(&cut);
+    assert!(e.contains("cut.sqlite") && (e.contains("corrupt") || e.contains("malformed")), "{e}");
+}

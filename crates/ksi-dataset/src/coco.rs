@@ -275,15 +275,8 @@ pub fn export_coco(sessions: &[&Path], out: &Path, opts: &ExportOptions) -> Resu
     summary.images = images.len();
     let names: Vec<&str> = sessions.iter().map(|p| p.file_name().and_then(|n| n.to_str()).unwrap_or("?")).collect();
     let ds = CocoDataset {
-        info: Some(serde_json::json!({
-            "description": format!("KSI vineyard instance segmentation ({})", names.join(", ")),
-            "version": "1.0",
-            "year": 2025,
-            "contributor": "KSI",
-            "url": "",
-            "date_created": "",
-        })),
-        licenses: Some(vec![serde_json::json!({"id": 1, "name": "unknown", "url": ""})]),
+        info: Some(common::coco_info(&format!("KSI vineyard instance segmentation ({})", names.join(", ")))),
+        licenses: Some(common::coco_licenses()),
         images,
         annotations,
         categories: ksi_categories(),

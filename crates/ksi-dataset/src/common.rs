@@ -168,6 +168,23 @@ pub(crate) struct ExportFrame {
     pub instances: Vec<ExportInstance>,
 }
 
+/// The COCO `info` record of every export (pycocotools and panopticapi expect it present).
+pub(crate) fn coco_info(description: &str) -> serde_json::Value {
+    serde_json::json!({
+        "description": description,
+        "version": "1.0",
+        "year": 2025,
+        "contributor": "KSI",
+        "url": "",
+        "date_created": "",
+    })
+}
+
+/// The COCO `licenses` list of every export: one "unknown" licence with id 1.
+pub(crate) fn coco_licenses() -> Vec<serde_json::Value> {
+    vec![serde_json::json!({"id": 1, "name": "unknown", "url": ""})]
+}
+
 /// Keeps `[A-Za-z0-9_.-]`, replaces the rest with `_`.
 pub(crate) fn sanitize(s: &str) -> String {
     let t: String = s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect();

@@ -211,15 +211,8 @@ pub fn export_panoptic(sessions: &[&Path], out: &Path, opts: &ExportOptions) -> 
     }
     summary.images = images.len();
     let ds = PanopticDataset {
-        info: Some(serde_json::json!({
-            "description": "KSI vineyard panoptic segmentation (six thing classes)",
-            "version": "1.0",
-            "year": 2025,
-            "contributor": "KSI",
-            "url": "",
-            "date_created": "",
-        })),
-        licenses: Some(vec![serde_json::json!({"id": 1, "name": "unknown", "url": ""})]),
+        info: Some(common::coco_info("KSI vineyard panoptic segmentation (six thing classes)")),
+        licenses: Some(common::coco_licenses()),
         images,
         annotations,
         categories: panoptic_categories(),

@@ -221,6 +221,20 @@ pub fn ksi_categories() -> Vec<CocoCategory> {
         .collect()
 }
 
+/// The `images` record of an exported frame (shared by the instance and panoptic exports).
+pub(crate) fn coco_image(f: &common::ExportFrame, id: u64, file_name: String) -> CocoImage {
+    CocoImage {
+        id,
+        file_name,
+        width: f.width,
+        height: f.height,
+        license: Some(1),
+        ksi_session: Some(f.session.clone()),
+        ksi_month: f.month.clone(),
+        ksi_frame: Some(f.frame_image.clone()),
+    }
+}
+
 /// Exports `sessions` as one COCO dataset into `out` (`annotations.json` + `images/`).
 pub fn export_coco(sessions: &[&Path], out: &Path, opts: &ExportOptions) -> Result<ExportSummary> {
     let mut summary = ExportSummary { format: "coco".into(), out: out.to_path_buf(), worst_polygon_iou: 1.0, ..Default::default() };
@@ -231,16 +245,7 @@ pub fn export_coco(sessions: &[&Path], out: &Path, opts: &ExportOptions) -> Resu
         let image_id = k as u64 + 1;
         let file_name = format!("{}.{}", f.name, f.ext);
         common::place_file(&f.src, &out.join("images").join(&file_name), opts.link)?;
-        images.push(CocoImage {
-            id: image_id,
-            file_name,
-            width: f.width,
-            height: f.height,
-            license: Some(1),
-            ksi_session: Some(f.session.clone()),
-            ksi_month: f.month.clone(),
-            ksi_frame: Some(f.frame_image.clone()),
-        });
+        images.push(coco_image(f, image_id, file_name));
         for inst in &f.instances {
             let (segmentation, area, bbox) = match choose_coco(&inst.mask, opts) {
                 Chosen::Polygons(polys, decoded, iou) => {

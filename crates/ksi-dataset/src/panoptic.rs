@@ -22,7 +22,7 @@ use std::path::Path;
 use image::{ImageBuffer, Rgb};
 use serde::{Deserialize, Serialize};
 
-use crate::coco::{CocoImage, ksi_categories};
+use crate::coco::{self, CocoImage, ksi_categories};
 use crate::common::{self, ExportInstance, ExportOptions, ExportSummary};
 use crate::error::{DatasetError, Result};
 use crate::report::Report;
@@ -197,16 +197,7 @@ pub fn export_panoptic(sessions: &[&Path], out: &Path, opts: &ExportOptions) -> 
             message: e.to_string(),
         })?;
         ksi_core::io::write_atomic(&png_dir.join(&png_name), &bytes)?;
-        images.push(CocoImage {
-            id: image_id,
-            file_name,
-            width: f.width,
-            height: f.height,
-            license: Some(1),
-            ksi_session: Some(f.session.clone()),
-            ksi_month: f.month.clone(),
-            ksi_frame: Some(f.frame_image.clone()),
-        });
+        images.push(coco::coco_image(f, image_id, file_name));
         annotations.push(PanopticAnnotation { image_id, file_name: png_name, segments_info: segments });
     }
     summary.images = images.len();

@@ -1,0 +1,6 @@
+path: .
+train: images/train
+val: images/val
+names:
+  0: building
+  1: trunk

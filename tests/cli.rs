@@ -84,14 +84,23 @@ fn sim_mcap_ingests_back_to_an_equivalent_session() {
 }
 
 #[test]
-fn ksi_map_names_bad_files_and_does_not_pretend_to_build() {
+fn ksi_map_names_bad_files() {
     let dir = tempfile::tempdir().expect("tmp");
     let junk = dir.path().join("junk.sqlite");
     std::fs::write(&junk, b"definitely not sqlite").expect("write");
     let out = Command::new(env!("CARGO_BIN_EXE_ksi-map")).arg("info").arg(&junk).output().expect("run");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("junk.sqlite") && !err.contains("panicked"), "{err}");
-    let build = Command::new(env!("CARGO_BIN_EXE_ksi-map")).args(["build", "march"]).output().expect("run");
-    assert_eq!(build.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&build.stderr).contains("not available yet"));
+    // A session folder that does not exist: a clear error naming it, exit status 1, no panic.
+    let missing = dir.path().join("no-such-session");
+    let build = Command::new(env!("CARGO_BIN_EXE_ksi-map"))
+        .arg("build")
+        .arg(&missing)
+        .arg("--map")
+        .arg(dir.path().join("m.sqlite"))
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&build.stderr);
+    assert_eq!(build.status.code(), Some(1), "{err}");
+    assert!(err.contains("no-such-session") && !err.contains("panicked"), "{err}");
 }

@@ -3,7 +3,10 @@
 
 pub mod bench;
 pub mod bench_data;
+pub mod bench_map;
 pub mod demo;
+pub mod mapper_cmd;
+pub mod pose_cmd;
 pub mod sheet;
 
 use std::path::Path;

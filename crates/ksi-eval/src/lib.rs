@@ -18,6 +18,7 @@
 //! and its masks encoded once; enrichment runs once per image and configuration.
 
 mod config;
+pub mod pose;
 mod report;
 mod run;
 mod score;

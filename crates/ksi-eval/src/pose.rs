@@ -1,11 +1,3 @@
-// NOT YET IN THE MODULE TREE. This file is complete but has never been compiled. The machine was
-// too loaded to build ksi-eval against ksi-geom before the deadline. To wire it in:
-// 1. Add `ksi-geom.workspace = true` to crates/ksi-eval/Cargo.toml.
-// 2. Add `pub mod pose;` to crates/ksi-eval/src/lib.rs.
-// 3. Add the `EvalCmd::Pose` variant and arm sketched at the bottom of this file to
-//    crates/ksi-cli/src/bin/ksi.rs.
-// 4. Run `cargo nextest run -p ksi-eval pose`.
-
 //! Relative-pose evaluation (`ksi eval pose`): visual odometry from consecutive frames, with and
 //! without KSI, scored against the GT trajectory as the paper did.
 //!
@@ -576,49 +568,3 @@ mod tests {
         assert!(format!("{e:#}").contains("nope"), "{e:#}");
     }
 }
-
-// ---- CLI wiring for crates/ksi-cli/src/bin/ksi.rs (inside `enum EvalCmd`, and in `run`) ----
-//     /// Relative pose (visual odometry) on consecutive frames of each session (month), with and
-//     /// without KSI: 5-point LO-RANSAC, translation scale from GT, chained into a trajectory;
-//     /// RPE (delta 1 frame) and APE in cm with evo's definitions. Writes <month>_<features>[_ksi].tum,
-//     /// <month>_gt.tum, pose.md and pose.json with --out.
-//     Pose {
-//         /// Session folders (one column per month); each needs poses.tum.
-//         #[arg(required = true)]
-//         sessions: Vec<PathBuf>,
-//         /// Output folder for trajectories and pose.md / pose.json.
-//         #[arg(long)]
-//         out: Option<PathBuf>,
-//         /// Local features.
-//         #[arg(long, default_value = "sift", value_parser = ["sift", "orb"])]
-//         features: String,
-//         /// Only the KSI row (default: both rows).
-//         #[arg(long, conflicts_with = "no_ksi")]
-//         ksi: bool,
-//         /// Only the plain row (default: both rows).
-//         #[arg(long)]
-//         no_ksi: bool,
-//         /// Use at most this many frames per session (0 = all).
-//         #[arg(long, default_value_t = 0)]
-//         frames: usize,
-//         /// Lowe ratio (1.0 = mutual nearest neighbour only).
-//         #[arg(long, default_value_t = 0.8)]
-//         ratio: f32,
-//         /// Inlier threshold of the essential-matrix RANSAC (Sampson error), pixels.
-//         #[arg(long, default_value_t = 1.0)]
-//         max_epipolar_px: f64,
-//     },
-//         Cmd::Eval { what: EvalCmd::Pose { sessions, out, features, ksi, no_ksi, frames, ratio, max_epipolar_px } } => {
-//             let mut opts = ksi_eval::pose::PoseOptions {
-//                 descriptor: if features == "orb" { ksi_eval::Descriptor::Orb } else { ksi_eval::Descriptor::Sift },
-//                 with_ksi: !no_ksi,
-//                 without_ksi: !ksi,
-//                 frames_limit: frames,
-//                 progress: true,
-//                 ..ksi_eval::pose::PoseOptions::default()
-//             };
-//             opts.base.matching.ratio = ratio;
-//             opts.relpose.max_epipolar_px = max_epipolar_px;
-//             println!("{}", ksi_eval::pose::eval_pose_cmd(&sessions, out.as_deref(), &opts)?);
-//             Ok(())
-//         }

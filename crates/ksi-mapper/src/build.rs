@@ -45,6 +45,13 @@ pub struct BuildOptions {
     pub matching: MatchOptions,
     /// Largest Sampson distance to the GT epipolar geometry, pixels.
     pub max_epipolar_px: f64,
+    /// Guided matching: the nearest neighbour, the ratio test and the mutual check run over the
+    /// candidates within `max_epipolar_px` of the GT epipolar line only (COLMAP's guided
+    /// matching). Without it, MNN + ratio runs over all keypoints first and the epipolar check
+    /// comes after; on the vineyard the repeated trunk texture then fails most correct matches
+    /// in the ratio test (12-frame March test world: 816 matches pass ratio 0.8 unguided, of
+    /// 3986 mutual nearest neighbours).
+    pub guided: bool,
     /// Triangulation filters.
     pub triangulation: TriangulationOptions,
     /// Retrieval vocabulary.
@@ -65,6 +72,7 @@ impl Default for BuildOptions {
             pairs: PairOptions::default(),
             matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
             max_epipolar_px: 2.0,
+            guided: true,
             triangulation: TriangulationOptions::default(),
             vocab: VocabOptions::default(),
             resume: false,
@@ -222,6 +230,92 @@ pub(crate) fn sampson_px(f: &Matrix3<f64>, a: &Point2<f64>, b: &Point2<f64>) -> 
     if den <= 0.0 { f64::INFINITY } else { (num * num / den).sqrt() }
 }
 
+/// Distance between two descriptor rows: L2 for floats, Hamming bits for bytes.
+fn row_distance(a: &Descriptors, i: usize, b: &Descriptors, j: usize) -> f32 {
+    let dim = a.dim;
+    match (a.as_f32(), b.as_f32(), a.as_u8(), b.as_u8()) {
+        (Some(x), Some(y), _, _) => {
+            let (x, y) = (&x[i * dim..(i + 1) * dim], &y[j * dim..(j + 1) * dim]);
+            x.iter().zip(y).map(|(p, q)| (p - q) * (p - q)).sum::<f32>().sqrt()
+        }
+        (_, _, Some(x), Some(y)) => {
+            let (x, y) = (&x[i * dim..(i + 1) * dim], &y[j * dim..(j + 1) * dim]);
+            x.iter().zip(y).map(|(p, q)| (p ^ q).count_ones()).sum::<u32>() as f32
+        }
+        _ => f32::INFINITY,
+    }
+}
+
+/// Guided matching (see [`BuildOptions::guided`]): for each keypoint of A, its nearest and
+/// second-nearest descriptor among B's keypoints within `max_px` (Sampson) of its epipolar line;
+/// kept when the ratio test passes and, with `opts.mutual`, A's keypoint is also the nearest of
+/// B's among A's candidates for it. Returns (one-way ratio passes, kept pairs).
+pub(crate) fn guided_match(
+    ka: &[Point2<f64>],
+    da: &Descriptors,
+    kb: &[Point2<f64>],
+    db: &Descriptors,
+    f: &Matrix3<f64>,
+    max_px: f64,
+    opts: &MatchOptions,
+) -> std::result::Result<(usize, Vec<(u32, u32)>), String> {
+    if da.dim != db.dim || da.dtype() != db.dtype() {
+        return Err(format!("descriptor kinds differ ({} vs {} wide)", da.dim, db.dim));
+    }
+    let (na, nb) = (da.len_elements() / da.dim.max(1), db.len_elements() / db.dim.max(1));
+    if na != ka.len() || nb != kb.len() {
+        return Err(format!("{na}/{nb} descriptor rows for {}/{} keypoints", ka.len(), kb.len()));
+    }
+    let lines_a: Vec<Vector3<f64>> = ka.iter().map(|p| f * Vector3::new(p.x, p.y, 1.0)).collect();
+    let lines_b: Vec<Vector3<f64>> = kb.iter().map(|p| f.transpose() * Vector3::new(p.x, p.y, 1.0)).collect();
+    let max2 = max_px * max_px;
+    // Best of each B keypoint over A (for the mutual check): (distance, index).
+    let mut best_b = vec![(f32::INFINITY, u32::MAX); nb];
+    let mut best_a = vec![(f32::INFINITY, f32::INFINITY, u32::MAX); na];
+    for i in 0..na {
+        let l = lines_a[i];
+        let la2 = l.x * l.x + l.y * l.y;
+        for j in 0..nb {
+            let x2 = Vector3::new(kb[j].x, kb[j].y, 1.0);
+            let num = x2.dot(&l);
+            let lb = lines_b[j];
+            let den = la2 + lb.x * lb.x + lb.y * lb.y;
+            if den <= 0.0 || num * num > max2 * den {
+                continue;
+            }
+            let d = row_distance(da, i, db, j);
+            let e = &mut best_a[i];
+            if d < e.0 {
+                *e = (d, e.0, j as u32);
+            } else if d < e.1 {
+                e.1 = d;
+            }
+            if d < best_b[j].0 {
+                best_b[j] = (d, i as u32);
+            }
+        }
+    }
+    let mut raw = 0;
+    let mut out = Vec::new();
+    for (i, &(d1, d2, j)) in best_a.iter().enumerate() {
+        if j == u32::MAX {
+            continue;
+        }
+        if opts.ratio < 1.0 && d2.is_finite() && d1 >= opts.ratio * d2 {
+            continue;
+        }
+        if opts.max_distance.is_some_and(|m| d1 > m) {
+            continue;
+        }
+        raw += 1;
+        if opts.mutual && best_b[j as usize].1 != i as u32 {
+            continue;
+        }
+        out.push((i as u32, j));
+    }
+    Ok((raw, out))
+}
+
 /// Builds (or, with `opts.resume`, continues) the map of `session_dir` in `map_path`.
 pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, opts: &BuildOptions) -> Result<BuildStats> {
     let t_total = Instant::now();
@@ -361,16 +455,21 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
         .par_iter()
         .map(|&(a, b)| {
             let (da, db_) = (&images[a], &images[b]);
-            let m = match_descriptors(&da.desc, &db_.desc, &opts.matching, &format!("images {} and {}", da.id, db_.id))?;
             let f = fundamental(&camera, &da.pose, &camera, &db_.pose);
+            let (raw, m) = if opts.guided {
+                guided_match(&da.keypoints, &da.desc, &db_.keypoints, &db_.desc, &f, opts.max_epipolar_px, &opts.matching)
+                    .map_err(|e| input(format!("matching images {} and {}: {e}", da.id, db_.id)))?
+            } else {
+                let m = match_descriptors(&da.desc, &db_.desc, &opts.matching, &format!("images {} and {}", da.id, db_.id))?;
+                (m.len(), m.pairs)
+            };
             let ok: Vec<(usize, u32, usize, u32)> = m
-                .pairs
                 .iter()
                 .filter(|&&(qa, qb)| sampson_px(&f, &da.keypoints[qa as usize], &db_.keypoints[qb as usize]) <= opts.max_epipolar_px)
                 .map(|&(qa, qb)| (a, qa, b, qb))
                 .collect();
             pb.inc(1);
-            Ok((m.len(), ok))
+            Ok((raw, ok))
         })
         .collect();
     pb.finish_and_clear();

@@ -3,8 +3,9 @@
 //! Per query: features (+ KSI when asked; the map must hold enriched descriptors), retrieval of
 //! the top-k map images (nearest centres to a pose prior through a kiddo k-d tree, or highest
 //! cosine similarity of the bag-of-words global descriptors), matching against each retrieved
-//! image (MNN + ratio over all its keypoints, then keeping matches whose map keypoint observes a
-//! 3D point; a query keypoint matched to several points keeps the closest descriptor), PnP
+//! image (MNN + ratio over only those of its keypoints that observe a 3D point, so that the
+//! ratio test is not lost to keypoints that could never give a correspondence; a query keypoint
+//! matched to several points keeps the closest descriptor), PnP
 //! RANSAC (`ksi_geom::pnp_ransac`). A query that fails gets status `failed` with the reason and
 //! NO pose: there is no fallback to the retrieved image's pose.
 //!
@@ -161,9 +162,27 @@ struct MapImage {
     name: String,
     pose: Pose,
     keypoints: Vec<Point2<f64>>,
+    /// Descriptors of the keypoints that observe a 3D point only (row `k` is keypoint
+    /// `rows[k].0`, observing point `rows[k].1`): a query is matched against these, so the ratio
+    /// test compares candidates that can become 2D-3D correspondences instead of losing to
+    /// keypoints without a point.
     desc: Descriptors,
-    /// keypoint index -> point index.
-    obs: HashMap<u32, usize>,
+    /// Per descriptor row: (keypoint index, point index).
+    rows: Vec<(u32, usize)>,
+}
+
+/// The rows `rows` of `d`, in that order.
+fn select_rows(d: &Descriptors, rows: &[u32]) -> Descriptors {
+    let dim = d.dim;
+    match (d.as_f32(), d.as_u8()) {
+        (Some(x), _) => {
+            Descriptors::f32(dim, rows.iter().flat_map(|&r| x[r as usize * dim..(r as usize + 1) * dim].iter().copied()).collect())
+        }
+        (_, Some(x)) => {
+            Descriptors::u8(dim, rows.iter().flat_map(|&r| x[r as usize * dim..(r as usize + 1) * dim].iter().copied()).collect())
+        }
+        _ => Descriptors::f32(dim, Vec::new()),
+    }
 }
 
 /// A map loaded for localisation.
@@ -212,14 +231,24 @@ impl LocalisedMap {
                     s.record.name
                 ))
             })?;
-            let obs = db.observations_of_image(s.id)?.into_iter().filter_map(|(kp, pid)| index_of.get(&pid.0).map(|&k| (kp, k))).collect();
+            let keypoints: Vec<Point2<f64>> = db.keypoints(s.id)?.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect();
+            let rows_total = desc.len_elements() / desc.dim.max(1);
+            let mut rows: Vec<(u32, usize)> = db
+                .observations_of_image(s.id)?
+                .into_iter()
+                .filter_map(|(kp, pid)| index_of.get(&pid.0).map(|&k| (kp, k)))
+                .filter(|&(kp, _)| (kp as usize) < rows_total.min(keypoints.len()))
+                .collect();
+            rows.sort_unstable();
+            rows.dedup_by_key(|r| r.0);
+            let kps: Vec<u32> = rows.iter().map(|r| r.0).collect();
             id_to_index.insert(s.id, images.len());
             images.push(MapImage {
                 name: s.record.name.clone(),
                 pose: s.record.world_from_camera,
-                keypoints: db.keypoints(s.id)?.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect(),
-                desc,
-                obs,
+                keypoints,
+                desc: select_rows(&desc, &kps),
+                rows,
             });
         }
         let vocab = db.vocabulary()?;
@@ -373,13 +402,15 @@ pub fn localise_with(
         let mut best: HashMap<u32, (f32, usize, usize, u32)> = HashMap::new();
         for &r in &retrieved {
             let m = &map.images[r];
+            if m.rows.is_empty() {
+                continue;
+            }
             let matches = match_descriptors(desc, &m.desc, &opts.matching, &format!("{} against map image `{}`", frame.image, m.name))?;
-            for (&(q, t), &d) in matches.pairs.iter().zip(&matches.distances) {
-                if let Some(&p) = m.obs.get(&t) {
-                    let e = best.entry(q).or_insert((f32::INFINITY, p, r, t));
-                    if d < e.0 {
-                        *e = (d, p, r, t);
-                    }
+            for (&(q, row), &d) in matches.pairs.iter().zip(&matches.distances) {
+                let (t, p) = m.rows[row as usize];
+                let e = best.entry(q).or_insert((f32::INFINITY, p, r, t));
+                if d < e.0 {
+                    *e = (d, p, r, t);
                 }
             }
         }

@@ -1,11 +1,33 @@
-//! `ksi-loc`: reserved binary name. The stage behind it is not built yet; rather than pretend,
-//! it says so and exits with status 2.
+//! `ksi-loc`: 6-DoF localisation of a session's frames against a KSI map (`ksi-mapper`); the
+//! work is in `ksi_cli::mapper_cmd`.
 
 use std::process::ExitCode;
 
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "ksi-loc", version, about = "Localise a session against a KSI map: retrieval, 2D-3D matching, PnP RANSAC")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Localise every frame of a session; failed queries are reported as failures, never given a pose.
+    Query(ksi_cli::mapper_cmd::QueryArgs),
+}
+
 fn main() -> ExitCode {
-    eprintln!(
-        "ksi-loc: not available yet: the localiser (ksi-loc query <session>/ --map <map>) is tracked in issue #6 (see README, Status)"
-    );
-    ExitCode::from(2)
+    let Cmd::Query(a) = Cli::parse().cmd;
+    match a.run() {
+        Ok(text) => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -1,6 +1,6 @@
-//! `ksi-map`: the map database tool. `info`, `check` and `export` work on any map file written
-//! through `ksi-mapdb`; `build` (features + KSI + triangulation from a session) is not built yet
-//! and says so instead of pretending.
+//! `ksi-map`: KSI reference maps. `build` runs the mapper (`ksi-mapper`, through
+//! `ksi_cli::mapper_cmd`) on a session with known poses; `info`, `check` and `export` work on any
+//! map file written through `ksi-mapdb`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -18,15 +18,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Build a map from a session (not available yet: tracked in issue #6).
-    Build {
-        /// Session folder.
-        session: PathBuf,
-        /// Output map file.
-        #[arg(long, default_value = "map.sqlite")]
-        map: PathBuf,
-    },
-    /// Counts, metadata and instances per class.
+    /// Build a map from a session with known poses (poses.tum) and instance masks (annotations).
+    Build(ksi_cli::mapper_cmd::BuildArgs),
+    /// Counts, metadata, build state and instances per class.
     Info {
         /// Map file.
         map: PathBuf,
@@ -54,17 +48,12 @@ enum Cmd {
 
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.cmd {
-        Cmd::Build { session, map } => {
-            eprintln!(
-                "ksi-map build {} --map {}: not available yet: the mapper (pairs, features + KSI, matching, triangulation) is tracked in issue #6",
-                session.display(),
-                map.display()
-            );
-            Ok(ExitCode::from(2))
+        Cmd::Build(a) => {
+            println!("{}", a.run()?);
+            Ok(ExitCode::SUCCESS)
         }
         Cmd::Info { map } => {
-            let db = MapDb::open_read_only(&map)?;
-            println!("{}", db.info()?);
+            print!("{}", ksi_cli::mapper_cmd::info(&map)?);
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Check { map } => {

@@ -209,10 +209,14 @@ enum EvalCmd {
         #[arg(long, default_value_t = ksi_eval::DEFAULT_SMOOTHING)]
         smooth: usize,
     },
+    /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
+    Pose(ksi_cli::pose_cmd::PoseArgs),
 }
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Map build (images/s, stage times, DB bytes/image) and localisation (ms/query) on a generated world.
+    Map(ksi_cli::bench_map::BenchMapArgs),
     /// Time rendering of 640x360 frames (RGB + instances + depth), per month.
     Sim {
         /// Frames per month.
@@ -423,6 +427,14 @@ fn run(cli: Cli) -> Result<()> {
             opts.encoder.smoothing = smooth;
             let opts = opts.with_variants(&ksi_eval::Variants { alphas, normalisation: ablation, concat: ablation, orb_append: ablation });
             println!("{}", ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?);
+            Ok(())
+        }
+        Cmd::Eval { what: EvalCmd::Pose(a) } => {
+            println!("{}", a.run()?);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Map(a) } => {
+            println!("{}", a.run()?);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),

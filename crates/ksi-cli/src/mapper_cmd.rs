@@ -1,0 +1,296 @@
+//! The `ksi-map build|info` and `ksi-loc query` commands: argument structs (clap) and thin
+//! shells over `ksi-mapper`. The binaries `ksi-map` and `ksi-loc` only parse and dispatch here,
+//! so the same code is tested and reused by `ksi demo`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use ksi_mapdb::MapDb;
+use ksi_mapper::world::WorldInfo;
+use ksi_mapper::{AnnotationMasks, BuildOptions, FeatureKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus};
+
+/// `ksi-map build <session>/`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BuildArgs {
+    /// Session folder (needs poses.tum; its annotations are the instance masks).
+    pub session: PathBuf,
+    /// Output map file (refused if it exists, unless --resume).
+    #[arg(long, default_value = "map.sqlite")]
+    pub map: PathBuf,
+    /// Local features: sift or orb.
+    #[arg(long, default_value = "sift")]
+    pub features: String,
+    /// Compute and match KSI descriptors (the default).
+    #[arg(long, overrides_with = "no_ksi")]
+    pub ksi: bool,
+    /// Match with plain descriptors (by default KSI descriptors are computed and matched; the
+    /// plain ones are always stored too).
+    #[arg(long, overrides_with = "ksi")]
+    pub no_ksi: bool,
+    /// Continue an interrupted build in an existing map file (same options).
+    #[arg(long)]
+    pub resume: bool,
+    /// Keypoints per image (strongest first).
+    #[arg(long, default_value_t = 2000)]
+    pub max_keypoints: usize,
+    /// Pair each image with its k nearest camera centres (viewing angle < 30 deg).
+    #[arg(long, default_value_t = 5)]
+    pub k: usize,
+    /// Use at most this many frames (0 = all).
+    #[arg(long, default_value_t = 0)]
+    pub frames: usize,
+    /// Write the build statistics (stage times, counts) as JSON here.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl BuildArgs {
+    /// The library options these flags stand for.
+    pub fn options(&self) -> Result<BuildOptions> {
+        let feature =
+            FeatureKind::from_name(&self.features).with_context(|| format!("--features `{}`: expected sift or orb", self.features))?;
+        if self.k == 0 {
+            bail!("--k 0: every image needs at least one neighbour");
+        }
+        Ok(BuildOptions {
+            feature,
+            ksi: !self.no_ksi,
+            max_keypoints: self.max_keypoints,
+            frames: self.frames,
+            pairs: PairOptions { k: self.k, ..PairOptions::default() },
+            resume: self.resume,
+            progress: !self.quiet,
+            ..BuildOptions::default()
+        })
+    }
+
+    /// Runs the build; returns the text to print.
+    pub fn run(&self) -> Result<String> {
+        let opts = self.options()?;
+        let stats = ksi_mapper::build_map(&self.session, &self.map, &AnnotationMasks, &opts)
+            .with_context(|| format!("ksi-map build {} --map {}", self.session.display(), self.map.display()))?;
+        if let Some(p) = &self.stats {
+            ksi_core::io::write_json_atomic(p, &stats)?;
+        }
+        Ok(format!("map {} built from {}\n{stats}", self.map.display(), self.session.display()))
+    }
+}
+
+/// Track ids as compact ranges: `3-7, 9, 12-13`.
+pub fn ranges(ids: &[u64]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < ids.len() {
+        let mut j = i;
+        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+            j += 1;
+        }
+        out.push(if j > i { format!("{}-{}", ids[i], ids[j]) } else { ids[i].to_string() });
+        i = j + 1;
+    }
+    out.join(", ")
+}
+
+/// `ksi-map info`: counts, metadata, build state and the instances per class.
+pub fn info(map: &Path) -> Result<String> {
+    let db = MapDb::open_read_only(map)?;
+    let mut s = format!("{}\n", db.info()?);
+    if let Some(state) = db.metadata("build_state")? {
+        s.push_str(&format!("build state    {state}\n"));
+    }
+    let inst = db.instances()?;
+    let mut classes: Vec<ksi_core::Class> = inst.iter().map(|i| i.0).collect();
+    classes.dedup();
+    if !classes.is_empty() {
+        s.push_str("instances per class (track ids, points):\n");
+    }
+    for c in classes {
+        let mut ids: Vec<u64> = inst.iter().filter(|i| i.0 == c).filter_map(|i| i.1).collect();
+        ids.sort_unstable();
+        let points: u64 = inst.iter().filter(|i| i.0 == c).map(|i| i.2).sum();
+        s.push_str(&format!("  {:<10} {} instances, {points} points: {}\n", c.name(), ids.len(), ranges(&ids)));
+    }
+    Ok(s)
+}
+
+/// `ksi-loc query <session>/ --map FILE`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct QueryArgs {
+    /// Session folder (its annotations are the masks for KSI; poses.tum, if present, is GT).
+    pub session: PathBuf,
+    /// Map file (from `ksi-map build`).
+    #[arg(long)]
+    pub map: PathBuf,
+    /// Write the localised poses (TUM, world_from_camera). Failed queries are left out: there
+    /// is no fallback pose.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Per-query log, JSON lines (default: <out>.jsonl, or ksi-loc.jsonl).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Compute and match KSI descriptors (the default).
+    #[arg(long, overrides_with = "no_ksi")]
+    pub ksi: bool,
+    /// Match with the plain descriptors (default: the KSI ones).
+    #[arg(long, overrides_with = "ksi")]
+    pub no_ksi: bool,
+    /// Also run the other descriptor kind and put both in the table (poses and log are the
+    /// main run's).
+    #[arg(long)]
+    pub compare: bool,
+    /// Retrieval prior: `none` (bag of words) or `gps` (synthetic: GT centre + noise).
+    #[arg(long, default_value = "none")]
+    pub prior: String,
+    /// Standard deviation of the synthetic GPS noise per horizontal axis, metres.
+    #[arg(long, default_value_t = 1.0)]
+    pub gps_sigma: f64,
+    /// Seed of the synthetic GPS noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Map images retrieved per query.
+    #[arg(long, default_value_t = 5)]
+    pub top_k: usize,
+    /// Keypoints per query image.
+    #[arg(long, default_value_t = 2000)]
+    pub max_keypoints: usize,
+    /// Use at most this many frames (0 = all).
+    #[arg(long, default_value_t = 0)]
+    pub frames: usize,
+    /// Write the evaluation table (Markdown) here, and JSON beside it (needs GT poses).
+    #[arg(long)]
+    pub table: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Label of a configuration in the tables.
+pub fn config_label(ksi: bool, prior: Prior) -> String {
+    format!(
+        "{}{}",
+        if ksi { "KSI" } else { "plain" },
+        match prior {
+            Prior::None => ", BoW retrieval".to_string(),
+            Prior::Gps { sigma_m, .. } => format!(", GPS prior {sigma_m} m"),
+        }
+    )
+}
+
+/// One human-readable line per query: status, retrieved images, inliers, time, semantic answer.
+pub fn query_line(r: &QueryResult) -> String {
+    let retrieved = r.retrieved.join(",");
+    match r.status {
+        QueryStatus::Localised => {
+            let err = match (r.t_err_m, r.r_err_deg) {
+                (Some(t), Some(d)) => format!(" err {t:.3} m {d:.2} deg"),
+                _ => String::new(),
+            };
+            let sem = r.semantic.as_ref().map_or(String::new(), |s| {
+                format!(
+                    " | {} trunk {}{}{}",
+                    s.lane.as_deref().unwrap_or("?"),
+                    s.trunk_track.map_or("-".into(), |t| t.to_string()),
+                    s.trunk_row.map_or(String::new(), |r| format!(" (row {r})")),
+                    s.distance_m.map_or(String::new(), |d| format!(" at {d:.2} m"))
+                )
+            });
+            format!(
+                "{:>4} {} localised: {} matches, {} inliers, {:.0} ms, retrieved [{retrieved}]{err}{sem}",
+                r.frame, r.image, r.matches, r.inliers, r.time_ms
+            )
+        }
+        QueryStatus::Failed => format!(
+            "{:>4} {} FAILED ({}): {} matches, {:.0} ms, retrieved [{retrieved}]",
+            r.frame,
+            r.image,
+            r.reason.as_deref().unwrap_or("?"),
+            r.matches,
+            r.time_ms
+        ),
+    }
+}
+
+impl QueryArgs {
+    fn prior(&self) -> Result<Prior> {
+        Ok(match self.prior.as_str() {
+            "none" => Prior::None,
+            "gps" => {
+                if !(self.gps_sigma.is_finite() && self.gps_sigma >= 0.0) {
+                    bail!("--gps-sigma {}: must be a finite number >= 0", self.gps_sigma);
+                }
+                Prior::Gps { sigma_m: self.gps_sigma, seed: self.seed }
+            }
+            other => bail!("--prior `{other}`: expected none or gps"),
+        })
+    }
+
+    /// Runs the queries; returns the text to print.
+    pub fn run(&self) -> Result<String> {
+        let prior = self.prior()?;
+        if self.top_k == 0 {
+            bail!("--top-k 0: at least one map image must be retrieved");
+        }
+        let world = WorldInfo::find(&self.session)?;
+        let opts = |ksi: bool| QueryOptions {
+            ksi,
+            prior,
+            top_k: self.top_k,
+            max_keypoints: self.max_keypoints,
+            frames: self.frames,
+            progress: !self.quiet,
+            ..QueryOptions::default()
+        };
+        let ctx = || format!("ksi-loc query {} --map {}", self.session.display(), self.map.display());
+        let main_ksi = !self.no_ksi;
+        let results =
+            ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, world.as_ref(), &opts(main_ksi)).with_context(ctx)?;
+        let log = self
+            .log
+            .clone()
+            .unwrap_or_else(|| self.out.as_ref().map_or_else(|| PathBuf::from("ksi-loc.jsonl"), |o| o.with_extension("jsonl")));
+        ksi_core::io::write_atomic(&log, ksi_mapper::query_log(&results).as_bytes())?;
+        if let Some(o) = &self.out {
+            ksi_core::pose::write_tum(o, &ksi_mapper::localised_poses(&results))?;
+        }
+        let mut s = String::new();
+        for r in &results {
+            s.push_str(&query_line(r));
+            s.push('\n');
+        }
+        let ok = results.iter().filter(|r| r.status == QueryStatus::Localised).count();
+        s.push_str(&format!("\n{ok}/{} queries localised; per-query log {}\n", results.len(), log.display()));
+        if let Some(o) = &self.out {
+            s.push_str(&format!("poses (localised queries only) {}\n", o.display()));
+        }
+        let has_gt = results.iter().any(|r| r.t_err_m.is_some()) || has_poses(&self.session);
+        if has_gt {
+            let mut rows = ksi_mapper::eval::loc_rows(&config_label(main_ksi, prior), &results);
+            if self.compare {
+                let other = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, world.as_ref(), &opts(!main_ksi))
+                    .with_context(ctx)?;
+                let mut both = ksi_mapper::eval::loc_rows(&config_label(!main_ksi, prior), &other);
+                if main_ksi {
+                    both.extend(rows);
+                    rows = both;
+                } else {
+                    rows.extend(both);
+                }
+            }
+            let md = ksi_mapper::eval::loc_markdown(&rows);
+            s.push_str(&format!("\nmedian errors over localised queries; recall over all queries (a failed query is a miss):\n{md}"));
+            if let Some(t) = &self.table {
+                ksi_core::io::write_atomic(t, md.as_bytes())?;
+                ksi_core::io::write_json_atomic(&t.with_extension("json"), &rows)?;
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// Whether a session folder has GT poses.
+fn has_poses(dir: &Path) -> bool {
+    dir.join("poses.tum").exists()
+}

@@ -1,0 +1,142 @@
+//! The mapper's command-line shells end to end on a tiny generated world: `ksi-map build|info|
+//! check`, `ksi-loc query` (per-query log, TUM of localised queries only, the table with and
+//! without KSI), `ksi eval pose`, and the demo's library entry point with its report files.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ksi_sim::{Month, SimConfig};
+
+fn tiny(frames: usize) -> SimConfig {
+    SimConfig {
+        months: vec![Month::March, Month::September],
+        width: 320,
+        height: 180,
+        loop_length: 24.0,
+        frame_spacing: 0.5,
+        max_frames: frames,
+        mcap: false,
+        ..SimConfig::default()
+    }
+}
+
+fn world(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
+    ksi_sim::write_world(&tiny(frames), dir, false).expect("world");
+    (dir.join("march"), dir.join("september"))
+}
+
+fn run(bin: &str, args: &[&std::ffi::OsStr]) -> (bool, String, String) {
+    let out = Command::new(bin).args(args).output().expect("run");
+    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn ksi_map_build_then_ksi_loc_query() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (march, september) = world(tmp.path(), 10);
+    let map = tmp.path().join("m.sqlite");
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let (ok, out, err) = run(
+        env!("CARGO_BIN_EXE_ksi-map"),
+        &[&os("build"), march.as_os_str(), &os("--map"), map.as_os_str(), &os("--max-keypoints"), &os("1000"), &os("--quiet")],
+    );
+    assert!(ok, "{err}");
+    for key in ["images          10", "stage times:", "triangulation", "images/s", "KiB/image"] {
+        assert!(out.contains(key), "build output lacks `{key}`:\n{out}");
+    }
+    // Building again into the same file without --resume is refused, naming the flag.
+    let (ok, _, err) =
+        run(env!("CARGO_BIN_EXE_ksi-map"), &[&os("build"), march.as_os_str(), &os("--map"), map.as_os_str(), &os("--quiet")]);
+    assert!(!ok && err.contains("--resume") && !err.contains("panicked"), "{err}");
+    let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-map"), &[&os("info"), map.as_os_str()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("build state    complete") && out.contains("trunk") && out.contains("instances"), "{out}");
+    let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi-map"), &[&os("check"), map.as_os_str()]);
+    assert!(ok, "{err}");
+
+    let poses = tmp.path().join("sept.tum");
+    let table = tmp.path().join("table.md");
+    let (ok, out, err) = run(
+        env!("CARGO_BIN_EXE_ksi-loc"),
+        &[
+            &os("query"),
+            september.as_os_str(),
+            &os("--map"),
+            map.as_os_str(),
+            &os("--out"),
+            poses.as_os_str(),
+            &os("--prior"),
+            &os("gps"),
+            &os("--compare"),
+            &os("--table"),
+            table.as_os_str(),
+            &os("--max-keypoints"),
+            &os("1000"),
+            &os("--quiet"),
+        ],
+    );
+    assert!(ok, "{err}");
+    let log = std::fs::read_to_string(tmp.path().join("sept.jsonl")).expect("per-query log next to --out");
+    let lines: Vec<serde_json::Value> = log.lines().map(|l| serde_json::from_str(l).expect("json line")).collect();
+    assert_eq!(lines.len(), 10);
+    let localised = lines.iter().filter(|l| l["status"] == "localised").count();
+    for l in &lines {
+        for key in ["retrieved", "inliers", "time_ms", "matches"] {
+            assert!(l.get(key).is_some(), "{l}");
+        }
+        // Never a fallback pose: a failed query has no pose and a reason.
+        if l["status"] == "failed" {
+            assert!(l["pose"].is_null() && l["reason"].is_string(), "{l}");
+        }
+    }
+    let tum = ksi_core::pose::read_tum(&poses).expect("tum");
+    assert_eq!(tum.len(), localised, "the TUM file holds the localised queries only");
+    // (How many localise at 320x180 is not asserted here: cross-season SIFT is at chance level at
+    // that size; ksi-mapper's e2e test checks accuracy at 640x360.)
+    let md = std::fs::read_to_string(&table).expect("table");
+    assert!(md.contains("| plain, GPS prior 1 m | all | 10 |") && md.contains("| KSI, GPS prior 1 m | all | 10 |"), "{md}");
+    assert!(md.contains("R@0.5m") && md.contains("median t (m)"), "{md}");
+    assert!(out.contains("retrieved [") && out.contains(&format!("{localised}/10 queries localised")), "{out}");
+
+    // ksi eval pose on the same world: trajectories and RPE/APE with and without KSI.
+    let pose_dir = tmp.path().join("pose");
+    let (ok, out, err) = run(
+        env!("CARGO_BIN_EXE_ksi"),
+        &[&os("eval"), &os("pose"), march.as_os_str(), september.as_os_str(), &os("--out"), pose_dir.as_os_str(), &os("--quiet")],
+    );
+    assert!(ok, "{err}");
+    assert!(out.contains("RPE") && out.contains("APE") && out.contains("KSI") && out.contains("September"), "{out}");
+    assert_eq!(ksi_core::pose::read_tum(&pose_dir.join("march_sift_ksi.tum")).expect("tum").len(), 10);
+    assert!(pose_dir.join("september_sift.tum").exists() && pose_dir.join("pose.json").exists());
+}
+
+#[test]
+fn the_demo_writes_its_tables_and_report() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    // 640x360: at 320x180 September does not localise against March (see ksi-mapper's e2e test).
+    let sim = SimConfig { width: 640, height: 360, ..tiny(8) };
+    let opts = ksi_cli::demo::DemoOptions { sim, max_keypoints: 2000, progress: false };
+    let s = ksi_cli::demo::run_with(tmp.path(), &opts).expect("demo");
+    // Four localisation configurations, each with an `all` row of 8 queries.
+    assert_eq!(s.runs.len(), 4);
+    for (label, _, n) in &s.runs {
+        assert_eq!(*n, 8);
+        assert!(s.localisation_md.contains(&format!("| {label} | all | 8 |")), "{label}:\n{}", s.localisation_md);
+    }
+    assert!(s.runs.iter().any(|r| r.1 * 2 >= r.2), "no configuration localised half the queries: {:?}", s.runs);
+    assert!(s.pose_md.contains("RPE") && s.pose_md.contains("APE") && s.pose_md.contains("September"), "{}", s.pose_md);
+    assert!(s.matching_md.contains("KSI"), "{}", s.matching_md);
+    assert_eq!(s.builds.len(), 2);
+    assert!(s.builds.iter().all(|b| b.1.images == 8 && b.1.points > 0), "{:?}", s.builds);
+    let html = std::fs::read_to_string(tmp.path().join("report.html")).expect("report");
+    for key in ["<table>", "trajectory.png", "recall.png", "matches.png", "SIFT + KSI, GPS prior 1 m", "RPE"] {
+        assert!(html.contains(key), "report.html lacks {key}");
+    }
+    for (png, w) in [("trajectory.png", 900), ("recall.png", 700), ("matches.png", 1280)] {
+        let img = image::open(tmp.path().join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert_eq!(img.width(), w, "{png}");
+    }
+    assert!(tmp.path().join("localisation.md").exists() && tmp.path().join("localisation.json").exists());
+    assert!(tmp.path().join("pose").join("pose.md").exists());
+    assert_eq!(s.report_files.len(), 4);
+}

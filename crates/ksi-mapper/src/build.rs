@@ -638,4 +638,33 @@ mod tests {
             assert!(d > 2.0 && d < 10.01, "10 px off in y: {d}");
         }
     }
+
+    #[test]
+    fn guided_matching_keeps_true_matches_that_a_look_alike_off_the_epipolar_line_hides() {
+        let cam = Camera::pinhole(640, 360, 350.0, 350.0, 320.0, 180.0);
+        let p1 = Pose::identity();
+        let p2 = Pose::from_parts(Translation3::new(0.5, 0.0, 0.2), UnitQuaternion::from_euler_angles(0.0, 0.05, 0.0));
+        let f = fundamental(&cam, &p1, &cam, &p2);
+        let world = [[0.5, -0.2, 5.0], [-1.0, 0.3, 3.0], [0.1, 0.4, 9.0], [1.2, 0.1, 6.0]];
+        let ka: Vec<Point2<f64>> = world.iter().map(|w| cam.project(&(p1.inverse() * Point3::from(*w))).expect("front")).collect();
+        let mut kb: Vec<Point2<f64>> = world.iter().map(|w| cam.project(&(p2.inverse() * Point3::from(*w))).expect("front")).collect();
+        // Descriptors: one-hot rows; B gets, for each point, a twin with the same descriptor 40 px
+        // below its true position (a repeated trunk elsewhere in the image).
+        let dim = 8;
+        let row = |k: usize| (0..dim).map(|d| if d == k { 1.0f32 } else { 0.0 }).collect::<Vec<f32>>();
+        let da = Descriptors::f32(dim, (0..4).flat_map(row).collect());
+        let twins: Vec<Point2<f64>> = kb.iter().map(|p| Point2::new(p.x, p.y + 40.0)).collect();
+        kb.extend(twins);
+        let db = Descriptors::f32(dim, (0..8).flat_map(|k| row(k % 4)).collect());
+        let opts = MatchOptions { ratio: 0.8, mutual: true, max_distance: None };
+        // Unguided: every query has two equally good candidates, the ratio test rejects all.
+        let unguided = match_descriptors(&da, &db, &opts, "test").expect("match");
+        assert!(unguided.pairs.is_empty(), "{:?}", unguided.pairs);
+        // Guided: the twin is off the epipolar line, the true match survives.
+        let (raw, m) = guided_match(&ka, &da, &kb, &db, &f, 2.0, &opts).expect("guided");
+        assert_eq!(raw, 4);
+        assert_eq!(m, vec![(0, 0), (1, 1), (2, 2), (3, 3)]);
+        // Mismatched inputs are errors, not panics.
+        assert!(guided_match(&ka[..3], &da, &kb, &db, &f, 2.0, &opts).is_err());
+    }
 }

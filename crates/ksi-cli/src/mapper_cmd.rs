@@ -156,6 +156,9 @@ pub struct QueryArgs {
     /// Keypoints per query image.
     #[arg(long, default_value_t = 2000)]
     pub max_keypoints: usize,
+    /// Lowe ratio of the 2D-3D matching (1.0 = mutual nearest neighbour only).
+    #[arg(long, default_value_t = 0.8)]
+    pub ratio: f32,
     /// Use at most this many frames (0 = all).
     #[arg(long, default_value_t = 0)]
     pub frames: usize,
@@ -234,14 +237,21 @@ impl QueryArgs {
             bail!("--top-k 0: at least one map image must be retrieved");
         }
         let world = WorldInfo::find(&self.session)?;
-        let opts = |ksi: bool| QueryOptions {
-            ksi,
-            prior,
-            top_k: self.top_k,
-            max_keypoints: self.max_keypoints,
-            frames: self.frames,
-            progress: !self.quiet,
-            ..QueryOptions::default()
+        if !(self.ratio > 0.0 && self.ratio <= 1.0) {
+            bail!("--ratio {}: must be in (0, 1]", self.ratio);
+        }
+        let opts = |ksi: bool| {
+            let mut o = QueryOptions {
+                ksi,
+                prior,
+                top_k: self.top_k,
+                max_keypoints: self.max_keypoints,
+                frames: self.frames,
+                progress: !self.quiet,
+                ..QueryOptions::default()
+            };
+            o.matching.ratio = self.ratio;
+            o
         };
         let ctx = || format!("ksi-loc query {} --map {}", self.session.display(), self.map.display());
         let main_ksi = !self.no_ksi;

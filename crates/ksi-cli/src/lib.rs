@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod bench_data;
 pub mod demo;
+pub mod segment;
 pub mod sheet;
 
 use std::path::Path;

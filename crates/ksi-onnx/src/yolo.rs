@@ -274,7 +274,10 @@ impl YoloSeg {
             });
         }
         let n = dshape[2];
-        let kept = nms(&ddata, n, nc, self.nm, &self.options);
+        // `classes` names suite classes; NMS works on the model's own class indices.
+        let allowed: Option<Vec<usize>> =
+            self.options.classes.as_ref().map(|cs| (0..nc).filter(|&k| cs.contains(&self.names[k])).collect());
+        let kept = nms(&ddata, n, nc, self.nm, &self.options, allowed.as_deref());
         let (mh, mw) = (pshape[2], pshape[3]);
         let mut out = Vec::with_capacity(kept.len());
         for cand in kept {
@@ -456,10 +459,10 @@ struct Candidate {
     coeffs: Vec<f32>,
 }
 
-/// ultralytics' `non_max_suppression` (single image, best class only).
-fn nms(data: &[f32], n: usize, nc: usize, nm: usize, opts: &YoloOptions) -> Vec<Candidate> {
+/// ultralytics' `non_max_suppression` (single image, best class only). `allowed` lists the
+/// model class indices to keep (all when `None`); `opts.classes` is not read here.
+fn nms(data: &[f32], n: usize, nc: usize, nm: usize, opts: &YoloOptions, allowed: Option<&[usize]>) -> Vec<Candidate> {
     let at = |c: usize, i: usize| data[c * n + i];
-    let allowed: Option<Vec<usize>> = opts.classes.as_ref().map(|cs| cs.iter().map(|c| c.index()).collect());
     let mut cands: Vec<Candidate> = Vec::new();
     for i in 0..n {
         let (mut best, mut conf) = (0usize, f32::NEG_INFINITY);
@@ -473,7 +476,7 @@ fn nms(data: &[f32], n: usize, nc: usize, nm: usize, opts: &YoloOptions) -> Vec<
         if !(conf > opts.conf) {
             continue;
         }
-        if let Some(a) = &allowed
+        if let Some(a) = allowed
             && !a.contains(&best)
         {
             continue;
@@ -697,12 +700,12 @@ mod tests {
                 data[k * n + i] = *v;
             }
         }
-        let kept = nms(&data, n, 2, 0, &YoloOptions::default());
+        let kept = nms(&data, n, 2, 0, &YoloOptions::default(), None);
         let got: Vec<(usize, f32)> = kept.iter().map(|c| (c.class, c.score)).collect();
         assert_eq!(got, vec![(0, 0.9), (1, 0.7)]);
-        let agnostic = nms(&data, n, 2, 0, &YoloOptions { agnostic: true, ..Default::default() });
+        let agnostic = nms(&data, n, 2, 0, &YoloOptions { agnostic: true, ..Default::default() }, None);
         assert_eq!(agnostic.len(), 1);
-        let strict = nms(&data, n, 2, 0, &YoloOptions { conf: 0.75, ..Default::default() });
+        let strict = nms(&data, n, 2, 0, &YoloOptions { conf: 0.75, ..Default::default() }, None);
         assert_eq!(strict.len(), 1);
     }
 }

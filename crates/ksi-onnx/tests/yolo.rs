@@ -151,3 +151,91 @@ fn segment_session_rejects_annotations_of_the_wrong_size() {
     let msg = e.to_string();
     assert!(msg.contains("000000.json") && msg.contains("rle.size"), "{msg}");
 }
+
+#[test]
+fn fixture_matches_ultralytics_predictions() {
+    let yolo = YoloSeg::load(&fixture("model.onnx")).unwrap();
+    assert_eq!(yolo.class_names(), &Class::ALL);
+    let img = ksi_core::image_io::read_rgb(&fixture("image.png")).unwrap();
+    let expected: serde_json::Value = serde_json::from_slice(&std::fs::read(fixture("expected.json")).unwrap()).unwrap();
+    let want = expected["detections"].as_array().unwrap();
+    assert!(want.len() >= 10, "fixture has too few detections to mean anything");
+    let got = yolo.predict(&img).unwrap();
+    assert_eq!(got.len(), want.len(), "detection count");
+    let mut used = vec![false; got.len()];
+    let mut worst_box = 1.0f32;
+    let mut worst_mask = 1.0f64;
+    for (k, w) in want.iter().enumerate() {
+        let class = Class::from_name(w["class"].as_str().unwrap()).unwrap();
+        let b: Vec<f32> = w["bbox"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
+        let wb = [b[0], b[1], b[2], b[3]];
+        let rle = ksi_core::mask::CocoRle {
+            size: [w["mask"]["size"][0].as_u64().unwrap() as u32, w["mask"]["size"][1].as_u64().unwrap() as u32],
+            counts: w["mask"]["counts"].as_str().unwrap().to_string(),
+        };
+        let wm = rle.decode().unwrap();
+        let score = w["score"].as_f64().unwrap() as f32;
+        // The unused prediction of the same class with the closest score. A random-init model
+        // predicts many identical full-image boxes of one class (e.g. four `robot` boxes
+        // [0, 0, 640, 360] scoring 0.69 ... 0.31), so box IoU alone cannot pair them.
+        let best = got
+            .iter()
+            .enumerate()
+            .filter(|(i, g)| !used[*i] && g.class == class)
+            .min_by(|a, b| (a.1.score - score).abs().total_cmp(&(b.1.score - score).abs()))
+            .map(|(i, _)| i)
+            .unwrap_or_else(|| panic!("expected detection {k} ({class}) has no prediction"));
+        used[best] = true;
+        let iou = box_iou(got[best].bbox, wb);
+        assert!(iou > 0.99, "detection {k} ({class}): box IoU {iou}: {:?} vs {wb:?}", got[best].bbox);
+        assert!((got[best].score - score).abs() < 1e-3, "detection {k}: score {} vs {score}", got[best].score);
+        let miou = got[best].mask.iou(&wm).unwrap();
+        assert!(miou > 0.95, "detection {k} ({class}): mask IoU {miou}");
+        worst_box = worst_box.min(iou);
+        worst_mask = worst_mask.min(miou);
+    }
+    eprintln!("{} detections, worst box IoU {worst_box:.5}, worst mask IoU {worst_mask:.5} ({})", got.len(), OnnxModel::backend());
+}
+
+#[test]
+fn hand_built_model_gives_the_derived_detections() {
+    let m = OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "const-yolo").unwrap();
+    let yolo = YoloSeg::from_model(m).unwrap();
+    assert_eq!(yolo.class_names(), &[Class::Trunk, Class::Building]);
+    // 128x64 into 64x64: gain 0.5, content 64x32, 16 rows of padding on top.
+    let got = yolo.predict(&RgbImage::new(128, 64)).unwrap();
+    assert_eq!(got.len(), 2, "{got:?}");
+    assert_eq!((got[0].class, got[0].score), (Class::Trunk, 0.9));
+    // Letterbox box (12, 24, 28, 40) -> original ((12 - 0) / 0.5, (24 - 16) / 0.5, ...).
+    assert_eq!(got[0].bbox, [24.0, 16.0, 56.0, 48.0]);
+    // The mask covers letterbox columns 12..28, rows 24..40, i.e. original 24..56 x 16..48
+    // (bilinear x2 of a binary mask thresholded at 0.5 keeps the edges in place).
+    let mut want = Mask::new(128, 64);
+    for y in 16..48 {
+        for x in 24..56 {
+            want.set(x, y, true);
+        }
+    }
+    assert_eq!(got[0].mask, want);
+    assert_eq!((got[1].class, got[1].score), (Class::Building, 0.6));
+    assert_eq!(got[1].bbox, [88.0, 24.0, 104.0, 40.0]);
+    assert_eq!(got[1].mask.area(), 16 * 16);
+    assert_eq!(got[1].mask.bbox(), Some([88.0, 24.0, 16.0, 16.0]));
+
+    // Options: a higher conf keeps only the trunk, a class filter only the building.
+    let strict = YoloSeg::from_model(OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "c").unwrap())
+        .unwrap()
+        .with_options(YoloOptions { conf: 0.7, ..Default::default() });
+    assert_eq!(strict.predict(&RgbImage::new(128, 64)).unwrap().len(), 1);
+    let only = YoloSeg::from_model(OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "c").unwrap())
+        .unwrap()
+        .with_options(YoloOptions { classes: Some(vec![Class::Building]), ..Default::default() });
+    let b = only.predict(&RgbImage::new(128, 64)).unwrap();
+    assert_eq!(b.len(), 1);
+    assert_eq!(b[0].class, Class::Building);
+    // A lower IoU threshold does not revive the suppressed anchor; a higher one does.
+    let loose = YoloSeg::from_model(OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "c").unwrap())
+        .unwrap()
+        .with_options(YoloOptions { iou: 0.95, ..Default::default() });
+    assert_eq!(loose.predict(&RgbImage::new(128, 64)).unwrap().len(), 3);
+}

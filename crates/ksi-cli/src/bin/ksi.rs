@@ -59,6 +59,8 @@ enum Cmd {
         #[command(subcommand)]
         what: EvalCmd,
     },
+    /// Pre-label sessions with a YOLO-seg ONNX model (predictions marked `source: model`).
+    Segment(ksi_cli::segment::SegmentArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -358,6 +360,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Demo { out, seed } => demo::run(&out, seed),
+        Cmd::Segment(a) => ksi_cli::segment::run(&a),
         Cmd::Validate { sessions } => {
             for s in &sessions {
                 let r = ksi_cli::validate_session(s)?;

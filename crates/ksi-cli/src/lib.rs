@@ -7,6 +7,7 @@ pub mod bench_map;
 pub mod demo;
 pub mod mapper_cmd;
 pub mod pose_cmd;
+pub mod segment;
 pub mod sheet;
 
 use std::path::Path;

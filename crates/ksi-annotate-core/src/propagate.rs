@@ -59,6 +59,11 @@ pub struct PropagateOptions {
     /// grown by this many pixels instead (same fit), before giving up. Default 0 (off: the
     /// instance is dropped).
     pub context_px: f32,
+    /// How many windows the context fallback tries: the box grown by `context_px`, then by 4x
+    /// and 16x that, ... (the first holding [`Self::min_context_matches`] matches is used).
+    pub context_rounds: usize,
+    /// Matches the context window needs (at least [`Self::min_matches`]).
+    pub min_context_matches: usize,
     /// Opt-in: when the affine fails (too few inliers or degenerate), try a 4-dof similarity
     /// (scale, rotation, translation; 2-point RANSAC, >= 3 inliers) before the translation, which
     /// follows the looming of objects under forward motion. Default true (measured: mean IoU
@@ -79,6 +84,8 @@ impl Default for PropagateOptions {
             seed: 0x6b73_6970_726f_7031,
             max_scale: 2.0,
             context_px: 0.0,
+            context_rounds: 1,
+            min_context_matches: 3,
             similarity_fallback: true,
         }
     }
@@ -569,17 +576,22 @@ fn propagate_instance(
         && opts.context_px > 0.0
         && let Some([bx, by, bw, bh]) = mask.bbox()
     {
-        let g = opts.context_px as f64;
-        let (x0, y0, x1, y1) = (bx - 0.5 - g, by - 0.5 - g, bx + bw - 0.5 + g, by + bh - 0.5 + g);
-        let ctx: Vec<usize> = (0..pairs.len())
-            .filter(|&i| {
-                let k = fa.keypoints[pairs[i].0 as usize];
-                (x0..=x1).contains(&(k.x as f64)) && (y0..=y1).contains(&(k.y as f64))
-            })
-            .collect();
-        if ctx.len() >= opts.min_matches.max(1) {
-            rep.context = true;
-            on = ctx;
+        // Grow the window (context_px, x4, x16, ...) until it holds enough matches.
+        let mut g = opts.context_px as f64;
+        for _ in 0..opts.context_rounds.max(1) {
+            let (x0, y0, x1, y1) = (bx - 0.5 - g, by - 0.5 - g, bx + bw - 0.5 + g, by + bh - 0.5 + g);
+            let ctx: Vec<usize> = (0..pairs.len())
+                .filter(|&i| {
+                    let k = fa.keypoints[pairs[i].0 as usize];
+                    (x0..=x1).contains(&(k.x as f64)) && (y0..=y1).contains(&(k.y as f64))
+                })
+                .collect();
+            if ctx.len() >= opts.min_context_matches.max(opts.min_matches).max(1) {
+                rep.context = true;
+                on = ctx;
+                break;
+            }
+            g *= 4.0;
         }
     }
     if on.len() < opts.min_matches.max(1) {

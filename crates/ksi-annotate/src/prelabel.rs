@@ -1,0 +1,60 @@
+//! Model pre-labelling: the [`PreLabeler`] trait the annotator calls to fill a frame with model
+//! predictions (`source: model`, with scores, review pending, editable like any instance), and
+//! [`YoloPreLabeler`], the YOLO-seg ONNX segmenter of `ksi-onnx` behind it
+//! (`ksi-annotate --model yolo-seg.onnx <session>`).
+
+use std::path::Path;
+
+use image::RgbImage;
+use ksi_core::{Class, Mask};
+use ksi_onnx::yolo::YoloSeg;
+
+/// One predicted instance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Predicted class.
+    pub class: Class,
+    /// Confidence in `[0, 1]`.
+    pub score: f32,
+    /// Mask, the size of the image.
+    pub mask: Mask,
+}
+
+/// A segmentation model that proposes instances for a frame.
+pub trait PreLabeler: Send {
+    /// Short name shown in the menu (e.g. the model file).
+    fn name(&self) -> String;
+    /// Predictions for `image`; an error message when the model fails.
+    fn predict(&mut self, image: &RgbImage) -> Result<Vec<Prediction>, String>;
+}
+
+/// The YOLO-seg ONNX segmenter ([`ksi_onnx::yolo::YoloSeg`]) as a [`PreLabeler`].
+pub struct YoloPreLabeler {
+    model: YoloSeg,
+    name: String,
+}
+
+impl YoloPreLabeler {
+    /// Loads a YOLO-seg ONNX model (ultralytics export whose `names` are the suite's classes).
+    /// The error names the file.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let model = YoloSeg::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Self::from_model(model, path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())))
+    }
+
+    /// Wraps an already loaded model.
+    pub fn from_model(model: YoloSeg, name: String) -> Self {
+        Self { model, name }
+    }
+}
+
+impl PreLabeler for YoloPreLabeler {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn predict(&mut self, image: &RgbImage) -> Result<Vec<Prediction>, String> {
+        let dets = self.model.predict(image).map_err(|e| format!("{}: {e}", self.name))?;
+        Ok(dets.into_iter().filter(|d| d.mask.area() > 0).map(|d| Prediction { class: d.class, score: d.score, mask: d.mask }).collect())
+    }
+}

@@ -1,0 +1,381 @@
+//! Headless interaction tests of the annotator window (egui_kittest, no GPU): real pointer and
+//! key events go through the whole UI, and the assertions read the document and the JSON files
+//! on disk. The default accessibility check (every input widget has a name) stays on: it runs
+//! after every `Harness::run`.
+
+use std::path::Path;
+use std::time::Duration;
+
+use egui::{Event, Key, Modifiers, PointerButton, Pos2, vec2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use ksi_annotate::bench::synthetic_session;
+use ksi_annotate::canvas::to_screen;
+use ksi_annotate::{AnnotatorApp, Tool};
+use ksi_annotate_core::SaveState;
+use ksi_core::annotation::{ImageStatus, Source};
+use ksi_core::{Class, ImageAnnotations};
+
+fn harness(dir: &Path) -> Harness<'static, AnnotatorApp> {
+    let app = AnnotatorApp::open(dir).expect("open");
+    let mut h = Harness::builder().with_size(vec2(1500.0, 950.0)).build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
+    h.run();
+    h
+}
+
+fn screen(h: &Harness<'_, AnnotatorApp>, p: [f64; 2]) -> Pos2 {
+    to_screen(&h.state().screen_from_image(), p)
+}
+
+fn click_at(h: &mut Harness<'_, AnnotatorApp>, p: Pos2, modifiers: Modifiers) {
+    h.event(Event::PointerMoved(p));
+    h.event(Event::PointerButton { pos: p, button: PointerButton::Primary, pressed: true, modifiers });
+    h.event(Event::PointerButton { pos: p, button: PointerButton::Primary, pressed: false, modifiers });
+    h.run();
+}
+
+fn drag(h: &mut Harness<'_, AnnotatorApp>, path: &[Pos2]) {
+    h.event(Event::PointerMoved(path[0]));
+    h.event(Event::PointerButton { pos: path[0], button: PointerButton::Primary, pressed: true, modifiers: Modifiers::NONE });
+    for p in &path[1..] {
+        h.event(Event::PointerMoved(*p));
+    }
+    let last = *path.last().expect("path");
+    h.event(Event::PointerButton { pos: last, button: PointerButton::Primary, pressed: false, modifiers: Modifiers::NONE });
+    h.run();
+}
+
+fn key(h: &mut Harness<'_, AnnotatorApp>, modifiers: Modifiers, k: Key) {
+    h.key_press_modifiers(modifiers, k);
+    h.run();
+}
+
+fn on_disk(dir: &Path, frame: usize) -> serde_json::Value {
+    let p = dir.join(format!("annotations/{frame:06}.json"));
+    let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    ImageAnnotations::read(&p).expect("valid annotation file");
+    serde_json::from_slice(&bytes).expect("json")
+}
+
+#[test]
+fn draw_polygon_change_class_undo_redo_save() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 3, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().frame(), 0);
+    key(&mut h, Modifiers::NONE, Key::P);
+    assert_eq!(h.state().tool(), Tool::Polygon);
+    let pts = [[60.0, 40.0], [200.0, 50.0], [180.0, 200.0], [70.0, 180.0]];
+    for p in pts {
+        let s = screen(&h, p);
+        click_at(&mut h, s, Modifiers::NONE);
+    }
+    assert_eq!(h.state().doc().draft().map(|d| d.vertices.len()), Some(4));
+    assert!(h.state().doc().annotations().instances.is_empty(), "not closed yet");
+    // Close by clicking the first vertex.
+    let first = screen(&h, pts[0]);
+    click_at(&mut h, first, Modifiers::NONE);
+    let ann = h.state().doc().annotations().clone();
+    assert_eq!(ann.instances.len(), 1);
+    let inst = &ann.instances[0];
+    assert_eq!((inst.class, inst.source, inst.rle.is_none()), (Class::Trunk, Source::Manual, true));
+    let outer = &inst.polygons[0].outer;
+    assert_eq!(outer.len(), 4);
+    for (a, b) in outer.iter().zip(pts) {
+        assert!((a[0] - b[0]).abs() < 0.05 && (a[1] - b[1]).abs() < 0.05, "{a:?} vs {b:?}");
+    }
+    assert_eq!(h.state().selected(), Some(inst.id), "a closed polygon is selected");
+
+    // Change class with key 2 (pipe).
+    key(&mut h, Modifiers::NONE, Key::Num2);
+    assert_eq!(h.state().doc().instance(inst.id).map(|i| i.class), Some(Class::Pipe));
+    // Undo, redo (both bindings).
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert_eq!(h.state().doc().instance(inst.id).map(|i| i.class), Some(Class::Trunk));
+    key(&mut h, Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    assert_eq!(h.state().doc().instance(inst.id).map(|i| i.class), Some(Class::Pipe));
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert!(h.state().doc().annotations().instances.is_empty(), "undo of the polygon itself");
+    key(&mut h, Modifiers::COMMAND, Key::Y);
+    key(&mut h, Modifiers::COMMAND, Key::Y);
+    assert_eq!(h.state().doc().instance(inst.id).map(|i| i.class), Some(Class::Pipe));
+
+    // Save and read the JSON back.
+    assert!(!dir.path().join("annotations/000000.json").exists() || h.state().save_state() != &SaveState::Clean);
+    key(&mut h, Modifiers::COMMAND, Key::S);
+    assert_eq!(h.state().save_state(), &SaveState::Clean);
+    let v = on_disk(dir.path(), 0);
+    let insts = v["instances"].as_array().expect("instances");
+    assert_eq!(insts.len(), 1);
+    assert_eq!(insts[0]["class"], "pipe");
+    assert_eq!(insts[0]["source"], "manual");
+    assert_eq!(insts[0]["polygons"][0]["outer"].as_array().map(|a| a.len()), Some(4));
+    assert!(insts[0]["area"].as_u64().is_some_and(|a| a > 20_000), "{}", insts[0]["area"]);
+    assert!(!dir.path().join("annotations/.000000.autosave.json").exists(), "journal removed after the save");
+}
+
+#[test]
+fn brush_stroke_is_one_undo_step_and_eraser_and_hole_cut() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 2, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    key(&mut h, Modifiers::NONE, Key::Num1); // building
+    key(&mut h, Modifiers::NONE, Key::B);
+    let path: Vec<Pos2> = (0..12).map(|k| screen(&h, [60.0 + 10.0 * k as f64, 120.0])).collect();
+    drag(&mut h, &path);
+    let ann = h.state().doc().annotations().clone();
+    assert_eq!(ann.instances.len(), 1, "one stroke, one new instance");
+    let inst = ann.instances[0].clone();
+    assert_eq!((inst.class, inst.rle.is_some()), (Class::Building, true));
+    let area = inst.area.expect("area");
+    let r = h.state().radius();
+    // A capsule 110 px long with radius r, minus rounding.
+    let expect = 110.0 * 2.0 * r + std::f64::consts::PI * r * r;
+    assert!((area as f64 - expect).abs() < 0.1 * expect, "area {area}, expected about {expect:.0}");
+    assert_eq!(h.state().doc().undo_len(), 1, "the stroke is one undo step");
+
+    // Radius keys.
+    key(&mut h, Modifiers::NONE, Key::CloseBracket);
+    assert!(h.state().radius() > r);
+    key(&mut h, Modifiers::NONE, Key::OpenBracket);
+    assert!((h.state().radius() - r).abs() < 1e-9);
+
+    // Erase a dab in the middle of the stroke.
+    key(&mut h, Modifiers::NONE, Key::E);
+    let mid = screen(&h, [115.0, 120.0]);
+    drag(&mut h, &[mid, mid + vec2(1.0, 0.0)]);
+    let a2 = h.state().doc().instance(inst.id).and_then(|i| i.area).expect("area");
+    assert!(a2 < area, "erased: {a2} < {area}");
+
+    // Hole: cut a triangle out of the selected raster instance.
+    key(&mut h, Modifiers::NONE, Key::H);
+    for p in [[65.0, 112.0], [80.0, 112.0], [72.0, 128.0]] {
+        let s = screen(&h, p);
+        click_at(&mut h, s, Modifiers::NONE);
+    }
+    key(&mut h, Modifiers::NONE, Key::Enter);
+    let a3 = h.state().doc().instance(inst.id).and_then(|i| i.area).expect("area");
+    assert!(a3 < a2, "hole cut: {a3} < {a2}");
+    assert_eq!(h.state().doc().undo_len(), 3);
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert_eq!(h.state().doc().instance(inst.id).and_then(|i| i.area), Some(area));
+}
+
+#[test]
+fn select_tool_drags_vertices_inserts_and_deletes() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    for p in [[50.0, 50.0], [150.0, 50.0], [150.0, 150.0], [50.0, 150.0]] {
+        let s = screen(&h, p);
+        click_at(&mut h, s, Modifiers::NONE);
+    }
+    key(&mut h, Modifiers::NONE, Key::Enter);
+    let id = h.state().selected().expect("selected");
+    key(&mut h, Modifiers::NONE, Key::V);
+    // Drag vertex 2 from (150, 150) to (190, 170).
+    let path: Vec<Pos2> = (0..=8).map(|k| screen(&h, [150.0 + 5.0 * k as f64, 150.0 + 2.5 * k as f64])).collect();
+    drag(&mut h, &path);
+    let v = h.state().doc().instance(id).map(|i| i.polygons[0].outer[2]).expect("vertex");
+    assert!((v[0] - 190.0).abs() < 0.1 && (v[1] - 170.0).abs() < 0.1, "{v:?}");
+    assert_eq!(h.state().doc().undo_len(), 2, "the vertex drag is one undo step");
+    // Ctrl+click on the top edge inserts a vertex there.
+    let e = screen(&h, [100.0, 50.5]);
+    click_at(&mut h, e, Modifiers::COMMAND);
+    let outer = h.state().doc().instance(id).map(|i| i.polygons[0].outer.clone()).expect("ring");
+    assert_eq!(outer.len(), 5);
+    assert!((outer[1][0] - 100.0).abs() < 0.1 && (outer[1][1] - 50.0).abs() < 0.1, "{outer:?}");
+    // Alt+click on it deletes it again.
+    let e = screen(&h, outer[1]);
+    click_at(&mut h, e, Modifiers::ALT);
+    assert_eq!(h.state().doc().instance(id).map(|i| i.polygons[0].outer.len()), Some(4));
+    // Drag the body: moves the whole polygon.
+    let path: Vec<Pos2> = (0..=5).map(|k| screen(&h, [100.0 + 4.0 * k as f64, 100.0])).collect();
+    drag(&mut h, &path);
+    let v0 = h.state().doc().instance(id).map(|i| i.polygons[0].outer[0]).expect("vertex");
+    assert!((v0[0] - 70.0).abs() < 0.1 && (v0[1] - 50.0).abs() < 0.1, "{v0:?}");
+    // Delete removes it; Escape clears the selection first.
+    key(&mut h, Modifiers::NONE, Key::Delete);
+    assert!(h.state().doc().annotations().instances.is_empty());
+}
+
+#[test]
+fn frame_change_saves_marks_annotated_and_navigation_jumps() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let s = synthetic_session(dir.path(), 4, 320, 240, 2, true).expect("session");
+    // Frames 0 and 2 are labelled, 1 and 3 not.
+    std::fs::remove_file(s.annotation_path(1)).expect("rm");
+    std::fs::remove_file(s.annotation_path(3)).expect("rm");
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().frame(), 1, "opens at the first unlabelled frame");
+    key(&mut h, Modifiers::NONE, Key::B);
+    let p = screen(&h, [100.0, 100.0]);
+    drag(&mut h, &[p, p + vec2(20.0, 0.0)]);
+    key(&mut h, Modifiers::NONE, Key::ArrowRight);
+    assert_eq!(h.state().frame(), 2);
+    let v = on_disk(dir.path(), 1);
+    assert_eq!(v["status"], "annotated", "an edited todo frame becomes annotated when left");
+    assert_eq!(v["instances"].as_array().map(|a| a.len()), Some(1));
+    key(&mut h, Modifiers::NONE, Key::ArrowLeft);
+    assert_eq!(h.state().frame(), 1);
+    key(&mut h, Modifiers::NONE, Key::U);
+    assert_eq!(h.state().frame(), 3, "next unlabelled");
+    // Frame status keys, then the next unreviewed from the start.
+    key(&mut h, Modifiers::COMMAND, Key::Num3);
+    assert_eq!(h.state().doc().annotations().status, ImageStatus::Reviewed);
+    h.state_mut().apply(ksi_annotate::Action::Goto(0));
+    h.run();
+    key(&mut h, Modifiers::NONE, Key::R);
+    assert_eq!(h.state().frame(), 1, "frame 1 is annotated, not reviewed");
+    assert!(h.state_mut().wait_for_jobs(Duration::from_secs(10)));
+}
+
+#[test]
+fn failed_save_stays_visible_and_dirty_until_it_works() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    // A non-empty directory where the annotation file goes: the rename cannot replace it.
+    let blocker = dir.path().join("annotations/000000.json");
+    std::fs::create_dir_all(blocker.join("x")).expect("mkdir");
+    let mut h = harness(dir.path());
+    key(&mut h, Modifiers::NONE, Key::B);
+    let p = screen(&h, [100.0, 100.0]);
+    drag(&mut h, &[p, p + vec2(5.0, 0.0)]);
+    key(&mut h, Modifiers::COMMAND, Key::S);
+    assert!(matches!(h.state().save_state(), SaveState::Failed(_)), "{:?}", h.state().save_state());
+    assert!(h.state().error().is_some_and(|e| e.contains("save failed")), "{:?}", h.state().error());
+    let _ = h.query_by_label_contains("save failed").expect("the error is shown in the status bar");
+    // The journal has the edits.
+    assert!(dir.path().join("annotations/.000000.autosave.json").exists());
+    std::fs::remove_dir_all(&blocker).expect("rm");
+    key(&mut h, Modifiers::COMMAND, Key::S);
+    assert_eq!(h.state().save_state(), &SaveState::Clean);
+    assert!(h.state().error().is_none());
+    assert_eq!(on_disk(dir.path(), 0)["instances"].as_array().map(|a| a.len()), Some(1));
+}
+
+#[test]
+fn journal_is_recovered_on_restart() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let s = synthetic_session(dir.path(), 1, 320, 240, 3, true).expect("session");
+    let mut newer = ksi_annotate::bench::synthetic_annotations(&s, 0, 5);
+    newer.instances[4].class = Class::Robot;
+    std::thread::sleep(Duration::from_millis(20));
+    ksi_core::io::write_atomic(&dir.path().join("annotations/.000000.autosave.json"), &serde_json::to_vec(&newer).expect("json"))
+        .expect("journal");
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().doc().annotations(), &newer, "the newer journal wins");
+    assert!(h.state().message().contains("recovered"), "{}", h.state().message());
+    assert_ne!(h.state().save_state(), &SaveState::Clean, "recovered edits are not on disk yet");
+    key(&mut h, Modifiers::COMMAND, Key::S);
+    assert_eq!(on_disk(dir.path(), 0)["instances"].as_array().map(|a| a.len()), Some(5));
+}
+
+#[test]
+fn help_overlay_lists_shortcuts_and_prelabel_is_disabled() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    assert!(h.query_by_label("Keyboard shortcuts").is_none());
+    key(&mut h, Modifiers::NONE, Key::F1);
+    let _ = h.get_by_label("Keyboard shortcuts");
+    for (k, _) in ksi_annotate::shortcuts::SHORTCUTS {
+        assert!(h.query_all_by_label(k).next().is_some(), "help lists {k}");
+    }
+    key(&mut h, Modifiers::NONE, Key::F1);
+    assert!(h.query_by_label("Keyboard shortcuts").is_none());
+    // Pre-label without a model: the shortcut reports why, nothing changes.
+    key(&mut h, Modifiers::COMMAND, Key::M);
+    assert!(h.state().error().is_some_and(|e| e.contains("needs a segmentation model")), "{:?}", h.state().error());
+    assert!(h.state().doc().annotations().instances.is_empty());
+}
+
+#[test]
+fn export_coco_from_the_dataset_panel() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 3, 320, 240, 4, true).expect("session");
+    let out = dir.path().join("export-coco");
+    let mut h = harness(dir.path());
+    h.state_mut().set_export_dir(&out, false);
+    h.run();
+    h.get_by_label("Export").click();
+    h.run();
+    assert!(h.state_mut().wait_for_jobs(Duration::from_secs(15)), "export finished");
+    h.run();
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let coco: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("annotations.json")).expect("coco file")).expect("json");
+    assert_eq!(coco["images"].as_array().map(|a| a.len()), Some(3));
+    assert_eq!(coco["annotations"].as_array().map(|a| a.len()), Some(12));
+    // Per-class counts of the dataset panel.
+    let st = h.state().stats();
+    assert_eq!((st.frames, st.per_class.iter().sum::<u64>()), (3, 12));
+}
+
+/// A YOLO-seg-shaped ONNX model on a 64x64 input whose outputs are constants: two boxes
+/// (trunk, building) survive NMS, as in ksi-onnx's own tests.
+fn constant_yolo() -> Vec<u8> {
+    use ksi_onnx::graph::{Dim, Elem, GraphBuilder, attr_int};
+    let cols: [[f32; 7]; 3] =
+        [[20.0, 32.0, 16.0, 16.0, 0.9, 0.05, 1.0], [21.0, 32.0, 16.0, 16.0, 0.8, 0.05, 1.0], [48.0, 32.0, 8.0, 8.0, 0.1, 0.6, 1.0]];
+    let n = cols.len();
+    let mut det = vec![0f32; 7 * n];
+    for (i, c) in cols.iter().enumerate() {
+        for (k, v) in c.iter().enumerate() {
+            det[k * n + i] = *v;
+        }
+    }
+    let mut g = GraphBuilder::new("yolo-constant");
+    g.input("images", Elem::F32, &[1.into(), 3.into(), 64.into(), 64.into()]);
+    let mean = g.op("ReduceMean", &["images"], vec![attr_int("keepdims", 0)]);
+    let zero = g.constant_f32(&[1], vec![0.0]);
+    let z = g.op("Mul", &[&mean, &zero], vec![]);
+    let det_c = g.constant_f32(&[1, 7, n as i64], det);
+    let protos = g.constant_f32(&[1, 1, 16, 16], vec![1.0; 256]);
+    g.node("Add", &[&z, &det_c], &["output0"], vec![]);
+    g.node("Add", &[&z, &protos], &["output1"], vec![]);
+    g.output("output0", Elem::F32, &[Dim::Fixed(1), Dim::Fixed(7), Dim::Fixed(n as i64)]);
+    g.output("output1", Elem::F32, &[1.into(), 1.into(), 16.into(), 16.into()]);
+    g.metadata("names", "{0: 'trunk', 1: 'building'}").metadata("imgsz", "[64, 64]");
+    g.to_bytes()
+}
+
+#[test]
+fn prelabel_with_a_yolo_seg_model_adds_pending_model_instances() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    let model = dir.path().join("yolo.onnx");
+    std::fs::write(&model, constant_yolo()).expect("model");
+    let labeler = ksi_annotate::YoloPreLabeler::load(&model).expect("load the model");
+    let app = AnnotatorApp::open(dir.path()).expect("open").with_prelabeler(Box::new(labeler));
+    let mut h = Harness::builder().with_size(vec2(1500.0, 950.0)).build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
+    h.run();
+    key(&mut h, Modifiers::COMMAND, Key::M);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let ann = h.state().doc().annotations().clone();
+    assert!(!ann.instances.is_empty(), "the model's detections become instances");
+    for i in &ann.instances {
+        assert_eq!((i.source, i.review), (Source::Model, ksi_core::annotation::Review::Pending), "{i:?}");
+        assert!(i.score.is_some_and(|s| s > 0.25) && i.area.is_some_and(|a| a > 0), "{i:?}");
+    }
+    assert!(ann.instances.iter().any(|i| i.class == Class::Trunk), "the trunk box survives NMS");
+    assert_eq!(h.state().doc().undo_len(), 1, "one pre-label, one undo step");
+    // Accept with Y: review accepted, source kept.
+    key(&mut h, Modifiers::NONE, Key::Y);
+    assert!(
+        h.state()
+            .doc()
+            .annotations()
+            .instances
+            .iter()
+            .all(|i| i.review == ksi_core::annotation::Review::Accepted && i.source == Source::Model)
+    );
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert!(h.state().doc().annotations().instances.is_empty());
+    // A broken model file: a clear error naming it.
+    std::fs::write(&model, b"not onnx").expect("write");
+    let e = ksi_annotate::YoloPreLabeler::load(&model).err().expect("error");
+    assert!(e.contains("yolo.onnx"), "{e}");
+}

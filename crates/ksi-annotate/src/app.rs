@@ -998,7 +998,7 @@ impl AnnotatorApp {
             ui.separator();
             let name = &self.session.meta.name;
             let f = &self.session.meta.frames[self.frame];
-            ui.label(format!("{name} · frame {}/{} · {}", self.frame + 1, self.session.len(), f.image));
+            ui.label(format!("{name} | frame {}/{} | {}", self.frame + 1, self.session.len(), f.image));
         });
     }
 
@@ -1033,10 +1033,10 @@ impl AnnotatorApp {
             }
         }
         ui.horizontal(|ui| {
-            if ui.button("◀ Prev").clicked() {
+            if ui.button("< Prev").clicked() {
                 actions.push(Action::Prev);
             }
-            if ui.button("Next ▶").clicked() {
+            if ui.button("Next >").clicked() {
                 actions.push(Action::Next);
             }
         });
@@ -1055,7 +1055,7 @@ impl AnnotatorApp {
             let l = ui.label("frames");
             ui.add(egui::DragValue::new(&mut self.prop_steps).range(1..=50)).labelled_by(l.id);
         });
-        if ui.add_enabled(self.jobs.is_empty(), egui::Button::new(format!("Propagate → next {} (G)", self.prop_steps))).clicked() {
+        if ui.add_enabled(self.jobs.is_empty(), egui::Button::new(format!("Propagate to next {} (G)", self.prop_steps))).clicked() {
             actions.push(Action::Propagate);
         }
         let pending = self.doc.pending_count();
@@ -1102,17 +1102,17 @@ impl AnnotatorApp {
                         });
                         ui.label(inst.track_id.map_or("track -".to_string(), |t| format!("track {t}")));
                         let mut vis = !inst.hidden;
-                        if ui.checkbox(&mut vis, "👁").on_hover_text("visible").changed() {
+                        if ui.checkbox(&mut vis, "visible").on_hover_text("visible").changed() {
                             actions.push(Action::SetHidden(id, !vis));
                         }
                         let mut lock = inst.locked;
-                        if ui.checkbox(&mut lock, "🔒").on_hover_text("locked").changed() {
+                        if ui.checkbox(&mut lock, "lock").on_hover_text("locked").changed() {
                             actions.push(Action::SetLocked(id, lock));
                         }
-                        if ui.small_button("▲").on_hover_text("to front (z-order up)").clicked() {
+                        if ui.small_button("up").on_hover_text("to front (z-order up)").clicked() {
                             actions.push(Action::ZUp(id));
                         }
-                        if ui.small_button("▼").on_hover_text("to back (z-order down)").clicked() {
+                        if ui.small_button("down").on_hover_text("to back (z-order down)").clicked() {
                             actions.push(Action::ZDown(id));
                         }
                         let src = match inst.source {
@@ -1130,11 +1130,11 @@ impl AnnotatorApp {
                         ui.label(format!("{src}/{rev}"));
                         if inst.review == Review::Pending
                             && matches!(inst.source, Source::Propagated | Source::Model)
-                            && ui.small_button("✔").on_hover_text("accept").clicked()
+                            && ui.small_button("accept").on_hover_text("accept").clicked()
                         {
                             actions.push(Action::AcceptInstance(id));
                         }
-                        if ui.small_button("🗑").on_hover_text("delete").clicked() {
+                        if ui.small_button("delete").on_hover_text("delete").clicked() {
                             actions.push(Action::Delete(id));
                         }
                     });
@@ -1148,7 +1148,7 @@ impl AnnotatorApp {
     fn dataset_panel(&mut self, ui: &mut Ui, actions: &mut Vec<Action>) {
         let st = &self.stats;
         if self.stats_rx.is_some() {
-            ui.label("scanning annotation files…");
+            ui.label("scanning annotation files...");
         }
         ui.add(egui::ProgressBar::new(st.labelled_fraction() as f32).text(format!(
             "labelled {}/{}",
@@ -1157,12 +1157,12 @@ impl AnnotatorApp {
         )));
         ui.add(
             egui::ProgressBar::new(st.reviewed_fraction() as f32)
-                .text(format!("reviewed {} · rejected {}", st.by_status[2], st.by_status[3])),
+                .text(format!("reviewed {} | rejected {}", st.by_status[2], st.by_status[3])),
         );
         egui::Grid::new("ksi-class-counts").num_columns(3).show(ui, |ui| {
             for (k, c) in Class::ALL.into_iter().enumerate() {
                 let [r, g, b] = c.colour();
-                ui.colored_label(Color32::from_rgb(r, g, b), "■");
+                ui.colored_label(Color32::from_rgb(r, g, b), "##");
                 ui.label(c.name());
                 ui.label(st.per_class[k].to_string());
                 if k % 2 == 1 {
@@ -1251,7 +1251,7 @@ impl AnnotatorApp {
                 (true, _) => ("not saving (file unreadable)".to_string(), Color32::from_rgb(255, 80, 80)),
                 (_, SaveState::Clean) => ("saved".to_string(), Color32::from_rgb(110, 200, 110)),
                 (_, SaveState::Dirty) => ("unsaved changes (autosave on)".to_string(), Color32::from_rgb(230, 200, 80)),
-                (_, SaveState::Saving) => ("saving…".to_string(), Color32::from_rgb(230, 200, 80)),
+                (_, SaveState::Saving) => ("saving...".to_string(), Color32::from_rgb(230, 200, 80)),
                 (_, SaveState::Failed(_)) => ("SAVE FAILED".to_string(), Color32::from_rgb(255, 80, 80)),
             };
             ui.colored_label(colour, text);
@@ -1269,7 +1269,7 @@ impl AnnotatorApp {
             }
             ui.separator();
             if let Some(e) = &self.error {
-                ui.colored_label(Color32::from_rgb(255, 90, 90), format!("⚠ {e}"));
+                ui.colored_label(Color32::from_rgb(255, 90, 90), format!("! {e}"));
                 if ui.small_button("dismiss").clicked() {
                     self.error = None;
                 }
@@ -1404,7 +1404,7 @@ impl AnnotatorApp {
             }
             None => {
                 painter.rect_filled(image_rect, 0.0, Color32::from_gray(45));
-                let msg = self.image_errors.get(&self.frame).map_or("loading image…".to_string(), |e| format!("cannot load image: {e}"));
+                let msg = self.image_errors.get(&self.frame).map_or("loading image...".to_string(), |e| format!("cannot load image: {e}"));
                 painter.text(rect.center(), egui::Align2::CENTER_CENTER, msg, egui::FontId::proportional(16.0), Color32::LIGHT_GRAY);
             }
         }
@@ -1687,7 +1687,7 @@ fn load_annotations(session: &Session, frame: usize) -> (ImageAnnotations, Optio
                     Err(e) => e.to_string(),
                     Ok(_) => format!("{}: size differs from the camera", path.display()),
                 };
-                (empty(), None, Some(format!("{why} — fix or remove the file; edits here are not saved")))
+                (empty(), None, Some(format!("{why} - fix or remove the file; edits here are not saved")))
             } else {
                 (empty(), None, None)
             }

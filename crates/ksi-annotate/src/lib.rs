@@ -38,7 +38,7 @@ pub fn run(path: &std::path::Path, model: Option<&std::path::Path>) -> anyhow::R
         app.block_on_image(true);
         app.apply(Action::SelectNext);
     }
-    let title = format!("ksi-annotate — {}", app.session().meta.name);
+    let title = format!("ksi-annotate - {}", app.session().meta.name);
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1600.0, 960.0]).with_title(title.clone()),
         ..Default::default()

@@ -1093,7 +1093,7 @@ impl AnnotatorApp {
                         if ui.selectable_label(sel, text).on_hover_text("select").clicked() {
                             actions.push(Action::Select(Some(id)));
                         }
-                        egui::ComboBox::from_id_salt(("ksi-class", id)).width(78.0).selected_text(inst.class.name()).show_ui(ui, |ui| {
+                        egui::ComboBox::new(("ksi-class", id), "class").width(78.0).selected_text(inst.class.name()).show_ui(ui, |ui| {
                             for c in Class::ALL {
                                 if ui.selectable_label(inst.class == c, c.name()).clicked() && c != inst.class {
                                     actions.push(Action::SetClass(id, c));

@@ -111,7 +111,8 @@ fn draw_polygon_change_class_undo_redo_save() {
     assert_eq!(insts[0]["class"], "pipe");
     assert_eq!(insts[0]["source"], "manual");
     assert_eq!(insts[0]["polygons"][0]["outer"].as_array().map(|a| a.len()), Some(4));
-    assert!(insts[0]["area"].as_u64().is_some_and(|a| a > 20_000), "{}", insts[0]["area"]);
+    // Shoelace area of the quadrilateral: 18200 px (rasterised: within a pixel row of the outline).
+    assert!(insts[0]["area"].as_u64().is_some_and(|a| (17_700..=18_700).contains(&a)), "{}", insts[0]["area"]);
     assert!(!dir.path().join("annotations/.000000.autosave.json").exists(), "journal removed after the save");
 }
 
@@ -301,7 +302,8 @@ fn export_coco_from_the_dataset_panel() {
     h.state_mut().set_export_dir(&out, false);
     h.run();
     h.get_by_label("Export").click();
-    h.run();
+    // The status bar shows a spinner while the export runs: step, do not wait to settle.
+    h.run_steps(2);
     assert!(h.state_mut().wait_for_jobs(Duration::from_secs(15)), "export finished");
     h.run();
     assert!(h.state().error().is_none(), "{:?}", h.state().error());

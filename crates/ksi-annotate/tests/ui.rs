@@ -18,7 +18,12 @@ use ksi_core::{Class, ImageAnnotations};
 
 fn harness(dir: &Path) -> Harness<'static, AnnotatorApp> {
     let app = AnnotatorApp::open(dir).expect("open");
-    let mut h = Harness::builder().with_size(vec2(1500.0, 950.0)).build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
+    let mut h = Harness::builder()
+        .with_size(vec2(1500.0, 950.0))
+        // Images are decoded (and neighbours prefetched) on a worker thread, and each decoded
+        // image requests a repaint: how many steps the UI needs to settle depends on thread timing.
+        .with_max_steps(64)
+        .build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
     h.run();
     h
 }
@@ -289,7 +294,12 @@ fn prelabel_with_a_yolo_seg_model_adds_pending_model_instances() {
     std::fs::write(&model, constant_yolo()).expect("model");
     let labeler = ksi_annotate::YoloPreLabeler::load(&model).expect("load the model");
     let app = AnnotatorApp::open(dir.path()).expect("open").with_prelabeler(Box::new(labeler));
-    let mut h = Harness::builder().with_size(vec2(1500.0, 950.0)).build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
+    let mut h = Harness::builder()
+        .with_size(vec2(1500.0, 950.0))
+        // Images are decoded (and neighbours prefetched) on a worker thread, and each decoded
+        // image requests a repaint: how many steps the UI needs to settle depends on thread timing.
+        .with_max_steps(64)
+        .build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
     h.run();
     key(&mut h, Modifiers::COMMAND, Key::M);
     assert!(h.state().error().is_none(), "{:?}", h.state().error());

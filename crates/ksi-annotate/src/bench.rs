@@ -122,7 +122,7 @@ pub fn run_until_image(app: &mut AnnotatorApp, ctx: &egui::Context, size: egui::
     let t0 = Instant::now();
     let mut passes = 0;
     while !app.image_ready() {
-        let _ = ctx.run_ui(raw_input(size, t0.elapsed().as_secs_f64()), |ui| app.ui(ui));
+        ctx.run_ui(raw_input(size, t0.elapsed().as_secs_f64()), |ui| app.ui(ui)).textures_delta.clear();
         passes += 1;
         if t0.elapsed() > timeout {
             anyhow::bail!("the image was not decoded within {timeout:?}");
@@ -165,17 +165,18 @@ fn frame_time_in(dir: &Path, instances: usize, passes: usize) -> anyhow::Result<
     for (label, zoom) in [("fit", 1.0), ("zoom 4x", 4.0)] {
         if zoom != 1.0 {
             app.apply(crate::Action::Fit);
-            let _ = ctx.run_ui(raw_input(size, t0.elapsed().as_secs_f64()), |ui| app.ui(ui));
+            ctx.run_ui(raw_input(size, t0.elapsed().as_secs_f64()), |ui| app.ui(ui)).textures_delta.clear();
             let c = app.canvas_rect().center();
             let mut ev = raw_input(size, t0.elapsed().as_secs_f64());
             ev.events.push(egui::Event::PointerMoved(c));
             ev.events.push(egui::Event::Zoom(zoom as f32));
-            let _ = ctx.run_ui(ev, |ui| app.ui(ui));
+            ctx.run_ui(ev, |ui| app.ui(ui)).textures_delta.clear();
         }
         let (mut ui_ms, mut tess_ms, mut tot_ms) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..passes {
             let a = Instant::now();
-            let full = ctx.run_ui(raw_input(size, t0.elapsed().as_secs_f64()), |ui| app.ui(ui));
+            let mut full = ctx.run_ui(raw_input(size, t0.elapsed().as_secs_f64()), |ui| app.ui(ui));
+            full.textures_delta.clear(); // no GPU here: the texture uploads are not applied
             let b = Instant::now();
             let prims = ctx.tessellate(full.shapes, full.pixels_per_point);
             let c = Instant::now();
@@ -219,7 +220,7 @@ fn startup_in(dir: &Path, images: usize) -> anyhow::Result<String> {
     let passes = run_until_image(&mut app, &ctx, size, Duration::from_secs(60))?;
     let first = t0.elapsed();
     app.wait_for_jobs(Duration::from_secs(120));
-    let _ = ctx.run_ui(raw_input(size, 1.0), |ui| app.ui(ui));
+    ctx.run_ui(raw_input(size, 1.0), |ui| app.ui(ui)).textures_delta.clear();
     let scanned = t0.elapsed();
     let mut out = String::new();
     let _ = writeln!(

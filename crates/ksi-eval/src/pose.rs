@@ -28,7 +28,7 @@ use ksi_core::{Pose, Session};
 use ksi_features::Keypoint;
 use ksi_geom::{ErrorStats, RelPoseOptions};
 use ksi_match::{match_binary, match_float};
-use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode, enrich_binary, enrich_float, l2_normalize};
+use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode, enrich_float, l2_normalize};
 use nalgebra::Point2;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -215,16 +215,8 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<Frame> {
             for c in &ctx.configs {
                 descs.push(match c.ksi {
                     Ksi::Binary(fusion) => {
-                        let codes = match &sem {
-                            Some(se) => ctx.code.codes(&se.embeddings).with_context(name)?,
-                            None => Vec::new(),
-                        };
-                        let code_bytes = ctx.code.bits() / 8;
-                        let out = enrich_binary(&f.descriptors, f.bytes, &instance, &codes, code_bytes, fusion).with_context(name)?;
-                        let bytes = match fusion {
-                            ksi_semantic::BinaryFusion::Xor => f.bytes,
-                            ksi_semantic::BinaryFusion::Append => f.bytes + code_bytes,
-                        };
+                        let emb = sem.as_ref().map(|se| &se.embeddings[..]);
+                        let (out, bytes) = ctx.code.enrich(&f.descriptors, f.bytes, &instance, emb, fusion).with_context(name)?;
                         FrameDesc::Binary(out, bytes)
                     }
                     _ => FrameDesc::Binary(f.descriptors.clone(), f.bytes),

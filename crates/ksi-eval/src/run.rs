@@ -11,7 +11,7 @@ use ksi_core::image_io::DepthImage;
 use ksi_core::{Pose, Session};
 use ksi_features::{BinaryFeatures, Features};
 use ksi_match::{match_binary, match_float};
-use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode, enrich_binary, enrich_float, l2_normalize};
+use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode, enrich_float, l2_normalize};
 use rayon::prelude::*;
 
 use crate::config::{Descriptor, EvalOptions, Ksi};
@@ -113,16 +113,8 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
             }
             (Ksi::Binary(fusion), se) => {
                 let f = orb.as_ref().context("internal: ORB features missing")?;
-                let codes = match se {
-                    Some(se) => ctx.code.codes(&se.embeddings).with_context(name)?,
-                    None => Vec::new(),
-                };
-                let code_bytes = ctx.code.bits() / 8;
-                let out = enrich_binary(&f.descriptors, f.bytes, &orb_instance, &codes, code_bytes, fusion).with_context(name)?;
-                let bytes = match fusion {
-                    ksi_semantic::BinaryFusion::Xor => f.bytes,
-                    ksi_semantic::BinaryFusion::Append => f.bytes + code_bytes,
-                };
+                let emb = se.as_ref().map(|se| &se.embeddings[..]);
+                let (out, bytes) = ctx.code.enrich(&f.descriptors, f.bytes, &orb_instance, emb, fusion).with_context(name)?;
                 Desc::Binary(out, bytes)
             }
         };

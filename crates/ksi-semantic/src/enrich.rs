@@ -218,6 +218,33 @@ impl SignCode {
     }
 }
 
+impl SignCode {
+    /// The whole binary KSI step: sign codes of `embeddings` (row-major M x `emb_dim`; `None`
+    /// when the image has no semantic instances) fused into the descriptors by
+    /// [`enrich_binary`]. Returns the descriptors and their width in bytes (`bytes` for XOR,
+    /// `bytes + bits / 8` for append).
+    pub fn enrich(
+        &self,
+        descriptors: &[u8],
+        bytes: usize,
+        assignment: &[Option<u32>],
+        embeddings: Option<&[f32]>,
+        fusion: BinaryFusion,
+    ) -> Result<(Vec<u8>, usize)> {
+        let codes = match embeddings {
+            Some(e) => self.codes(e)?,
+            None => Vec::new(),
+        };
+        let code_bytes = self.bits / 8;
+        let out = enrich_binary(descriptors, bytes, assignment, &codes, code_bytes, fusion)?;
+        let width = match fusion {
+            BinaryFusion::Xor => bytes,
+            BinaryFusion::Append => bytes + code_bytes,
+        };
+        Ok((out, width))
+    }
+}
+
 /// Enriches binary descriptors (row-major N x `bytes`) with per-instance sign codes (row-major
 /// M x `code_bytes`, from [`SignCode::codes`]) according to `assignment`. Returns N x `bytes`
 /// for [`BinaryFusion::Xor`] (which needs `code_bytes == bytes`) and N x (`bytes + code_bytes`)

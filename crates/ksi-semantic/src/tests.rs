@@ -317,3 +317,23 @@ fn smoothing_makes_shifted_masks_correlated() {
     let n = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
     assert!((n(&sa) / n(&pa) - 1.0).abs() < 0.25, "{} vs {}", n(&sa), n(&pa));
 }
+
+#[test]
+fn sign_code_enrich_is_codes_plus_enrich_binary() {
+    let code = SignCode::new(4, 32, 5).expect("code");
+    let desc: Vec<u8> = (0..3 * 4).map(|k| (k * 37) as u8).collect();
+    let assignment = [Some(1), None, Some(0)];
+    let emb = [0.5f32, -1.0, 2.0, 0.1, -0.3, 0.7, -0.2, 1.5];
+    let codes = code.codes(&emb).expect("codes");
+    for fusion in [BinaryFusion::Xor, BinaryFusion::Append] {
+        let (out, width) = code.enrich(&desc, 4, &assignment, Some(&emb), fusion).expect("enrich");
+        assert_eq!(out, enrich_binary(&desc, 4, &assignment, &codes, 4, fusion).expect("reference"));
+        assert_eq!(width, if fusion == BinaryFusion::Xor { 4 } else { 8 });
+        assert_eq!(out.len(), 3 * width);
+    }
+    // No semantic instances: background only, the descriptors pass through (XOR) or get zero codes.
+    let (plain, width) = code.enrich(&desc, 4, &[None, None, None], None, BinaryFusion::Xor).expect("plain");
+    assert_eq!((plain, width), (desc.clone(), 4));
+    // An assignment to a missing instance is an error, not a panic.
+    assert!(code.enrich(&desc, 4, &[Some(0), None, None], None, BinaryFusion::Xor).is_err());
+}

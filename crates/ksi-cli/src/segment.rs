@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use ksi_core::Class;
 use ksi_onnx::OnnxModel;
 use ksi_onnx::segment::{MergeMode, segment_session};
@@ -58,9 +58,6 @@ pub fn parse_classes(names: &[String]) -> Result<Option<Vec<Class>>> {
 
 /// Runs `ksi segment`.
 pub fn run(a: &SegmentArgs) -> Result<()> {
-    if !a.model.is_file() {
-        bail!("--model {}: no such file", a.model.display());
-    }
     let options = YoloOptions { conf: a.conf, iou: a.iou, max_det: a.max_det, classes: parse_classes(&a.classes)?, agnostic: a.agnostic };
     let yolo = YoloSeg::load(&a.model)?.with_options(options);
     let mode = if a.overwrite { MergeMode::Overwrite } else { MergeMode::Merge };

@@ -3,9 +3,12 @@
 //! KN/SN, concat and ORB-append variants; then a diagnostic of how stable the mask embeddings
 //! of one physical object are between consecutive frames.
 //!
-//! `cargo run --release -p ksi-eval --example matching_run -- [world_dir] [out_dir] [--ratio R]`
-//! (defaults `target/ksi-eval-world` and `target/ksi-eval-out`, ratio 0.8; the world is
-//! generated when `world_dir/march/session.json` is missing).
+//! `cargo run --release -p ksi-eval --example matching_run -- [world_dir] [out_dir] [--ratio R]
+//! [--two-pass] [--alphas 0.5,2] [--quick] [--max-frames 20]`
+//! (defaults `target/ksi-eval-world` and `target/ksi-eval-out`, ratio 0.8; the world (default
+//! config, or `--quick`: 1 m spacing; March + September, at most `--max-frames` frames) is
+//! generated when `world_dir/march/session.json` is missing). The trained-encoder rows:
+//! `ksi eval matching --encoder`, or the `eval_run` example of `ksi-encoder`.
 
 use std::path::{Path, PathBuf};
 
@@ -16,31 +19,36 @@ use ksi_semantic::{ClassSet, RandomProjectionConfig, RandomProjectionEncoder, Se
 fn main() -> Result<()> {
     let mut pos = Vec::new();
     let mut ratio = 0.8f32;
+    let (mut quick, mut max_frames, mut two_pass, mut alphas) = (false, 20usize, false, vec![0.5f32, 2.0]);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
-        if a == "--ratio" {
-            ratio = args.next().context("--ratio needs a value")?.parse().context("--ratio")?;
-        } else {
-            pos.push(a);
+        match a.as_str() {
+            "--ratio" => ratio = args.next().context("--ratio needs a value")?.parse().context("--ratio")?,
+            "--quick" => quick = true,
+            "--max-frames" => max_frames = args.next().context("--max-frames needs a value")?.parse().context("--max-frames")?,
+            "--two-pass" => two_pass = true,
+            "--alphas" => {
+                alphas = args.next().context("--alphas needs values")?.split(',').map(str::parse).collect::<Result<_, _>>().context("--alphas")?
+            }
+            _ => pos.push(a),
         }
     }
     let world = PathBuf::from(pos.first().cloned().unwrap_or_else(|| "target/ksi-eval-world".into()));
     let out = PathBuf::from(pos.get(1).cloned().unwrap_or_else(|| "target/ksi-eval-out".into()));
     if !world.join("march/session.json").exists() || !world.join("september/session.json").exists() {
-        let cfg = ksi_sim::SimConfig {
-            months: vec![ksi_sim::Month::March, ksi_sim::Month::September],
-            max_frames: 20,
-            ..ksi_sim::SimConfig::default()
-        };
+        let base = if quick { ksi_sim::SimConfig::quick() } else { ksi_sim::SimConfig::default() };
+        let cfg = ksi_sim::SimConfig { months: vec![ksi_sim::Month::March, ksi_sim::Month::September], max_frames, ..base };
         let t = std::time::Instant::now();
         ksi_sim::write_world(&cfg, &world, true).context("generating the world")?;
         eprintln!("world generated in {:.1} s", t.elapsed().as_secs_f64());
     }
     let mut opts = EvalOptions { progress: true, ..EvalOptions::default() }.with_variants(&Variants {
-        alphas: vec![0.5, 2.0],
+        alphas,
         normalisation: true,
         concat: true,
         orb_append: true,
+        two_pass,
+        ..Variants::default()
     });
     opts.matching.ratio = ratio;
     let sessions = [world.join("march"), world.join("september")];

@@ -1,9 +1,41 @@
 //! Experiment configurations (one table row each) and the options of a run.
 
+use std::sync::Arc;
+
 use ksi_features::{OrbOptions, SiftOptions};
 use ksi_match::MatchOptions;
-use ksi_semantic::{AssignOptions, BinaryFusion, ClassSet, EnrichOptions, Fusion, RandomProjectionConfig};
+use ksi_semantic::{AssignOptions, BinaryFusion, ClassSet, EnrichOptions, Fusion, MaskEncoder, Overlap, RandomProjectionConfig};
 use serde::Serialize;
+
+/// Which mask encoder a KSI row uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub enum EncoderKind {
+    /// The training-free random projection ([`EvalOptions::encoder`]). Label `RP`.
+    #[default]
+    RandomProjection,
+    /// The trained encoder given in [`EvalOptions::trained_encoder`]. Label `AE`.
+    Trained,
+}
+
+impl EncoderKind {
+    /// Table label.
+    pub fn label(self) -> &'static str {
+        match self {
+            EncoderKind::RandomProjection => "RP",
+            EncoderKind::Trained => "AE",
+        }
+    }
+}
+
+/// A mask encoder shared by the rows and threads of a run (e.g. `ksi_encoder::OnnxMaskEncoder`).
+#[derive(Clone)]
+pub struct SharedEncoder(pub Arc<dyn MaskEncoder>);
+
+impl std::fmt::Debug for SharedEncoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "SharedEncoder({})", self.0.name())
+    }
+}
 
 /// Which local descriptor a configuration uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -36,12 +68,17 @@ pub enum Ksi {
 }
 
 impl Ksi {
-    /// Table label.
+    /// Table label (with the random-projection encoder).
     pub fn label(&self) -> String {
+        self.label_with(EncoderKind::RandomProjection)
+    }
+    /// Table label with `encoder`'s name.
+    pub fn label_with(&self, encoder: EncoderKind) -> String {
+        let e = encoder.label();
         match self {
             Ksi::Off => "-".into(),
             Ksi::Float(o) => format!(
-                "RP, a={}, KN {}, SN {}, {}",
+                "{e}, a={}, KN {}, SN {}, {}",
                 o.alpha,
                 on_off(o.normalize_descriptor),
                 on_off(o.normalize_embedding),
@@ -51,7 +88,7 @@ impl Ksi {
                 }
             ),
             Ksi::Binary(f) => format!(
-                "RP sign code, {}",
+                "{e} sign code, {}",
                 match f {
                     BinaryFusion::Xor => "XOR",
                     BinaryFusion::Append => "append",
@@ -72,34 +109,55 @@ pub struct ConfigSpec {
     pub descriptor: Descriptor,
     /// Enrichment.
     pub ksi: Ksi,
+    /// Mask encoder of the enrichment (ignored without KSI).
+    pub encoder: EncoderKind,
+    /// The paper's homogeneous variant: semantic keypoints matched only against semantic ones
+    /// and background against background, in two passes (default: one heterogeneous pass).
+    pub two_pass: bool,
 }
 
 impl ConfigSpec {
     /// Plain SIFT.
     pub fn sift() -> Self {
-        Self { descriptor: Descriptor::Sift, ksi: Ksi::Off }
+        Self { descriptor: Descriptor::Sift, ksi: Ksi::Off, encoder: EncoderKind::default(), two_pass: false }
     }
     /// SIFT with the paper's KSI (a = 1, KN on, SN off, add) or `opts`.
     pub fn sift_ksi(opts: EnrichOptions) -> Self {
-        Self { descriptor: Descriptor::Sift, ksi: Ksi::Float(opts) }
+        Self { ksi: Ksi::Float(opts), ..Self::sift() }
     }
     /// Plain ORB.
     pub fn orb() -> Self {
-        Self { descriptor: Descriptor::Orb, ksi: Ksi::Off }
+        Self { descriptor: Descriptor::Orb, ..Self::sift() }
     }
     /// ORB with sign-code enrichment.
     pub fn orb_ksi(fusion: BinaryFusion) -> Self {
-        Self { descriptor: Descriptor::Orb, ksi: Ksi::Binary(fusion) }
+        Self { ksi: Ksi::Binary(fusion), ..Self::orb() }
+    }
+    /// The same row with another mask encoder.
+    pub fn with_encoder(self, encoder: EncoderKind) -> Self {
+        Self { encoder, ..self }
+    }
+    /// The same row matched in two homogeneous passes.
+    pub fn two_pass(self) -> Self {
+        Self { two_pass: true, ..self }
     }
     /// Whether the configuration enriches.
     pub fn uses_ksi(&self) -> bool {
         self.ksi != Ksi::Off
     }
+    /// Whether the configuration needs the trained encoder.
+    pub fn uses_trained(&self) -> bool {
+        self.uses_ksi() && self.encoder == EncoderKind::Trained
+    }
+    /// Matcher label: `MNN` or `MNN 2-pass`.
+    pub fn matcher_label(&self) -> &'static str {
+        if self.two_pass { "MNN 2-pass" } else { "MNN" }
+    }
     /// Row name, e.g. `SIFT + MNN + KSI (RP, a=1, KN on, SN off, add)`.
     pub fn name(&self) -> String {
         match self.ksi {
-            Ksi::Off => format!("{} + MNN", self.descriptor.label()),
-            _ => format!("{} + MNN + KSI ({})", self.descriptor.label(), self.ksi.label()),
+            Ksi::Off => format!("{} + {}", self.descriptor.label(), self.matcher_label()),
+            _ => format!("{} + {} + KSI ({})", self.descriptor.label(), self.matcher_label(), self.ksi.label_with(self.encoder)),
         }
     }
     /// The paper's four rows: SIFT and ORB, each without and with KSI.
@@ -119,6 +177,12 @@ pub struct Variants {
     pub concat: bool,
     /// Add ORB with the sign code appended instead of XORed.
     pub orb_append: bool,
+    /// Add the trained-encoder (AE) rows: SIFT and ORB with KSI, and every variant above also
+    /// with the trained encoder. Needs [`EvalOptions::trained_encoder`].
+    pub trained: bool,
+    /// Add the homogeneous two-pass rows: SIFT and ORB without KSI and with the paper's KSI
+    /// (per encoder).
+    pub two_pass: bool,
 }
 
 /// Blur radius (grid cells) of the random-projection encoder used by default in the experiment.
@@ -143,8 +207,13 @@ pub struct EvalOptions {
     pub assign: AssignOptions,
     /// Semantic classes (trunk + building).
     pub classes: ClassSet,
-    /// Mask encoder.
+    /// The random-projection mask encoder (rows with [`EncoderKind::RandomProjection`]).
     pub encoder: RandomProjectionConfig,
+    /// The trained mask encoder (rows with [`EncoderKind::Trained`]), e.g. an
+    /// `ksi_encoder::OnnxMaskEncoder`.
+    pub trained_encoder: Option<SharedEncoder>,
+    /// Which instance owns a pixel where masks overlap.
+    pub overlap: Overlap,
     /// Seed of the sign-code hyperplanes for binary enrichment.
     pub sign_code_seed: u64,
     /// A match is correct for (b) when its reprojection error is below this, pixels.
@@ -172,6 +241,8 @@ impl Default for EvalOptions {
             // unblurred projection gives the same trunk unrelated embeddings in consecutive
             // frames and KSI then loses matches; with the blur it gains (see the README).
             encoder: RandomProjectionConfig { smoothing: DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() },
+            trained_encoder: None,
+            overlap: Overlap::FrontMost,
             sign_code_seed: 0x5349_474E,
             reprojection_threshold_px: 3.0,
             require_geometry: false,
@@ -185,24 +256,41 @@ impl EvalOptions {
     /// Appends the variant rows (kept in a stable order after the paper rows of their descriptor).
     pub fn with_variants(mut self, v: &Variants) -> Self {
         let base = EnrichOptions::default();
+        let encoders: &[EncoderKind] =
+            if v.trained { &[EncoderKind::RandomProjection, EncoderKind::Trained] } else { &[EncoderKind::RandomProjection] };
         let mut sift_extra = Vec::new();
-        for &a in &v.alphas {
-            let c = ConfigSpec::sift_ksi(EnrichOptions { alpha: a, ..base });
-            if !self.configs.contains(&c) && !sift_extra.contains(&c) {
-                sift_extra.push(c);
+        let mut orb_extra = Vec::new();
+        fn push(list: &mut Vec<ConfigSpec>, existing: &[ConfigSpec], c: ConfigSpec) {
+            if !existing.contains(&c) && !list.contains(&c) {
+                list.push(c);
             }
         }
-        if v.normalisation {
-            sift_extra.push(ConfigSpec::sift_ksi(EnrichOptions { normalize_descriptor: false, ..base }));
-            sift_extra.push(ConfigSpec::sift_ksi(EnrichOptions { normalize_embedding: true, ..base }));
-            sift_extra.push(ConfigSpec::sift_ksi(EnrichOptions { normalize_descriptor: false, normalize_embedding: true, ..base }));
+        if v.two_pass {
+            push(&mut sift_extra, &self.configs, ConfigSpec::sift().two_pass());
+            push(&mut orb_extra, &self.configs, ConfigSpec::orb().two_pass());
         }
-        if v.concat {
-            sift_extra.push(ConfigSpec::sift_ksi(EnrichOptions { fusion: Fusion::Concat, ..base }));
-        }
-        let mut orb_extra = Vec::new();
-        if v.orb_append {
-            orb_extra.push(ConfigSpec::orb_ksi(BinaryFusion::Append));
+        for &e in encoders {
+            let sift = |o: EnrichOptions| ConfigSpec::sift_ksi(o).with_encoder(e);
+            push(&mut sift_extra, &self.configs, sift(base));
+            push(&mut orb_extra, &self.configs, ConfigSpec::orb_ksi(BinaryFusion::Xor).with_encoder(e));
+            for &a in &v.alphas {
+                push(&mut sift_extra, &self.configs, sift(EnrichOptions { alpha: a, ..base }));
+            }
+            if v.normalisation {
+                push(&mut sift_extra, &self.configs, sift(EnrichOptions { normalize_descriptor: false, ..base }));
+                push(&mut sift_extra, &self.configs, sift(EnrichOptions { normalize_embedding: true, ..base }));
+                push(&mut sift_extra, &self.configs, sift(EnrichOptions { normalize_descriptor: false, normalize_embedding: true, ..base }));
+            }
+            if v.concat {
+                push(&mut sift_extra, &self.configs, sift(EnrichOptions { fusion: Fusion::Concat, ..base }));
+            }
+            if v.orb_append {
+                push(&mut orb_extra, &self.configs, ConfigSpec::orb_ksi(BinaryFusion::Append).with_encoder(e));
+            }
+            if v.two_pass {
+                push(&mut sift_extra, &self.configs, sift(base).two_pass());
+                push(&mut orb_extra, &self.configs, ConfigSpec::orb_ksi(BinaryFusion::Xor).with_encoder(e).two_pass());
+            }
         }
         let last_sift = self.configs.iter().rposition(|c| c.descriptor == Descriptor::Sift).map_or(0, |i| i + 1);
         let tail = self.configs.split_off(last_sift);

@@ -14,7 +14,11 @@
 //!
 //! Rows ([`ConfigSpec::paper`]): SIFT + MNN, SIFT + MNN + KSI (random-projection encoder, a = 1,
 //! KN on, SN off, add), ORB + MNN (Hamming), ORB + MNN + KSI (XOR sign code); more via
-//! [`EvalOptions::with_variants`]. Each image is decoded, described (once per descriptor type)
+//! [`EvalOptions::with_variants`]: alpha, KN/SN and concatenation ablations, the trained mask
+//! encoder (`AE`, any [`ksi_semantic::MaskEncoder`] given as [`EvalOptions::trained_encoder`],
+//! e.g. the ONNX encoder of `ksi train-encoder`) next to the random projection (`RP`), and the
+//! paper's homogeneous two-pass matching (semantic against semantic, background against
+//! background). Each image is decoded, described (once per descriptor type)
 //! and its masks encoded once; enrichment runs once per image and configuration.
 
 mod config;
@@ -22,7 +26,7 @@ mod report;
 mod run;
 mod score;
 
-pub use config::{ConfigSpec, DEFAULT_SMOOTHING, Descriptor, EvalOptions, Ksi, Variants};
+pub use config::{ConfigSpec, DEFAULT_SMOOTHING, Descriptor, EncoderKind, EvalOptions, Ksi, SharedEncoder, Variants};
 pub use report::{ConfigRow, EvalReport, MonthResult, Settings};
 pub use run::{eval_matching, eval_matching_cmd, eval_matching_cmd_with};
 pub use score::{MatchCounts, PairGeometry, Side, reprojection_error, score_matches};

@@ -91,11 +91,13 @@ impl EvalReport {
             .map(|c| ConfigRow {
                 name: c.name(),
                 descriptor: c.descriptor.label().into(),
-                matcher: match c.descriptor {
-                    crate::config::Descriptor::Sift => format!("{matcher}, L2"),
-                    crate::config::Descriptor::Orb => format!("{matcher}, Hamming"),
+                matcher: match (c.descriptor, c.two_pass) {
+                    (crate::config::Descriptor::Sift, false) => format!("{matcher}, L2"),
+                    (crate::config::Descriptor::Orb, false) => format!("{matcher}, Hamming"),
+                    (crate::config::Descriptor::Sift, true) => format!("{matcher}, L2, 2-pass sem/bg"),
+                    (crate::config::Descriptor::Orb, true) => format!("{matcher}, Hamming, 2-pass sem/bg"),
                 },
-                ksi: c.ksi.label(),
+                ksi: c.ksi.label_with(c.encoder),
             })
             .collect();
         let settings = Settings {
@@ -107,10 +109,16 @@ impl EvalReport {
             classes: opts.classes.classes().iter().map(|c| c.to_string()).collect(),
             sift_max_keypoints: opts.sift.max_keypoints,
             orb_max_keypoints: opts.orb.max_keypoints,
-            encoder: format!(
-                "random projection (dim {}, seed {:#x}, reference coverage {}, input blur {} cells)",
-                opts.encoder.dim, opts.encoder.seed, opts.encoder.reference_coverage, opts.encoder.smoothing
-            ),
+            encoder: {
+                let rp = format!(
+                    "RP: random projection (dim {}, seed {:#x}, reference coverage {}, input blur {} cells)",
+                    opts.encoder.dim, opts.encoder.seed, opts.encoder.reference_coverage, opts.encoder.smoothing
+                );
+                match (&opts.trained_encoder, opts.configs.iter().any(|c| c.uses_trained())) {
+                    (Some(t), true) => format!("{rp}; AE: {}", t.0.name()),
+                    _ => rp,
+                }
+            },
             reprojection_threshold_px: opts.reprojection_threshold_px,
         };
         Self { configs, months, settings }

@@ -10,11 +10,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use ksi_core::image_io::DepthImage;
 use ksi_core::{Pose, Session};
 use ksi_features::{BinaryFeatures, Features};
-use ksi_match::{match_binary, match_float};
-use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode, enrich_binary, enrich_float, l2_normalize};
+use ksi_match::{match_binary, match_binary_two_pass, match_float, match_float_two_pass};
+use ksi_semantic::{MaskEncoder, RandomProjectionEncoder, SemanticImage, SignCode, enrich_binary, enrich_float, l2_normalize};
 use rayon::prelude::*;
 
-use crate::config::{Descriptor, EvalOptions, Ksi};
+use crate::config::{Descriptor, EncoderKind, EvalOptions, Ksi};
 use crate::report::{EvalReport, MonthResult};
 use crate::score::{MatchCounts, PairGeometry, Side, score_matches};
 
@@ -70,6 +70,8 @@ struct Ctx<'a> {
     opts: &'a EvalOptions,
     encoder: RandomProjectionEncoder,
     code: SignCode,
+    /// The trained encoder and its sign code, when a row uses it.
+    trained: Option<(&'a dyn MaskEncoder, SignCode)>,
     need_sift: bool,
     need_orb: bool,
 }
@@ -79,9 +81,18 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
     let name = || format!("{}: frame {i} ({})", s.root().display(), s.meta.frames[i].image);
     let gray = image::DynamicImage::ImageRgb8(s.read_image(i).with_context(name)?).to_luma8();
     let ann = s.read_annotations(i).with_context(name)?;
-    let sem = match &ann {
-        Some(a) => Some(SemanticImage::from_annotations(a, &opts.classes, &ctx.encoder).with_context(name)?),
-        None => None,
+    // Each mask is decoded once and encoded once per encoder in use.
+    let (sem, sem_trained) = match &ann {
+        Some(a) => {
+            let mut encoders: Vec<&dyn MaskEncoder> = vec![&ctx.encoder];
+            if let Some((t, _)) = &ctx.trained {
+                encoders.push(*t);
+            }
+            let (mut images, _) = SemanticImage::from_annotations_multi(a, &opts.classes, opts.overlap, &encoders).with_context(name)?;
+            let trained = if images.len() > 1 { images.pop() } else { None };
+            (images.pop(), trained)
+        }
+        None => (None, None),
     };
     let depth = s.read_depth(i).with_context(name)?;
     // Raw descriptors are kept for enrichment (so that the KN switch means what it says); the
@@ -103,21 +114,29 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
     let tracks = sem.as_ref().map_or(Vec::new(), |se| se.instances.iter().map(|x| x.track_id).collect());
     let mut descs = Vec::with_capacity(opts.configs.len());
     for c in &opts.configs {
-        let d = match (c.ksi, &sem) {
+        let (sem_c, code_c, dim_c) = match c.encoder {
+            EncoderKind::RandomProjection => (&sem, &ctx.code, ctx.encoder_dim()),
+            EncoderKind::Trained if c.uses_ksi() => {
+                let (t, code) = ctx.trained.as_ref().context("internal: trained encoder missing")?;
+                (&sem_trained, code, t.dim())
+            }
+            EncoderKind::Trained => (&sem, &ctx.code, ctx.encoder_dim()),
+        };
+        let d = match (c.ksi, sem_c) {
             (Ksi::Off, _) => Desc::Base,
             (Ksi::Float(eo), se) => {
                 let f = sift_raw.as_ref().context("internal: SIFT features missing")?;
-                let (emb, emb_dim) = se.as_ref().map_or((&[][..], ctx.encoder_dim()), |se| (&se.embeddings[..], se.dim));
+                let (emb, emb_dim) = se.as_ref().map_or((&[][..], dim_c), |se| (&se.embeddings[..], se.dim));
                 let out = enrich_float(&f.descriptors, f.dim, &sift_instance, emb, emb_dim, &eo).with_context(name)?;
                 Desc::Float(out, eo.output_dim(f.dim, emb_dim))
             }
             (Ksi::Binary(fusion), se) => {
                 let f = orb.as_ref().context("internal: ORB features missing")?;
                 let codes = match se {
-                    Some(se) => ctx.code.codes(&se.embeddings).with_context(name)?,
+                    Some(se) => code_c.codes(&se.embeddings).with_context(name)?,
                     None => Vec::new(),
                 };
-                let code_bytes = ctx.code.bits() / 8;
+                let code_bytes = code_c.bits() / 8;
                 let out = enrich_binary(&f.descriptors, f.bytes, &orb_instance, &codes, code_bytes, fusion).with_context(name)?;
                 let bytes = match fusion {
                     ksi_semantic::BinaryFusion::Xor => f.bytes,
@@ -149,20 +168,35 @@ fn score_pair(ctx: &Ctx<'_>, s: &Session, a: &FrameData, b: &FrameData, pa: Opti
         .iter()
         .enumerate()
         .map(|(c, spec)| {
+            let flags = |f: &FrameData| -> Vec<bool> {
+                let inst = match spec.descriptor {
+                    Descriptor::Sift => &f.sift_instance,
+                    Descriptor::Orb => &f.orb_instance,
+                };
+                inst.iter().map(Option::is_some).collect()
+            };
             let m = match spec.descriptor {
                 Descriptor::Sift => {
                     let ((qa, da), (tb, db)) = (a.float(c), b.float(c));
                     if da != db {
                         bail!("configuration {}: descriptor widths {da} and {db} differ", spec.name());
                     }
-                    match_float(qa, tb, da, &opts.matching)?
+                    if spec.two_pass {
+                        match_float_two_pass(qa, tb, da, &flags(a), &flags(b), &opts.matching)?
+                    } else {
+                        match_float(qa, tb, da, &opts.matching)?
+                    }
                 }
                 Descriptor::Orb => {
                     let ((qa, da), (tb, db)) = (a.binary(c), b.binary(c));
                     if da != db {
                         bail!("configuration {}: descriptor widths {da} and {db} differ", spec.name());
                     }
-                    match_binary(qa, tb, da, &opts.matching)?
+                    if spec.two_pass {
+                        match_binary_two_pass(qa, tb, da, &flags(a), &flags(b), &opts.matching)?
+                    } else {
+                        match_binary(qa, tb, da, &opts.matching)?
+                    }
                 }
             };
             let (sa, sb) = (a.side(spec.descriptor), b.side(spec.descriptor));
@@ -280,7 +314,15 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
     let encoder = RandomProjectionEncoder::new(opts.encoder).context("building the mask encoder")?;
     let code_bits = opts.orb_code_bits();
     let code = SignCode::new(opts.encoder.dim, code_bits, opts.sign_code_seed).context("building the sign code")?;
-    let ctx = Ctx { opts, encoder, code, need_sift, need_orb };
+    let trained = if opts.configs.iter().any(|c| c.uses_trained()) {
+        let t = opts.trained_encoder.as_ref().context("rows with the trained encoder (AE) need EvalOptions::trained_encoder (--encoder)")?;
+        let t: &dyn MaskEncoder = t.0.as_ref();
+        let code = SignCode::new(t.dim(), code_bits, opts.sign_code_seed).context("building the sign code of the trained encoder")?;
+        Some((t, code))
+    } else {
+        None
+    };
+    let ctx = Ctx { opts, encoder, code, trained, need_sift, need_orb };
     let total: usize = opened.iter().map(|s| pair_count(frames_used(s, opts), opts.pair_step)).sum();
     let pb = if opts.progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
     pb.set_style(

@@ -6,6 +6,7 @@ use std::sync::OnceLock;
 use ksi_core::image_io::DepthImage;
 use ksi_core::{Camera, Pose};
 use ksi_features::Keypoint;
+use ksi_semantic::RandomProjectionConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 use super::*;
@@ -84,7 +85,7 @@ fn variants_extend_the_paper_rows() {
     assert_eq!(names[1], "SIFT + MNN + KSI (RP, a=1, KN on, SN off, add)");
     assert_eq!(names[2], "ORB + MNN");
     assert_eq!(names[3], "ORB + MNN + KSI (RP sign code, XOR)");
-    let v = o.with_variants(&Variants { alphas: vec![0.5, 1.0, 2.0], normalisation: true, concat: true, orb_append: true });
+    let v = o.with_variants(&Variants { alphas: vec![0.5, 1.0, 2.0], normalisation: true, concat: true, orb_append: true, ..Variants::default() });
     let d: Vec<Descriptor> = v.configs.iter().map(|c| c.descriptor).collect();
     // a = 1 is not duplicated; SIFT rows stay together before the ORB rows.
     assert_eq!(v.configs.len(), 4 + 2 + 3 + 1 + 1);
@@ -220,4 +221,47 @@ fn cmd_writes_files_and_returns_markdown() {
     assert_eq!(std::fs::read_to_string(out.path().join("matching.md")).expect("md"), md);
     assert!(out.path().join("matching.json").exists());
     assert!(eval_matching_cmd(&[out.path().join("missing")], None, 2).is_err());
+}
+
+#[test]
+fn trained_encoder_and_two_pass_rows() {
+    let v = EvalOptions::default().with_variants(&Variants { trained: true, two_pass: true, normalisation: true, ..Variants::default() });
+    let names: Vec<String> = v.configs.iter().map(|c| c.name()).collect();
+    assert!(names.contains(&"SIFT + MNN + KSI (AE, a=1, KN on, SN off, add)".to_string()), "{names:?}");
+    assert!(names.contains(&"SIFT + MNN 2-pass".to_string()), "{names:?}");
+    assert!(names.contains(&"ORB + MNN 2-pass + KSI (AE sign code, XOR)".to_string()), "{names:?}");
+    assert!(names.contains(&"SIFT + MNN + KSI (AE, a=1, KN off, SN on, add)".to_string()), "{names:?}");
+    // 4 paper rows; SIFT: 2-pass, RP (3 KN/SN, 2-pass), AE (paper, 3 KN/SN, 2-pass); ORB: 2-pass, RP 2-pass, AE (paper, 2-pass).
+    assert_eq!(v.configs.len(), 4 + 1 + 4 + 5 + 1 + 1 + 2);
+    let mut unique = names.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), names.len(), "duplicate rows");
+
+    // ORB only (cheap in debug builds). The "trained" slot holds the same random projection as
+    // RP, so its rows must reproduce the RP rows exactly: that checks the wiring.
+    let one = vec![world().join("march")];
+    let rp = RandomProjectionConfig { smoothing: DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() };
+    let same = SharedEncoder(std::sync::Arc::new(ksi_semantic::RandomProjectionEncoder::new(rp).expect("encoder")));
+    let configs = vec![
+        ConfigSpec::orb(),
+        ConfigSpec::orb_ksi(Default::default()),
+        ConfigSpec::orb_ksi(Default::default()).with_encoder(EncoderKind::Trained),
+        ConfigSpec::orb().two_pass(),
+        ConfigSpec::orb_ksi(Default::default()).with_encoder(EncoderKind::Trained).two_pass(),
+    ];
+    let opts = EvalOptions { configs: configs.clone(), trained_encoder: Some(same), ..EvalOptions::default() };
+    let r = eval_matching(&one, &opts).expect("eval");
+    let c = &r.months[0].counts;
+    assert_eq!(c[1], c[2], "AE rows with the RP encoder must equal the RP rows");
+    for k in [&c[3], &c[4]] {
+        assert_eq!((k.sem_bg, k.bg_sem), (0, 0), "two-pass matches never cross domains");
+        assert!(k.sem_sem > 0 && k.bg_bg > 0);
+    }
+    assert!(c[0].sem_bg + c[0].bg_sem > 0, "one pass does cross domains (else the check above is empty)");
+    assert!(r.settings.encoder.contains("AE: random-projection"), "{}", r.settings.encoder);
+    assert!(r.to_markdown().contains("ORB + MNN 2-pass + KSI (AE sign code, XOR)"));
+    // AE rows without a trained encoder: a clear error.
+    let err = eval_matching(&one, &EvalOptions { configs, ..EvalOptions::default() }).expect_err("no encoder");
+    assert!(format!("{err:#}").contains("--encoder"), "{err:#}");
 }

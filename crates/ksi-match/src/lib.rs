@@ -20,12 +20,18 @@
 //! popcount 64-bit words. This is hand-written because the crates that match descriptors
 //! (kornia's SIFT/ORB matchers) are single-pass one-directional or guided matchers without a
 //! mutual check over a shared distance pass.
+//!
+//! [`match_float_two_pass`] / [`match_binary_two_pass`] give the paper's homogeneous variant
+//! (semantic keypoints against semantic ones, background against background) for the ablation.
 
 use ksi_features::{BinaryFeatures, Descriptors, Features};
 use rayon::prelude::*;
 
 mod binary;
 mod float;
+mod two_pass;
+
+pub use two_pass::{match_binary_two_pass, match_float_two_pass};
 
 /// Errors of matching: the inputs do not describe two compatible descriptor matrices.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

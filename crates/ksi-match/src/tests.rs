@@ -180,3 +180,44 @@ fn empty_sets_and_bad_input() {
     assert!(match_float(&[1.0], &[1.0], 1, &MatchOptions { ratio: f32::NAN, ..o }).is_err());
     assert!(match_float(&[1.0], &[1.0], 0, &o).is_err());
 }
+
+#[test]
+fn two_pass_matches_only_within_the_same_domain() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (n, dim) = (60, 16);
+    let a = random_unit(&mut rng, n, dim);
+    // B = A with small noise, so one pass would match every row i to i.
+    let b: Vec<f32> = a.iter().map(|x| x + (rng.random::<f32>() - 0.5) * 0.01).collect();
+    let opts = MatchOptions { ratio: 1.0, mutual: true, max_distance: None };
+    let one = match_float(&a, &b, dim, &opts).expect("one pass");
+    assert_eq!(one.len(), n);
+    // Rows 0..20 semantic in A; in B the semantic rows are 10..30, so rows 0..10 and 20..30 can
+    // only find their copy across domains, which two-pass forbids.
+    let sa: Vec<bool> = (0..n).map(|i| i < 20).collect();
+    let sb: Vec<bool> = (0..n).map(|i| (10..30).contains(&i)).collect();
+    let two = match_float_two_pass(&a, &b, dim, &sa, &sb, &opts).expect("two pass");
+    assert!(two.pairs.windows(2).all(|w| w[0].0 < w[1].0), "ascending query order");
+    for &(i, j) in &two.pairs {
+        assert_eq!(sa[i as usize], sb[j as usize], "match {i}-{j} crosses domains");
+    }
+    // Rows that keep their copy in the same domain still match it.
+    for i in (10..20).chain(30..n) {
+        assert!(two.pairs.contains(&(i as u32, i as u32)), "row {i} lost its match");
+    }
+    for (&(i, j), &d) in two.pairs.iter().zip(&two.distances) {
+        let r = a[i as usize * dim..(i as usize + 1) * dim].iter().zip(&b[j as usize * dim..(j as usize + 1) * dim]);
+        let want = r.map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt();
+        assert!((d - want).abs() < 1e-4);
+    }
+    // All background: identical to one pass.
+    let none = vec![false; n];
+    assert_eq!(match_float_two_pass(&a, &b, dim, &none, &none, &opts).expect("bg"), one);
+    // Binary: same rule.
+    let qa: Vec<u8> = (0..n * 32).map(|_| rng.random()).collect();
+    let bm = match_binary_two_pass(&qa, &qa, 32, &sa, &sb, &opts).expect("binary");
+    assert!(bm.pairs.iter().all(|&(i, j)| sa[i as usize] == sb[j as usize]));
+    assert!(bm.pairs.contains(&(15, 15)) && !bm.pairs.contains(&(5, 5)));
+    // Flag lengths are checked.
+    let e = match_float_two_pass(&a, &b, dim, &sa[..10], &sb, &opts).expect_err("short flags");
+    assert!(e.to_string().contains("query_semantic"), "{e}");
+}

@@ -5,9 +5,11 @@
 //! descriptors; gives enriched descriptors of the same layout (one contiguous N x D' buffer).
 //! The stages, each usable on its own:
 //! 1. [`SemanticImage::from_annotations`]: keep the instances of the chosen classes
-//!    ([`ClassSet`], default trunk + building), paint them into an [`InstanceRaster`] and encode
-//!    each mask once with a [`MaskEncoder`] (training-free baseline:
-//!    [`RandomProjectionEncoder`]).
+//!    ([`ClassSet`], default trunk + building), paint them into an [`InstanceRaster`] (overlaps:
+//!    front-most or most confident, [`Overlap`]) and encode each mask once with a
+//!    [`MaskEncoder`] (training-free baseline: [`RandomProjectionEncoder`]; the trained
+//!    autoencoder is `ksi_encoder::OnnxMaskEncoder`);
+//!    [`SemanticImage::from_annotations_multi`] encodes with several encoders at once.
 //! 2. [`assign_keypoints`]: the instance each keypoint lies on, with a 2-pixel tolerance.
 //! 3. [`enrich_float`] / [`enrich_binary`]: pure functions fusing descriptor and embedding.
 //!
@@ -26,7 +28,7 @@ pub use assign::{AssignOptions, assign_keypoints};
 pub use encoder::{ENCODER_SIDE, MaskEncoder, RandomProjectionConfig, RandomProjectionEncoder, downsample_area};
 pub use enrich::{BinaryFusion, EnrichOptions, Fusion, SignCode, enrich_binary, enrich_float, l2_normalize};
 pub use raster::{ClassSet, InstanceRaster};
-pub use semantic_image::{SemanticImage, SemanticInstance};
+pub use semantic_image::{Overlap, SemanticImage, SemanticInstance};
 
 /// Errors of the semantic stage; each names the input at fault.
 #[derive(Debug, thiserror::Error)]

@@ -1,18 +1,31 @@
 //! One image's semantic side: the selected instances, their raster and their embeddings.
 //!
 //! Takes [`ImageAnnotations`], a [`ClassSet`] and a [`MaskEncoder`]; gives a [`SemanticImage`]
-//! whose raster holds `k + 1` for selected instance `k` (front-most by `z_order`, later
-//! instances winning ties, as `ImageAnnotations::index_raster`), with each mask decoded and
-//! encoded exactly once. Unselected classes and instances a reviewer rejected are left out, so
-//! they neither enrich nor hide selected instances.
+//! whose raster holds `k + 1` for selected instance `k`, with each mask decoded and encoded
+//! exactly once (per encoder). Where masks overlap, [`Overlap`] decides which instance a pixel
+//! belongs to: front-most by `z_order` (later instances winning ties, as
+//! `ImageAnnotations::index_raster`; the default, right for GT and human labels), or the most
+//! confident by `score` (for segmentation-network output). Unselected classes and instances a
+//! reviewer rejected are left out, so they neither enrich nor hide selected instances.
 
-use ksi_core::{Class, ImageAnnotations, annotation::Review};
+use ksi_core::{Class, ImageAnnotations, Mask, annotation::Review};
 use ksi_features::{BinaryFeatures, Features, Keypoint};
 
 use crate::{
     AssignOptions, BinaryFusion, ClassSet, EnrichOptions, InstanceRaster, MaskEncoder, Result, SemanticError, SignCode, assign_keypoints,
     enrich_binary, enrich_float,
 };
+
+/// Which instance owns a pixel where selected masks overlap.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Overlap {
+    /// Highest `z_order` wins; ties go to the later instance in the file. Default.
+    #[default]
+    FrontMost,
+    /// Highest `score` wins (instances without a score rank lowest); ties fall back to
+    /// [`Overlap::FrontMost`].
+    MostConfident,
+}
 
 /// A selected instance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,14 +54,40 @@ pub struct SemanticImage {
 }
 
 impl SemanticImage {
-    /// Selects, rasterises and encodes the instances of `classes` (rejected ones excluded).
+    /// Selects, rasterises and encodes the instances of `classes` (rejected ones excluded;
+    /// front-most wins overlaps).
     pub fn from_annotations(ann: &ImageAnnotations, classes: &ClassSet, encoder: &dyn MaskEncoder) -> Result<Self> {
+        Self::from_annotations_with(ann, classes, Overlap::FrontMost, encoder)
+    }
+
+    /// [`from_annotations`](Self::from_annotations) with an explicit overlap rule.
+    pub fn from_annotations_with(ann: &ImageAnnotations, classes: &ClassSet, overlap: Overlap, encoder: &dyn MaskEncoder) -> Result<Self> {
+        let (mut images, _) = Self::from_annotations_multi(ann, classes, overlap, &[encoder])?;
+        Ok(images.remove(0))
+    }
+
+    /// Selects and rasterises once, decodes each mask once and encodes it with every encoder:
+    /// one [`SemanticImage`] per encoder (same raster and instances, that encoder's embeddings),
+    /// plus the decoded masks in instance order.
+    pub fn from_annotations_multi(
+        ann: &ImageAnnotations,
+        classes: &ClassSet,
+        overlap: Overlap,
+        encoders: &[&dyn MaskEncoder],
+    ) -> Result<(Vec<Self>, Vec<Mask>)> {
         let (w, h) = (ann.width, ann.height);
         let mut selected: Vec<usize> = (0..ann.instances.len())
             .filter(|&i| classes.contains(ann.instances[i].class) && ann.instances[i].review != Review::Rejected)
             .collect();
-        // Stable sort: equal z_order keeps file order, so later instances paint over earlier ones.
-        selected.sort_by_key(|&i| ann.instances[i].z_order);
+        // Stable sorts into paint order (the last painted wins a pixel): equal keys keep file
+        // order, so later instances paint over earlier ones.
+        match overlap {
+            Overlap::FrontMost => selected.sort_by_key(|&i| ann.instances[i].z_order),
+            Overlap::MostConfident => selected.sort_by(|&a, &b| {
+                let key = |i: usize| ann.instances[i].score.filter(|s| s.is_finite()).unwrap_or(f32::NEG_INFINITY);
+                key(a).total_cmp(&key(b)).then(ann.instances[a].z_order.cmp(&ann.instances[b].z_order))
+            }),
+        }
         let masks = selected.iter().map(|&i| ann.instances[i].mask(w, h)).collect::<std::result::Result<Vec<_>, _>>()?;
         let mut raster = InstanceRaster::empty(w, h);
         for (k, m) in masks.iter().enumerate() {
@@ -58,20 +97,30 @@ impl SemanticImage {
                 }
             }
         }
+        let instances: Vec<SemanticInstance> = selected
+            .iter()
+            .map(|&i| {
+                let inst = &ann.instances[i];
+                SemanticInstance { annotation_index: i, id: inst.id, class: inst.class, track_id: inst.track_id }
+            })
+            .collect();
         let refs: Vec<_> = masks.iter().collect();
-        let embeddings = encoder.encode_batch(&refs)?;
-        let dim = encoder.dim();
-        if embeddings.len() != masks.len() * dim {
-            return Err(SemanticError::Encoder {
-                encoder: encoder.name(),
-                message: format!("batch of {} masks gave {} values, expected {}", masks.len(), embeddings.len(), masks.len() * dim),
-            });
+        let mut out = Vec::with_capacity(encoders.len());
+        for encoder in encoders {
+            let embeddings = encoder.encode_batch(&refs)?;
+            let dim = encoder.dim();
+            if embeddings.len() != masks.len() * dim {
+                return Err(SemanticError::Encoder {
+                    encoder: encoder.name(),
+                    message: format!("batch of {} masks gave {} values, expected {}", masks.len(), embeddings.len(), masks.len() * dim),
+                });
+            }
+            out.push(Self { raster: raster.clone(), instances: instances.clone(), embeddings, dim });
         }
-        let instances = selected.iter().map(|&i| {
-            let inst = &ann.instances[i];
-            SemanticInstance { annotation_index: i, id: inst.id, class: inst.class, track_id: inst.track_id }
-        });
-        Ok(Self { raster, instances: instances.collect(), embeddings, dim })
+        if out.is_empty() {
+            return Err(SemanticError::Option { name: "encoders", message: "at least one mask encoder is needed".into() });
+        }
+        Ok((out, masks))
     }
 
     /// Embedding of selected instance `k` (panics if `k` is out of range, like slice indexing).

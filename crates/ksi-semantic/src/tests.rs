@@ -317,3 +317,63 @@ fn smoothing_makes_shifted_masks_correlated() {
     let n = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
     assert!((n(&sa) / n(&pa) - 1.0).abs() < 0.25, "{} vs {}", n(&sa), n(&pa));
 }
+
+/// Two overlapping boxes: instance A (id 1, z 1, score 0.2) and B (id 2, z 0, score 0.9), plus
+/// a rejected one and a pole that must be ignored.
+fn overlapping_annotations() -> ksi_core::ImageAnnotations {
+    use ksi_core::annotation::{Review, Source};
+    let (w, h) = (40, 30);
+    let boxed = |x0: i64, x1: i64| {
+        let mut m = Mask::new(w, h);
+        for y in 5..25 {
+            for x in x0..x1 {
+                m.set(x, y, true);
+            }
+        }
+        m
+    };
+    let mut a = ksi_core::Instance::from_mask(1, ksi_core::Class::Trunk, Some(11), Source::Model, &boxed(5, 25));
+    a.z_order = 1;
+    a.score = Some(0.2);
+    let mut b = ksi_core::Instance::from_mask(2, ksi_core::Class::Trunk, Some(12), Source::Model, &boxed(15, 35));
+    b.score = Some(0.9);
+    let mut rejected = ksi_core::Instance::from_mask(3, ksi_core::Class::Building, Some(13), Source::Model, &boxed(0, 40));
+    rejected.review = Review::Rejected;
+    rejected.z_order = 5;
+    let mut pole = ksi_core::Instance::from_mask(4, ksi_core::Class::Pole, Some(14), Source::Model, &boxed(0, 40));
+    pole.z_order = 6;
+    let mut ann = ksi_core::ImageAnnotations::new("000000.png", w, h);
+    ann.instances = vec![a, b, rejected, pole];
+    ann
+}
+
+#[test]
+fn overlap_rules_front_most_and_most_confident() {
+    let ann = overlapping_annotations();
+    let enc = RandomProjectionEncoder::new(RandomProjectionConfig { dim: 8, ..Default::default() }).expect("encoder");
+    let owner = |sem: &SemanticImage, x: i64, y: i64| {
+        let v = sem.raster.get(x, y);
+        (v != 0).then(|| sem.instances[v as usize - 1].id)
+    };
+    let front = SemanticImage::from_annotations(&ann, &ClassSet::default(), &enc).expect("front");
+    assert_eq!(front.instances.len(), 2, "rejected and pole instances are left out");
+    // The overlap cols 15..25: A is in front (z 1).
+    assert_eq!((owner(&front, 20, 10), owner(&front, 10, 10), owner(&front, 30, 10), owner(&front, 38, 10)), (Some(1), Some(1), Some(2), None));
+    let conf = SemanticImage::from_annotations_with(&ann, &ClassSet::default(), Overlap::MostConfident, &enc).expect("confident");
+    assert_eq!((owner(&conf, 20, 10), owner(&conf, 10, 10), owner(&conf, 30, 10)), (Some(2), Some(1), Some(2)));
+    // Each instance's embedding is its own full mask's, whatever the overlap rule.
+    for sem in [&front, &conf] {
+        for (k, inst) in sem.instances.iter().enumerate() {
+            let m = ann.instances[inst.annotation_index].mask(40, 30).expect("mask");
+            assert_eq!(sem.embedding(k), &enc.encode(&m).expect("encode")[..]);
+        }
+    }
+    // Several encoders: one image each, same raster, masks decoded once and returned.
+    let enc2 = RandomProjectionEncoder::new(RandomProjectionConfig { dim: 4, seed: 1, ..Default::default() }).expect("encoder");
+    let (images, masks) = SemanticImage::from_annotations_multi(&ann, &ClassSet::default(), Overlap::FrontMost, &[&enc, &enc2]).expect("multi");
+    assert_eq!((images.len(), masks.len()), (2, 2));
+    assert_eq!(images[0].raster, front.raster);
+    assert_eq!(images[0].embeddings, front.embeddings);
+    assert_eq!((images[1].dim, images[1].embeddings.len()), (4, 8));
+    assert!(SemanticImage::from_annotations_multi(&ann, &ClassSet::default(), Overlap::FrontMost, &[]).is_err());
+}

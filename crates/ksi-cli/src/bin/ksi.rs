@@ -208,6 +208,10 @@ enum EvalCmd {
         /// (0 = the plain projection).
         #[arg(long, default_value_t = ksi_eval::DEFAULT_SMOOTHING)]
         smooth: usize,
+        /// Add the paper's homogeneous two-pass matching rows (semantic vs semantic, background
+        /// vs background).
+        #[arg(long)]
+        two_pass: bool,
     },
 }
 
@@ -387,11 +391,18 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth } } => {
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass } } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
             opts.matching.ratio = ratio;
             opts.encoder.smoothing = smooth;
-            let opts = opts.with_variants(&ksi_eval::Variants { alphas, normalisation: ablation, concat: ablation, orb_append: ablation });
+            let opts = opts.with_variants(&ksi_eval::Variants {
+                alphas,
+                normalisation: ablation,
+                concat: ablation,
+                orb_append: ablation,
+                trained: false,
+                two_pass,
+            });
             println!("{}", ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?);
             Ok(())
         }

@@ -72,10 +72,26 @@ fn main() -> Result<()> {
         "images": paths,
     });
     println!("ksi (Rust) on {n} frames of {session} ({w}x{h}, {} threads), medians:", rayon::current_num_threads());
-    println!("  SIFT extract (max 2000):   {:8.2} ms/image ({:.0} keypoints)", r["sift_ms"].as_f64().unwrap_or(f64::NAN), n_sift as f64 / n as f64);
-    println!("  ORB extract (max 2000):    {:8.2} ms/image ({:.0} keypoints)", r["orb_ms"].as_f64().unwrap_or(f64::NAN), n_orb as f64 / n as f64);
-    println!("  MNN + ratio 0.8, SIFT L2:  {:8.2} ms/pair ({:.0} matches)", r["mnn_l2_ms"].as_f64().unwrap_or(f64::NAN), n_mf as f64 / pairs as f64);
-    println!("  MNN + ratio 0.8, ORB Ham.: {:8.2} ms/pair ({:.0} matches)", r["mnn_hamming_ms"].as_f64().unwrap_or(f64::NAN), n_mb as f64 / pairs as f64);
+    println!(
+        "  SIFT extract (max 2000):   {:8.2} ms/image ({:.0} keypoints)",
+        r["sift_ms"].as_f64().unwrap_or(f64::NAN),
+        n_sift as f64 / n as f64
+    );
+    println!(
+        "  ORB extract (max 2000):    {:8.2} ms/image ({:.0} keypoints)",
+        r["orb_ms"].as_f64().unwrap_or(f64::NAN),
+        n_orb as f64 / n as f64
+    );
+    println!(
+        "  MNN + ratio 0.8, SIFT L2:  {:8.2} ms/pair ({:.0} matches)",
+        r["mnn_l2_ms"].as_f64().unwrap_or(f64::NAN),
+        n_mf as f64 / pairs as f64
+    );
+    println!(
+        "  MNN + ratio 0.8, ORB Ham.: {:8.2} ms/pair ({:.0} matches)",
+        r["mnn_hamming_ms"].as_f64().unwrap_or(f64::NAN),
+        n_mb as f64 / pairs as f64
+    );
     if json {
         println!("{r}");
     }

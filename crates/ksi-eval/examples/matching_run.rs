@@ -28,7 +28,13 @@ fn main() -> Result<()> {
             "--max-frames" => max_frames = args.next().context("--max-frames needs a value")?.parse().context("--max-frames")?,
             "--two-pass" => two_pass = true,
             "--alphas" => {
-                alphas = args.next().context("--alphas needs values")?.split(',').map(str::parse).collect::<Result<_, _>>().context("--alphas")?
+                alphas = args
+                    .next()
+                    .context("--alphas needs values")?
+                    .split(',')
+                    .map(str::parse)
+                    .collect::<Result<_, _>>()
+                    .context("--alphas")?
             }
             _ => pos.push(a),
         }

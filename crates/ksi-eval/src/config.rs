@@ -279,7 +279,11 @@ impl EvalOptions {
             if v.normalisation {
                 push(&mut sift_extra, &self.configs, sift(EnrichOptions { normalize_descriptor: false, ..base }));
                 push(&mut sift_extra, &self.configs, sift(EnrichOptions { normalize_embedding: true, ..base }));
-                push(&mut sift_extra, &self.configs, sift(EnrichOptions { normalize_descriptor: false, normalize_embedding: true, ..base }));
+                push(
+                    &mut sift_extra,
+                    &self.configs,
+                    sift(EnrichOptions { normalize_descriptor: false, normalize_embedding: true, ..base }),
+                );
             }
             if v.concat {
                 push(&mut sift_extra, &self.configs, sift(EnrichOptions { fusion: Fusion::Concat, ..base }));

@@ -315,7 +315,8 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
     let code_bits = opts.orb_code_bits();
     let code = SignCode::new(opts.encoder.dim, code_bits, opts.sign_code_seed).context("building the sign code")?;
     let trained = if opts.configs.iter().any(|c| c.uses_trained()) {
-        let t = opts.trained_encoder.as_ref().context("rows with the trained encoder (AE) need EvalOptions::trained_encoder (--encoder)")?;
+        let t =
+            opts.trained_encoder.as_ref().context("rows with the trained encoder (AE) need EvalOptions::trained_encoder (--encoder)")?;
         let t: &dyn MaskEncoder = t.0.as_ref();
         let code = SignCode::new(t.dim(), code_bits, opts.sign_code_seed).context("building the sign code of the trained encoder")?;
         Some((t, code))

@@ -85,7 +85,13 @@ fn variants_extend_the_paper_rows() {
     assert_eq!(names[1], "SIFT + MNN + KSI (RP, a=1, KN on, SN off, add)");
     assert_eq!(names[2], "ORB + MNN");
     assert_eq!(names[3], "ORB + MNN + KSI (RP sign code, XOR)");
-    let v = o.with_variants(&Variants { alphas: vec![0.5, 1.0, 2.0], normalisation: true, concat: true, orb_append: true, ..Variants::default() });
+    let v = o.with_variants(&Variants {
+        alphas: vec![0.5, 1.0, 2.0],
+        normalisation: true,
+        concat: true,
+        orb_append: true,
+        ..Variants::default()
+    });
     let d: Vec<Descriptor> = v.configs.iter().map(|c| c.descriptor).collect();
     // a = 1 is not duplicated; SIFT rows stay together before the ORB rows.
     assert_eq!(v.configs.len(), 4 + 2 + 3 + 1 + 1);

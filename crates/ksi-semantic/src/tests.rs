@@ -358,7 +358,10 @@ fn overlap_rules_front_most_and_most_confident() {
     let front = SemanticImage::from_annotations(&ann, &ClassSet::default(), &enc).expect("front");
     assert_eq!(front.instances.len(), 2, "rejected and pole instances are left out");
     // The overlap cols 15..25: A is in front (z 1).
-    assert_eq!((owner(&front, 20, 10), owner(&front, 10, 10), owner(&front, 30, 10), owner(&front, 38, 10)), (Some(1), Some(1), Some(2), None));
+    assert_eq!(
+        (owner(&front, 20, 10), owner(&front, 10, 10), owner(&front, 30, 10), owner(&front, 38, 10)),
+        (Some(1), Some(1), Some(2), None)
+    );
     let conf = SemanticImage::from_annotations_with(&ann, &ClassSet::default(), Overlap::MostConfident, &enc).expect("confident");
     assert_eq!((owner(&conf, 20, 10), owner(&conf, 10, 10), owner(&conf, 30, 10)), (Some(2), Some(1), Some(2)));
     // Each instance's embedding is its own full mask's, whatever the overlap rule.
@@ -370,7 +373,8 @@ fn overlap_rules_front_most_and_most_confident() {
     }
     // Several encoders: one image each, same raster, masks decoded once and returned.
     let enc2 = RandomProjectionEncoder::new(RandomProjectionConfig { dim: 4, seed: 1, ..Default::default() }).expect("encoder");
-    let (images, masks) = SemanticImage::from_annotations_multi(&ann, &ClassSet::default(), Overlap::FrontMost, &[&enc, &enc2]).expect("multi");
+    let (images, masks) =
+        SemanticImage::from_annotations_multi(&ann, &ClassSet::default(), Overlap::FrontMost, &[&enc, &enc2]).expect("multi");
     assert_eq!((images.len(), masks.len()), (2, 2));
     assert_eq!(images[0].raster, front.raster);
     assert_eq!(images[0].embeddings, front.embeddings);

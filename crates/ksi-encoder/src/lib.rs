@@ -15,6 +15,7 @@
 //! tensor library with autograd; the ONNX protobuf is written with hand-declared prost structs
 //! (only the fields a feed-forward graph needs) so the trainer depends on no inference engine.
 
+pub mod bench;
 mod data;
 mod export;
 mod model;

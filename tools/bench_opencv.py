@@ -2,7 +2,7 @@
 """Times OpenCV SIFT / ORB / BFMatcher against ksi's Rust implementation on the same images, in
 the same run, and prints the ratios.
 
-Runs the Rust benchmark (`ksi-eval` example `feature_bench`, release build) on a session, reads the
+Runs the Rust benchmark (`ksi bench features --json`, release build) on a session, reads the
 image list and medians it prints as JSON, then times OpenCV (opencv-python-headless) with matching
 settings on exactly those images:
   - SIFT: cv2.SIFT_create(nfeatures=2000) detectAndCompute on the grayscale image
@@ -15,8 +15,8 @@ Ratios are OpenCV time / ksi time (> 1: ksi is faster).
 Usage:
   python3 -m venv /tmp/ocv-venv && /tmp/ocv-venv/bin/pip install opencv-python-headless numpy
   /tmp/ocv-venv/bin/python tools/bench_opencv.py <session> [--frames 10] [--threads 2] [--bin path]
-(--bin: a prebuilt feature_bench binary; default: `cargo run --release -p ksi-eval --example
-feature_bench`, honouring CARGO_TARGET_DIR.)
+(--bin: a prebuilt `ksi` binary; default: `cargo run --release -p ksi-cli --bin ksi`, honouring
+CARGO_TARGET_DIR.)
 """
 
 import argparse
@@ -59,7 +59,7 @@ def main():
     ap.add_argument("session")
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--threads", type=int, default=0, help="OpenCV threads (0 = OpenCV default, all cores)")
-    ap.add_argument("--bin", help="prebuilt feature_bench binary")
+    ap.add_argument("--bin", help="prebuilt ksi binary")
     args = ap.parse_args()
     try:
         import cv2
@@ -69,12 +69,12 @@ def main():
     if args.threads > 0:
         cv2.setNumThreads(args.threads)
 
-    cmd = [args.bin] if args.bin else ["cargo", "run", "--quiet", "--release", "-p", "ksi-eval", "--example", "feature_bench", "--"]
-    cmd += [args.session, "--frames", str(args.frames), "--json"]
+    cmd = [args.bin] if args.bin else ["cargo", "run", "--quiet", "--release", "-p", "ksi-cli", "--bin", "ksi", "--"]
+    cmd += ["bench", "features", args.session, "--frames", str(args.frames), "--json"]
     print("running:", " ".join(cmd), flush=True)
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
-        sys.exit(f"feature_bench failed:\n{res.stderr}")
+        sys.exit(f"ksi bench features failed:\n{res.stderr}")
     lines = res.stdout.strip().splitlines()
     print("\n".join(lines[:-1]))
     rust = json.loads(lines[-1])

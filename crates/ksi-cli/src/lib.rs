@@ -4,6 +4,8 @@
 pub mod bench;
 pub mod bench_data;
 pub mod demo;
+pub mod encoder_cmd;
+pub mod ksi_bench;
 pub mod sheet;
 
 use std::path::Path;

@@ -271,3 +271,68 @@ fn trained_encoder_and_two_pass_rows() {
     let err = eval_matching(&one, &EvalOptions { configs, ..EvalOptions::default() }).expect_err("no encoder");
     assert!(format!("{err:#}").contains("--encoder"), "{err:#}");
 }
+
+/// Encoder giving the mask centroid (in pixels / 100) and area share: position-stable for small
+/// camera motion, distinct for distinct trunks.
+struct CentroidEncoder;
+
+impl ksi_semantic::MaskEncoder for CentroidEncoder {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn name(&self) -> String {
+        "centroid".into()
+    }
+    fn encode(&self, m: &ksi_core::Mask) -> ksi_semantic::Result<Vec<f32>> {
+        let (mut sx, mut sy, mut n) = (0f64, 0f64, 0f64);
+        for y in 0..m.height() {
+            for x in 0..m.width() {
+                if m.get(x as i64, y as i64) {
+                    sx += x as f64;
+                    sy += y as f64;
+                    n += 1.0;
+                }
+            }
+        }
+        let n = n.max(1.0);
+        Ok(vec![(sx / n / 100.0) as f32, (sy / n / 100.0) as f32])
+    }
+}
+
+/// Encoder giving the same embedding for every mask.
+struct ConstantEncoder;
+
+impl ksi_semantic::MaskEncoder for ConstantEncoder {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn name(&self) -> String {
+        "constant".into()
+    }
+    fn encode(&self, _: &ksi_core::Mask) -> ksi_semantic::Result<Vec<f32>> {
+        Ok(vec![1.0, 0.0, 0.0])
+    }
+}
+
+#[test]
+fn embedding_stability_separates_stable_from_useless_encoders() {
+    let s = sessions();
+    let (c, k): (&dyn ksi_semantic::MaskEncoder, &dyn ksi_semantic::MaskEncoder) = (&CentroidEncoder, &ConstantEncoder);
+    let encoders: [(&str, &dyn ksi_semantic::MaskEncoder); 2] = [("centroid", c), ("constant", k)];
+    let rows = embedding_stability(&s, &encoders, &ksi_semantic::ClassSet::default(), 0).expect("stability");
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert_eq!(r.pairs, 2, "{r:?}");
+        assert!(r.samples > 0, "{r:?}");
+    }
+    let cen: Vec<_> = rows.iter().filter(|r| r.encoder == "centroid").collect();
+    let con: Vec<_> = rows.iter().filter(|r| r.encoder == "constant").collect();
+    // A constant embedding never ranks the own instance strictly first, and its distances are 0.
+    assert!(con.iter().all(|r| r.rank1 == 0.0 && r.same_l2_median == 0.0 && (r.norm_median - 1.0).abs() < 1e-9), "{con:?}");
+    // The centroid (px / 100 in a 640 x 360 image) changes between frames and ranks some own
+    // instances first (at 1 m spacing a trunk often lands where its neighbour was, so no more
+    // than that is certain).
+    assert!(cen.iter().all(|r| r.rank1 > 0.0 && r.same_l2_median > 0.0 && r.norm_median > 0.0 && r.norm_median < 7.5), "{cen:?}");
+    let md = stability_markdown(&rows);
+    assert_eq!(md.lines().filter(|l| l.starts_with("| centroid") || l.starts_with("| constant")).count(), 4, "{md}");
+}

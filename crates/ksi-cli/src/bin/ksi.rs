@@ -59,6 +59,8 @@ enum Cmd {
         #[command(subcommand)]
         what: EvalCmd,
     },
+    /// Train the KSI mask autoencoder on sessions' instance masks; writes the encoder as ONNX.
+    TrainEncoder(ksi_cli::encoder_cmd::TrainEncoderArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -212,11 +214,20 @@ enum EvalCmd {
         /// vs background).
         #[arg(long)]
         two_pass: bool,
+        /// A trained ONNX mask encoder (`ksi train-encoder`): adds the AE rows next to RP.
+        #[arg(long)]
+        encoder: Option<PathBuf>,
     },
 }
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// SIFT/ORB extraction and MNN matching of consecutive frames of a session (`--json` for tools/bench_opencv.py).
+    Features(ksi_cli::ksi_bench::FeaturesArgs),
+    /// MNN + ratio matching of 2000 x 2000 synthetic descriptors (float L2 and binary Hamming).
+    Match(ksi_cli::ksi_bench::MatchArgs),
+    /// The per-image KSI step (1280x720, 2000 keypoints, 20 masks) with the paper's encoder through ksi-onnx.
+    Ksi(ksi_cli::ksi_bench::KsiArgs),
     /// Time rendering of 640x360 frames (RGB + instances + depth), per month.
     Sim {
         /// Frames per month.
@@ -421,21 +432,34 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass } } => {
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder } } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
+            opts.trained_encoder = encoder.as_deref().map(ksi_cli::encoder_cmd::load_trained_encoder).transpose()?;
             opts.matching.ratio = ratio;
             opts.encoder.smoothing = smooth;
+            let trained = opts.trained_encoder.is_some();
             let opts = opts.with_variants(&ksi_eval::Variants {
                 alphas,
                 normalisation: ablation,
                 concat: ablation,
                 orb_append: ablation,
-                trained: false,
+                trained,
                 two_pass,
             });
-            println!("{}", ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?);
+            let mut md = ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?;
+            if trained {
+                md = format!("{md}\n{}", ksi_cli::encoder_cmd::stability_section(&sessions, &opts, out.as_deref())?);
+            }
+            println!("{md}");
             Ok(())
         }
+        Cmd::TrainEncoder(args) => {
+            println!("{}", ksi_cli::encoder_cmd::train_encoder_cmd(&args)?);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Features(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::features(&a.session, a.frames, a.json)),
+        Cmd::Bench { what: BenchCmd::Match(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::matching(a.n, a.reps)),
+        Cmd::Bench { what: BenchCmd::Ksi(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::ksi(a.encoder.as_deref(), a.reps)),
         Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
         Cmd::Bench { what: BenchCmd::Ingest { frames, size, quality } } => {
             let (w, h) = parse_size(&size)?;

@@ -1,9 +1,11 @@
 //! Label propagation on a default-world March session (0.5 m spacing, 11 frames): mean IoU of the
 //! propagated instances against the synthetic GT after 1..10 steps from frame 0.
 //!
-//! `KSI_CONTEXT_PX=20` turns on the context fallback for instances with too few matches.
-//!
-//! `KSI_SIMILARITY=1` turns on the similarity fallback.
+//! Options (default: the library's defaults): `KSI_CONTEXT_PX=0` turns the context fallback off,
+//! `KSI_SIMILARITY=0` the similarity fallback, `KSI_REFINE=0` the photometric refinement;
+//! `KSI_MARGIN` and `KSI_RADIUS` set its template margin and search radius, `KSI_NEAREST`
+//! the context matches used (0: an affine fitted on the whole context window).
+//! `KSI_SPACING` (metres, default 0.5) and `KSI_QUICK=1` (the quick world) choose the world.
 //!
 //! `cargo run --release -p ksi-annotate-core --example propagate_march [out_dir]`
 
@@ -15,15 +17,21 @@ use ksi_core::Session;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tmp = tempfile::tempdir()?;
     let out = std::env::args().nth(1).map(std::path::PathBuf::from).unwrap_or_else(|| tmp.path().to_path_buf());
-    let cfg =
-        ksi_sim::SimConfig { months: vec![ksi_sim::Month::March], max_frames: 11, frame_spacing: 0.5, ..ksi_sim::SimConfig::default() };
+    let spacing: f64 = std::env::var("KSI_SPACING").ok().and_then(|v| v.parse().ok()).unwrap_or(0.5);
+    let base = if std::env::var("KSI_QUICK").is_ok_and(|v| v == "1") { ksi_sim::SimConfig::quick() } else { ksi_sim::SimConfig::default() };
+    let cfg = ksi_sim::SimConfig { months: vec![ksi_sim::Month::March], max_frames: 11, frame_spacing: spacing, ..base };
     let t = Instant::now();
     ksi_sim::write_world(&cfg, &out, false)?;
     eprintln!("world written in {:.1} s", t.elapsed().as_secs_f64());
     let session = Session::open(out.join("march"))?;
-    let context_px: f32 = std::env::var("KSI_CONTEXT_PX").ok().and_then(|v| v.parse().ok()).unwrap_or(0.0);
-    let similarity_fallback = std::env::var("KSI_SIMILARITY").is_ok_and(|v| v == "1");
-    let opts = PropagateOptions { context_px, similarity_fallback, ..PropagateOptions::default() };
+    let d = PropagateOptions::default();
+    let context_px: f32 = std::env::var("KSI_CONTEXT_PX").ok().and_then(|v| v.parse().ok()).unwrap_or(d.context_px);
+    let similarity_fallback = std::env::var("KSI_SIMILARITY").map_or(d.similarity_fallback, |v| v == "1");
+    let refine = std::env::var("KSI_REFINE").map_or(d.refine, |v| v == "1");
+    let refine_margin: i64 = std::env::var("KSI_MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(d.refine_margin);
+    let refine_radius: f64 = std::env::var("KSI_RADIUS").ok().and_then(|v| v.parse().ok()).unwrap_or(d.refine_radius);
+    let context_nearest: usize = std::env::var("KSI_NEAREST").ok().and_then(|v| v.parse().ok()).unwrap_or(d.context_nearest);
+    let opts = PropagateOptions { context_px, similarity_fallback, refine, refine_margin, refine_radius, context_nearest, ..d };
     if std::env::var("KSI_DEBUG").is_ok() {
         return debug(&session, &opts);
     }
@@ -35,14 +43,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(s) = steps.get(k - 1) {
             let r = &s.report;
             println!(
-                "after {k:>2} frame(s): mean IoU {:.3}, recall {:.3}, recall@0.5 {:.3} (affine {}, similarity {}, translation {}, context {})",
+                "after {k:>2} frame(s): mean IoU {:.3}, recall {:.3}, recall@0.5 {:.3}; >= 400 px: IoU {:.3}, recall@0.5 {:.3} of {} (affine {}, similarity {}, translation {}, context {}, refined {})",
                 s.mean_iou.unwrap_or(f64::NAN),
                 s.recall.unwrap_or(f64::NAN),
                 s.recall_iou50.unwrap_or(f64::NAN),
+                s.mean_iou_large.unwrap_or(f64::NAN),
+                s.large.1.unwrap_or(f64::NAN),
+                s.large.0,
                 r.affine,
                 r.similarity,
                 r.translation,
-                r.context
+                r.context,
+                r.refined
             );
         }
     }

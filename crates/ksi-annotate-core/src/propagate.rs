@@ -4,8 +4,22 @@
 //! instance the matches whose frame-t keypoint lies on (within [`PropagateOptions::mask_radius`]
 //! pixels of) its mask give a 6-dof affine map, fitted with a small RANSAC (3-point minimal solver,
 //! fixed seed, least-squares refit on the inliers). With too few inliers the map falls back to a
-//! pure translation by the median displacement; with too few matches the instance is dropped. The
-//! mask is warped by inverse mapping every pixel of its warped bounding box (nearest neighbour).
+//! similarity, then a pure translation by the median displacement. An instance with too few
+//! matches on its mask uses the matches around it instead (its bounding box grown by
+//! [`PropagateOptions::context_px`], x4 per round), which is how small far trunks and poles keep
+//! moving with their surroundings.
+//!
+//! **Photometric refinement** (when the images are given, [`PropagateOptions::refine`]): the map
+//! is then refined by maximising the normalised cross-correlation (NCC) between frame t's pixels
+//! on the mask (dilated by [`PropagateOptions::refine_margin`]) and frame t+1 sampled bilinearly
+//! through the map composed with a search over scale (about the warped centroid) and translation
+//! (coarse grid, then three halving rounds). It is what keeps tiny instances (a few hundred pixels,
+//! too small for SIFT) on their object; it is kept only where it raises the NCC and reaches
+//! [`PropagateOptions::refine_min_ncc`]. Written here by hand: no crate does masked NCC
+//! alignment with a scale search (imageproc's template matching is unmasked and translation-only).
+//!
+//! The mask is warped by inverse mapping every pixel of its warped bounding box (nearest
+//! neighbour).
 //!
 //! Propagated instances keep `id`, `class` and `track_id`, and get `source: Propagated`,
 //! `review: Pending`. Coordinates in the fit are in the keypoint convention (pixel centres at
@@ -64,11 +78,25 @@ pub struct PropagateOptions {
     pub context_rounds: usize,
     /// Matches the context window needs (at least [`Self::min_matches`]).
     pub min_context_matches: usize,
+    /// When > 0, an instance placed by its context moves by the median displacement of the
+    /// this-many nearest context matches (a translation, refined photometrically when the images
+    /// are given) instead of an affine or similarity fitted on the whole window.
+    pub context_nearest: usize,
     /// Opt-in: when the affine fails (too few inliers or degenerate), try a 4-dof similarity
     /// (scale, rotation, translation; 2-point RANSAC, >= 3 inliers) before the translation, which
     /// follows the looming of objects under forward motion. Default true (measured: mean IoU
     /// after 1 frame 0.82 instead of 0.67 with translation only).
     pub similarity_fallback: bool,
+    /// Refine each instance's map photometrically (masked NCC over scale and translation) when
+    /// the images are available ([`propagate`], [`propagate_frames`], the session functions).
+    pub refine: bool,
+    /// Translation search radius of the refinement, pixels (grown to a quarter of the instance's
+    /// size for large instances, at most 48).
+    pub refine_radius: f64,
+    /// The template is the mask dilated by this many pixels (its outline carries the contrast).
+    pub refine_margin: i64,
+    /// A refined map is kept only if its NCC reaches this.
+    pub refine_min_ncc: f64,
 }
 
 impl Default for PropagateOptions {
@@ -83,10 +111,15 @@ impl Default for PropagateOptions {
             min_matches: 3,
             seed: 0x6b73_6970_726f_7031,
             max_scale: 2.0,
-            context_px: 0.0,
-            context_rounds: 1,
+            context_px: 16.0,
+            context_rounds: 4,
             min_context_matches: 3,
+            context_nearest: 8,
             similarity_fallback: true,
+            refine: true,
+            refine_radius: 6.0,
+            refine_margin: 2,
+            refine_min_ncc: 0.5,
         }
     }
 }
@@ -130,6 +163,8 @@ pub struct InstanceReport {
     pub outcome: InstanceOutcome,
     /// The map was fitted on the matches around the instance ([`PropagateOptions::context_px`]).
     pub context: bool,
+    /// The map was refined photometrically ([`PropagateOptions::refine`]).
+    pub refined: bool,
 }
 
 /// Summary of one [`propagate`] call.
@@ -149,6 +184,8 @@ pub struct PropagateReport {
     pub similarity: usize,
     /// Of those, fitted on the matches around the instance ([`PropagateOptions::context_px`]).
     pub context: usize,
+    /// Of those, refined photometrically ([`PropagateOptions::refine`]).
+    pub refined: usize,
     /// Dropped for too few matches (or an undecodable / empty source mask).
     pub dropped_few_matches: usize,
     /// Dropped because the warped mask is empty or outside the image.
@@ -188,16 +225,19 @@ pub struct StepReport {
     pub recall: Option<f64>,
     /// Fraction of GT instances with a propagated counterpart of IoU >= 0.5.
     pub recall_iou50: Option<f64>,
+    /// [`Self::mean_iou`] over the propagated instances whose GT mask has at least
+    /// [`LARGE_AREA`] pixels (what a person labels; one-pixel offsets dominate the IoU of the
+    /// many tiny far trunks); `None` when there is none.
+    pub mean_iou_large: Option<f64>,
+    /// Of the GT instances with at least [`LARGE_AREA`] pixels: how many, and the fraction with a
+    /// propagated counterpart of IoU >= 0.5.
+    pub large: (usize, Option<f64>),
     /// Details of the single propagation.
     pub report: PropagateReport,
 }
 
 fn gray(img: &RgbImage) -> GrayImage {
     image::DynamicImage::ImageRgb8(img.clone()).to_luma8()
-}
-
-fn features(img: &RgbImage, opts: &PropagateOptions) -> Result<Features> {
-    sift(&gray(img), &opts.sift).map_err(|e| EditError::Invalid(format!("SIFT: {e}")))
 }
 
 /// Propagates `ann_a` (annotations of `img_a`) to `img_b`. The returned annotations have the size
@@ -217,8 +257,35 @@ pub fn propagate(
             img_a.height()
         )));
     }
-    let (fa, fb) = rayon::join(|| features(img_a, opts), || features(img_b, opts));
-    propagate_features(&fa?, ann_a, &fb?, img_b.width(), img_b.height(), opts)
+    let (ga, gb) = (gray(img_a), gray(img_b));
+    let (fa, fb) = rayon::join(|| gray_features(&ga, opts), || gray_features(&gb, opts));
+    propagate_frames(&fa?, &ga, ann_a, &fb?, &gb, opts)
+}
+
+fn gray_features(g: &GrayImage, opts: &PropagateOptions) -> Result<Features> {
+    sift(g, &opts.sift).map_err(|e| EditError::Invalid(format!("SIFT: {e}")))
+}
+
+/// [`propagate`] on precomputed features, with the grayscale images for the photometric
+/// refinement (frame t+1 has the size of `gray_b`).
+pub fn propagate_frames(
+    fa: &Features,
+    gray_a: &GrayImage,
+    ann_a: &ImageAnnotations,
+    fb: &Features,
+    gray_b: &GrayImage,
+    opts: &PropagateOptions,
+) -> Result<(ImageAnnotations, PropagateReport)> {
+    if gray_a.dimensions() != (ann_a.width, ann_a.height) {
+        return Err(EditError::Invalid(format!(
+            "annotations are {}x{} but the source image is {}x{}",
+            ann_a.width,
+            ann_a.height,
+            gray_a.width(),
+            gray_a.height()
+        )));
+    }
+    propagate_impl(fa, ann_a, fb, gray_b.width(), gray_b.height(), Some((gray_a, gray_b)), opts)
 }
 
 /// 2x3 affine map `[a b c; d e f]`: `x' = a x + b y + c`, `y' = d x + e y + f`.
@@ -502,13 +569,28 @@ fn matches_on_mask(mask: &Mask, fa: &Features, pairs: &[(u32, u32)], radius: f32
         .collect()
 }
 
-/// [`propagate`] on precomputed features (frame t+1 is `width` x `height`).
+/// [`propagate`] on precomputed features only (frame t+1 is `width` x `height`): no photometric
+/// refinement, and instances without matches nearby are dropped.
 pub fn propagate_features(
     fa: &Features,
     ann_a: &ImageAnnotations,
     fb: &Features,
     width: u32,
     height: u32,
+    opts: &PropagateOptions,
+) -> Result<(ImageAnnotations, PropagateReport)> {
+    propagate_impl(fa, ann_a, fb, width, height, None, opts)
+}
+
+type GrayPair<'a> = Option<(&'a GrayImage, &'a GrayImage)>;
+
+fn propagate_impl(
+    fa: &Features,
+    ann_a: &ImageAnnotations,
+    fb: &Features,
+    width: u32,
+    height: u32,
+    images: GrayPair<'_>,
     opts: &PropagateOptions,
 ) -> Result<(ImageAnnotations, PropagateReport)> {
     let mut report = PropagateReport { keypoints: (fa.len(), fb.len()), ..Default::default() };
@@ -524,7 +606,7 @@ pub fn propagate_features(
         .instances
         .par_iter()
         .enumerate()
-        .map(|(idx, inst)| propagate_instance(inst, idx, ann_a, fa, fb, &pairs, width, height, opts))
+        .map(|(idx, inst)| propagate_instance(inst, idx, ann_a, fa, fb, &pairs, width, height, images, opts))
         .collect();
     for (r, inst) in results {
         match r.outcome {
@@ -535,6 +617,7 @@ pub fn propagate_features(
             InstanceOutcome::LeftImage => report.dropped_left_image += 1,
         }
         report.context += usize::from(r.context && inst.is_some());
+        report.refined += usize::from(r.refined && inst.is_some());
         if let Some(i) = inst {
             out.instances.push(i);
         }
@@ -554,6 +637,7 @@ fn propagate_instance(
     pairs: &[(u32, u32)],
     width: u32,
     height: u32,
+    images: GrayPair<'_>,
     opts: &PropagateOptions,
 ) -> (InstanceReport, Option<Instance>) {
     let mut rep = InstanceReport {
@@ -563,7 +647,9 @@ fn propagate_instance(
         inliers: 0,
         outcome: InstanceOutcome::BadSource,
         context: false,
+        refined: false,
     };
+    let refine_with = images.filter(|_| opts.refine);
     let Ok(mask) = inst.mask(ann_a.width, ann_a.height) else {
         return (rep, None);
     };
@@ -589,14 +675,31 @@ fn propagate_instance(
             if ctx.len() >= opts.min_context_matches.max(opts.min_matches).max(1) {
                 rep.context = true;
                 on = ctx;
+                if opts.context_nearest > 0 {
+                    // The nearest matches (distance of the frame-t keypoint to the box).
+                    let dist = |i: usize| {
+                        let k = fa.keypoints[pairs[i].0 as usize];
+                        let dx = (bx - 0.5 - k.x as f64).max(k.x as f64 - (bx + bw - 0.5)).max(0.0);
+                        let dy = (by - 0.5 - k.y as f64).max(k.y as f64 - (by + bh - 0.5)).max(0.0);
+                        dx * dx + dy * dy
+                    };
+                    on.sort_by(|&a, &b| dist(a).total_cmp(&dist(b)).then(a.cmp(&b)));
+                    on.truncate(opts.context_nearest.max(opts.min_matches));
+                }
                 break;
             }
             g *= 4.0;
         }
     }
     if on.len() < opts.min_matches.max(1) {
-        rep.outcome = InstanceOutcome::TooFewMatches;
-        return (rep, None);
+        // No matches anywhere near: only the images can place it (from where it was).
+        let refined = refine_with.and_then(|(ga, gb)| refine(&mask, ga, gb, &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0], opts));
+        let Some(m) = refined else {
+            rep.outcome = InstanceOutcome::TooFewMatches;
+            return (rep, None);
+        };
+        rep.refined = true;
+        return finish(inst, &mask, &m, Motion::Translation, width, height, rep);
     }
     let src: Vec<[f64; 2]> = on
         .iter()
@@ -613,11 +716,14 @@ fn propagate_instance(
         })
         .collect();
     let seed = opts.seed ^ (idx as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ inst.track_id.unwrap_or(inst.id as u64);
-    let affine = ransac_affine(&src, &dst, opts, seed).filter(|(m, inl)| {
+    // Around the instance (not on it), only the local translation is trusted: an affine fitted
+    // on its surroundings extrapolates badly onto a small object at another depth.
+    let context_only = rep.context && opts.context_nearest > 0;
+    let affine = ransac_affine(&src, &dst, opts, seed).filter(|_| !context_only).filter(|(m, inl)| {
         let (s1, s2) = singular_values(m);
         inl.len() >= opts.min_inliers && s1 <= opts.max_scale && s2 >= 1.0 / opts.max_scale
     });
-    let similarity = if affine.is_none() && opts.similarity_fallback {
+    let similarity = if affine.is_none() && opts.similarity_fallback && !context_only {
         ransac_similarity(&src, &dst, opts, seed).filter(|(m, inl)| {
             let (s1, _) = singular_values(m);
             inl.len() >= 3 && s1 <= opts.max_scale && s1 >= 1.0 / opts.max_scale
@@ -640,7 +746,27 @@ fn propagate_instance(
             ([1.0, 0.0, tx, 0.0, 1.0, ty], Motion::Translation)
         }
     };
-    let warped = warp_mask(&mask, &m, width, height).unwrap_or_else(|| Mask::new(width, height));
+    let m = match refine_with.and_then(|(ga, gb)| refine(&mask, ga, gb, &m, opts)) {
+        Some(r) => {
+            rep.refined = true;
+            r
+        }
+        None => m,
+    };
+    finish(inst, &mask, &m, motion, width, height, rep)
+}
+
+/// Warps the mask by `m` and builds the propagated instance.
+fn finish(
+    inst: &Instance,
+    mask: &Mask,
+    m: &Affine,
+    motion: Motion,
+    width: u32,
+    height: u32,
+    mut rep: InstanceReport,
+) -> (InstanceReport, Option<Instance>) {
+    let warped = warp_mask(mask, m, width, height).unwrap_or_else(|| Mask::new(width, height));
     if warped.area() == 0 {
         rep.outcome = InstanceOutcome::LeftImage;
         return (rep, None);
@@ -652,9 +778,151 @@ fn propagate_instance(
     (rep, Some(out))
 }
 
+/// At most this many template pixels per instance (a regular subsample of larger ones).
+const REFINE_MAX_POINTS: usize = 1500;
+
+/// Pixel centres of `mask` dilated by `margin` (Chebyshev), subsampled to at most `max_points`.
+fn support_points(mask: &Mask, margin: i64, max_points: usize) -> Vec<[i64; 2]> {
+    let Some([bx, by, bw, bh]) = mask.bbox() else { return Vec::new() };
+    let m = margin.max(0);
+    let (c0, r0) = (bx as i64 - m, by as i64 - m);
+    let (gw, gh) = (bw as i64 + 2 * m, bh as i64 + 2 * m);
+    // Separable dilation on a local grid: rows, then columns.
+    let inside = |c: i64, r: i64| mask.get(c0 + c, r0 + r);
+    let mut rows = vec![false; (gw * gh) as usize];
+    for r in 0..gh {
+        for c in 0..gw {
+            rows[(r * gw + c) as usize] = (c - m..=c + m).any(|cc| (0..gw).contains(&cc) && inside(cc, r));
+        }
+    }
+    let mut pts = Vec::new();
+    for r in 0..gh {
+        for c in 0..gw {
+            if (r - m..=r + m).any(|rr| (0..gh).contains(&rr) && rows[(rr * gw + c) as usize]) {
+                pts.push([c0 + c, r0 + r]);
+            }
+        }
+    }
+    if pts.len() > max_points {
+        let stride = pts.len().div_ceil(max_points);
+        pts = pts.into_iter().step_by(stride).collect();
+    }
+    pts
+}
+
+fn sample_bilinear(img: &GrayImage, x: f64, y: f64) -> Option<f64> {
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    if !(x >= 0.0 && y >= 0.0 && x <= w - 1.0 && y <= h - 1.0) {
+        return None;
+    }
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (xi, yi) = (x0 as u32, y0 as u32);
+    let (xj, yj) = ((xi + 1).min(img.width() - 1), (yi + 1).min(img.height() - 1));
+    let p = |c: u32, r: u32| img.get_pixel(c, r)[0] as f64;
+    let top = p(xi, yi) * (1.0 - fx) + p(xj, yi) * fx;
+    let bottom = p(xi, yj) * (1.0 - fx) + p(xj, yj) * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// Photometric refinement of `m0` (see the module docs): the refined map, or `None` when it does
+/// not raise the NCC or stays below [`PropagateOptions::refine_min_ncc`].
+fn refine(mask: &Mask, ga: &GrayImage, gb: &GrayImage, m0: &Affine, opts: &PropagateOptions) -> Option<Affine> {
+    let pts = support_points(mask, opts.refine_margin, REFINE_MAX_POINTS);
+    if pts.len() < 8 {
+        return None;
+    }
+    let mut tpl = Vec::with_capacity(pts.len());
+    let mut q0 = Vec::with_capacity(pts.len());
+    for &[c, r] in &pts {
+        if c < 0 || r < 0 || c >= ga.width() as i64 || r >= ga.height() as i64 {
+            continue;
+        }
+        tpl.push(ga.get_pixel(c as u32, r as u32)[0] as f64);
+        q0.push(apply(m0, [c as f64, r as f64]));
+    }
+    let n = tpl.len();
+    if n < 8 {
+        return None;
+    }
+    let (mut cx, mut cy) = (0.0, 0.0);
+    for q in &q0 {
+        cx += q[0];
+        cy += q[1];
+    }
+    let (cx, cy) = (cx / n as f64, cy / n as f64);
+    // NCC of the template against frame t+1 through q' = c + s (q - c) + t.
+    let ncc = |s: f64, tx: f64, ty: f64| -> f64 {
+        let (mut st, mut si, mut stt, mut sii, mut sti, mut k) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+        for (q, &t) in q0.iter().zip(&tpl) {
+            let (x, y) = (cx + s * (q[0] - cx) + tx, cy + s * (q[1] - cy) + ty);
+            if let Some(i) = sample_bilinear(gb, x, y) {
+                st += t;
+                si += i;
+                stt += t * t;
+                sii += i * i;
+                sti += t * i;
+                k += 1;
+            }
+        }
+        if k < 8 || (k as f64) < 0.6 * n as f64 {
+            return -1.0;
+        }
+        let kf = k as f64;
+        let vt = stt - st * st / kf;
+        let vi = sii - si * si / kf;
+        if vt < 1e-6 * kf || vi < 1e-6 * kf {
+            return -1.0;
+        }
+        (sti - st * si / kf) / (vt * vi).sqrt()
+    };
+    let base = ncc(1.0, 0.0, 0.0);
+    let [_, _, bw, bh] = mask.bbox()?;
+    let radius = opts.refine_radius.max(0.25 * (bw * bh).sqrt()).min(48.0);
+    let step = (radius / 4.0).max(1.0);
+    let steps = (radius / step).round() as i64;
+    let mut best = (base, 1.0, 0.0, 0.0);
+    for s in [0.87, 1.0, 1.15, 1.32] {
+        for iy in -steps..=steps {
+            for ix in -steps..=steps {
+                let (tx, ty) = (ix as f64 * step, iy as f64 * step);
+                let v = ncc(s, tx, ty);
+                if v > best.0 {
+                    best = (v, s, tx, ty);
+                }
+            }
+        }
+    }
+    let (mut st, mut ss) = (step, 0.07);
+    for _ in 0..3 {
+        st /= 2.0;
+        ss /= 2.0;
+        let (_, s0, x0, y0) = best;
+        for ds in [-ss, 0.0, ss] {
+            for dy in [-st, 0.0, st] {
+                for dx in [-st, 0.0, st] {
+                    let v = ncc(s0 + ds, x0 + dx, y0 + dy);
+                    if v > best.0 {
+                        best = (v, s0 + ds, x0 + dx, y0 + dy);
+                    }
+                }
+            }
+        }
+    }
+    let (v, s, tx, ty) = best;
+    if v < opts.refine_min_ncc || v <= base + 1e-3 {
+        return None;
+    }
+    // S(q) = s q + (1 - s) c + t, composed after m0.
+    Some([s * m0[0], s * m0[1], s * m0[2] + (1.0 - s) * cx + tx, s * m0[3], s * m0[4], s * m0[5] + (1.0 - s) * cy + ty])
+}
+
 /// Scores `pred` against `gt` by track id: (mean IoU, GT missing, recall, recall at IoU 0.5).
 /// (mean IoU, GT missing, recall, recall at IoU 0.5).
-type Score = (Option<f64>, usize, Option<f64>, Option<f64>);
+type Score = (Option<f64>, usize, Option<f64>, Option<f64>, Option<f64>, (usize, Option<f64>));
+
+/// GT masks of at least this many pixels count as "large" in [`StepReport::mean_iou_large`].
+pub const LARGE_AREA: u64 = 400;
 
 fn score(pred: &ImageAnnotations, gt: &ImageAnnotations) -> Result<Score> {
     let (w, h) = (gt.width, gt.height);
@@ -665,11 +933,16 @@ fn score(pred: &ImageAnnotations, gt: &ImageAnnotations) -> Result<Score> {
         }
     }
     let mut ious = Vec::with_capacity(pred.instances.len());
+    let mut large_ious = Vec::new();
     let mut best_for_gt: HashMap<u64, f64> = HashMap::new();
     for p in &pred.instances {
         let iou = match p.track_id.and_then(|t| by_track.get(&t).map(|g| (t, g))) {
             Some((t, g)) => {
-                let v = p.mask(w, h)?.iou(&g.mask(w, h)?)?;
+                let gm = g.mask(w, h)?;
+                let v = p.mask(w, h)?.iou(&gm)?;
+                if gm.area() >= LARGE_AREA {
+                    large_ious.push(v);
+                }
                 let e = best_for_gt.entry(t).or_insert(0.0);
                 *e = e.max(v);
                 v
@@ -684,7 +957,17 @@ fn score(pred: &ImageAnnotations, gt: &ImageAnnotations) -> Result<Score> {
     let found50 = gt.instances.iter().filter(|g| g.track_id.and_then(|t| best_for_gt.get(&t)).is_some_and(|&v| v >= 0.5)).count();
     let recall = (n_gt > 0).then(|| found as f64 / n_gt as f64);
     let recall50 = (n_gt > 0).then(|| found50 as f64 / n_gt as f64);
-    Ok((mean, n_gt - found, recall, recall50))
+    let mean_large = (!large_ious.is_empty()).then(|| large_ious.iter().sum::<f64>() / large_ious.len() as f64);
+    let mut n_large = 0;
+    let mut found_large = 0;
+    for g in &gt.instances {
+        if g.mask(w, h)?.area() >= LARGE_AREA {
+            n_large += 1;
+            found_large += usize::from(g.track_id.and_then(|t| best_for_gt.get(&t)).is_some_and(|&v| v >= 0.5));
+        }
+    }
+    let recall_large = (n_large > 0).then(|| found_large as f64 / n_large as f64);
+    Ok((mean, n_gt - found, recall, recall50, mean_large, (n_large, recall_large)))
 }
 
 fn run_session(session: &Session, from: usize, steps: usize, opts: &PropagateOptions) -> Result<Vec<(StepReport, ImageAnnotations)>> {
@@ -696,24 +979,24 @@ fn run_session(session: &Session, from: usize, steps: usize, opts: &PropagateOpt
         return Err(EditError::Invalid(format!("frame {from} has no annotations to propagate")));
     };
     let last = (from + steps).min(n - 1);
-    let feats: Vec<Result<(Features, u32, u32)>> = (from..=last)
+    let feats: Vec<Result<(Features, GrayImage)>> = (from..=last)
         .into_par_iter()
         .map(|i| {
-            let img = session.read_image(i)?;
-            Ok((features(&img, opts)?, img.width(), img.height()))
+            let g = gray(&session.read_image(i)?);
+            Ok((gray_features(&g, opts)?, g))
         })
         .collect();
-    let feats: Vec<(Features, u32, u32)> = feats.into_iter().collect::<Result<_>>()?;
+    let feats: Vec<(Features, GrayImage)> = feats.into_iter().collect::<Result<_>>()?;
     let mut cur = start;
     let mut out = Vec::with_capacity(last - from);
     for (k, frame) in (from + 1..=last).enumerate() {
-        let (fa, fb) = (&feats[k].0, &feats[k + 1]);
-        let (mut next, report) = propagate_features(fa, &cur, &fb.0, fb.1, fb.2, opts)?;
+        let (fa, fb) = (&feats[k], &feats[k + 1]);
+        let (mut next, report) = propagate_frames(&fa.0, &fa.1, &cur, &fb.0, &fb.1, opts)?;
         next.image = session.meta.frames[frame].image.clone();
         let gt = session.read_annotations(frame)?;
-        let (mean_iou, gt_missing, recall, recall_iou50) = match &gt {
+        let (mean_iou, gt_missing, recall, recall_iou50, mean_iou_large, large) = match &gt {
             Some(g) => score(&next, g)?,
-            None => (None, 0, None, None),
+            None => (None, 0, None, None, None, (0, None)),
         };
         let step = StepReport {
             step: k + 1,
@@ -726,6 +1009,8 @@ fn run_session(session: &Session, from: usize, steps: usize, opts: &PropagateOpt
             gt_missing,
             recall,
             recall_iou50,
+            mean_iou_large,
+            large,
             report,
         };
         out.push((step, next.clone()));
@@ -804,13 +1089,15 @@ pub fn propagate_forward(
     }
     let last = (from + steps).min(n - 1);
     let total = last - from;
-    let mut prev_feat = features(&session.read_image(from)?, opts)?;
+    let mut prev_gray = gray(&session.read_image(from)?);
+    let mut prev_feat = gray_features(&prev_gray, opts)?;
     let mut cur = start.clone();
     let mut out = Vec::with_capacity(total);
     for frame in from + 1..=last {
-        let img = session.read_image(frame)?;
-        let feat = features(&img, opts)?;
-        let (next, report) = propagate_features(&prev_feat, &cur, &feat, img.width(), img.height(), opts)?;
+        let g = gray(&session.read_image(frame)?);
+        let feat = gray_features(&g, opts)?;
+        let (next, report) = propagate_frames(&prev_feat, &prev_gray, &cur, &feat, &g, opts)?;
+        let img = &g;
         let mut target = match crate::autosave::recover(session, frame) {
             Some(a) => a,
             None => ImageAnnotations::new(session.meta.frames[frame].image.clone(), img.width(), img.height()),
@@ -844,6 +1131,7 @@ pub fn propagate_forward(
         out.push(step);
         progress(frame - from, total);
         prev_feat = feat;
+        prev_gray = g;
         cur = next;
     }
     Ok(out)
@@ -858,13 +1146,13 @@ pub fn format_steps(steps: &[StepReport]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>4} {:>6} {:>10} {:>7} {:>8} {:>7} {:>9} {:>10}",
-        "step", "frame", "propagated", "dropped", "mean IoU", "recall", "recall@.5", "GT missing"
+        "{:>4} {:>6} {:>10} {:>7} {:>8} {:>7} {:>9} {:>10} {:>14} {:>16}",
+        "step", "frame", "propagated", "dropped", "mean IoU", "recall", "recall@.5", "GT missing", "IoU (>=400px)", "recall@.5 (>=400)"
     );
     for r in steps {
         let _ = writeln!(
             s,
-            "{:>4} {:>6} {:>10} {:>7} {:>8} {:>7} {:>9} {:>10}",
+            "{:>4} {:>6} {:>10} {:>7} {:>8} {:>7} {:>9} {:>10} {:>14} {:>16}",
             r.step,
             r.frame,
             r.propagated,
@@ -872,7 +1160,9 @@ pub fn format_steps(steps: &[StepReport]) -> String {
             fmt_opt(r.mean_iou),
             fmt_opt(r.recall),
             fmt_opt(r.recall_iou50),
-            if r.has_gt { format!("{}/{}", r.gt_missing, r.gt_instances) } else { "-".into() }
+            if r.has_gt { format!("{}/{}", r.gt_missing, r.gt_instances) } else { "-".into() },
+            fmt_opt(r.mean_iou_large),
+            r.large.1.map_or_else(|| "-".to_string(), |v| format!("{v:.3} of {}", r.large.0))
         );
     }
     s
@@ -981,6 +1271,69 @@ mod tests {
     }
 
     #[test]
+    fn refinement_recovers_shift_and_scale_without_matches() {
+        let (w, h) = (200u32, 160u32);
+        let a = gray(&textured(w, h, 0));
+        // Frame t+1: the content moved 5 px right and 3 px down, scaled 1.1 about (100, 80).
+        let b = GrayImage::from_fn(w, h, |c, r| {
+            let x = (c as f64 - 100.0 - 5.0) / 1.1 + 100.0;
+            let y = (r as f64 - 80.0 - 3.0) / 1.1 + 80.0;
+            image::Luma([sample_bilinear(&a, x, y).map_or(0, |v| v.round() as u8)])
+        });
+        let mut m = Mask::new(w, h);
+        for r in 70..86 {
+            for c in 92..104 {
+                m.set(c, r, true);
+            }
+        }
+        let id: Affine = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let r = refine(&m, &a, &b, &id, &PropagateOptions::default()).expect("refined");
+        let truth: Affine = [1.1, 0.0, 5.0 - 10.0, 0.0, 1.1, 3.0 - 8.0];
+        for p in [[92.0, 70.0], [103.0, 85.0], [97.0, 78.0]] {
+            let (got, want) = (apply(&r, p), apply(&truth, p));
+            assert!((got[0] - want[0]).abs() < 1.0 && (got[1] - want[1]).abs() < 1.0, "{p:?}: {got:?} vs {want:?} ({r:?})");
+        }
+        // A flat image has nothing to align: no refinement.
+        let flat = GrayImage::from_pixel(w, h, image::Luma([90]));
+        assert!(refine(&m, &flat, &flat, &id, &PropagateOptions::default()).is_none());
+        // Dilated support: a single pixel with margin 2 is a 5x5 block.
+        let mut one = Mask::new(w, h);
+        one.set(10, 10, true);
+        assert_eq!(support_points(&one, 2, 100).len(), 25);
+        assert_eq!(support_points(&m, 0, 50).len(), 48, "192 pixels subsampled by 4");
+    }
+
+    #[test]
+    fn small_instance_between_matches_follows_the_image() {
+        let (w, h) = (200u32, 160u32);
+        let a = textured(w, h, 0);
+        let b = textured(w, h, 6);
+        // A 3x10 sliver: too thin for keypoints on it, carried by the context and refined.
+        let mut m = Mask::new(w, h);
+        for r in 60..70 {
+            for c in 120..123 {
+                m.set(c, r, true);
+            }
+        }
+        let mut ann = ImageAnnotations::new("a.png", w, h);
+        ann.instances.push(Instance::from_mask(1, Class::Pole, Some(3), Source::Synthetic, &m));
+        let (out, rep) = propagate(&a, &ann, &b, &PropagateOptions::default()).expect("propagate");
+        assert_eq!(rep.propagated, 1, "{rep:?}");
+        let mut truth = Mask::new(w, h);
+        for r in 60..70 {
+            for c in 126..129 {
+                truth.set(c, r, true);
+            }
+        }
+        let iou = out.instances[0].mask(w, h).expect("mask").iou(&truth).expect("iou");
+        assert!(iou > 0.8, "IoU {iou}, {rep:?}");
+        // Without images (features only) the same instance is placed by the context alone.
+        let opts = PropagateOptions { refine: false, ..PropagateOptions::default() };
+        let (_, plain) = propagate(&a, &ann, &b, &opts).expect("propagate");
+        assert_eq!(plain.refined, 0);
+    }
+
+    #[test]
     fn instance_without_matches_is_dropped() {
         let (w, h) = (120u32, 100u32);
         let a = RgbImage::from_pixel(w, h, image::Rgb([90, 90, 90]));
@@ -1016,8 +1369,12 @@ mod tests {
                 assert!((0.0..=1.0).contains(&v), "{s:?}");
             }
         }
-        let iou = steps[0].mean_iou.expect("iou");
-        assert!(iou > 0.5, "{:?}", steps[0]);
+        // Most GT instances are carried (the tiny far ones by their context), and the large ones
+        // land on their object (without the context fallback recall was under 0.1).
+        let s0 = &steps[0];
+        assert!(s0.recall.expect("recall") > 0.7, "recall {:?}", s0.recall);
+        assert!(s0.large.0 > 0 && s0.large.1.expect("large recall") >= 0.5, "large {:?}, IoU {:?}", s0.large, s0.mean_iou_large);
+        assert!(s0.mean_iou_large.expect("large IoU") > 0.5, "large IoU {:?}", s0.mean_iou_large);
         // GT untouched, propagated file written separately and valid.
         assert_eq!(std::fs::read(session.annotation_path(1)).expect("gt"), before);
         let stem = session.meta.frames[1].stem();

@@ -5,6 +5,8 @@ pub mod bench;
 pub mod bench_data;
 pub mod bench_map;
 pub mod demo;
+pub mod encoder_cmd;
+pub mod ksi_bench;
 pub mod mapper_cmd;
 pub mod pose_cmd;
 pub mod segment;

@@ -61,6 +61,8 @@ enum Cmd {
     },
     /// Pre-label sessions with a YOLO-seg ONNX model (predictions marked `source: model`).
     Segment(ksi_cli::segment::SegmentArgs),
+    /// Train the KSI mask autoencoder on sessions' instance masks; writes the encoder as ONNX.
+    TrainEncoder(ksi_cli::encoder_cmd::TrainEncoderArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -210,6 +212,13 @@ enum EvalCmd {
         /// (0 = the plain projection).
         #[arg(long, default_value_t = ksi_eval::DEFAULT_SMOOTHING)]
         smooth: usize,
+        /// Add the paper's homogeneous two-pass matching rows (semantic vs semantic, background
+        /// vs background).
+        #[arg(long)]
+        two_pass: bool,
+        /// A trained ONNX mask encoder (`ksi train-encoder`): adds the AE rows next to RP.
+        #[arg(long)]
+        encoder: Option<PathBuf>,
     },
     /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
     Pose(ksi_cli::pose_cmd::PoseArgs),
@@ -219,6 +228,12 @@ enum EvalCmd {
 enum BenchCmd {
     /// Map build (images/s, stage times, DB bytes/image) and localisation (ms/query) on a generated world.
     Map(ksi_cli::bench_map::BenchMapArgs),
+    /// SIFT/ORB extraction and MNN matching of consecutive frames of a session (`--json` for tools/bench_opencv.py).
+    Features(ksi_cli::ksi_bench::FeaturesArgs),
+    /// MNN + ratio matching of 2000 x 2000 synthetic descriptors (float L2 and binary Hamming).
+    Match(ksi_cli::ksi_bench::MatchArgs),
+    /// The per-image KSI step (1280x720, 2000 keypoints, 20 masks) with the paper's encoder through ksi-onnx.
+    Ksi(ksi_cli::ksi_bench::KsiArgs),
     /// Time rendering of 640x360 frames (RGB + instances + depth), per month.
     Sim {
         /// Frames per month.
@@ -424,12 +439,25 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth } } => {
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder } } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
+            opts.trained_encoder = encoder.as_deref().map(ksi_cli::encoder_cmd::load_trained_encoder).transpose()?;
             opts.matching.ratio = ratio;
             opts.encoder.smoothing = smooth;
-            let opts = opts.with_variants(&ksi_eval::Variants { alphas, normalisation: ablation, concat: ablation, orb_append: ablation });
-            println!("{}", ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?);
+            let trained = opts.trained_encoder.is_some();
+            let opts = opts.with_variants(&ksi_eval::Variants {
+                alphas,
+                normalisation: ablation,
+                concat: ablation,
+                orb_append: ablation,
+                trained,
+                two_pass,
+            });
+            let mut md = ksi_eval::eval_matching_cmd_with(&sessions, out.as_deref(), &opts)?;
+            if trained {
+                md = format!("{md}\n{}", ksi_cli::encoder_cmd::stability_section(&sessions, &opts, out.as_deref())?);
+            }
+            println!("{md}");
             Ok(())
         }
         Cmd::Eval { what: EvalCmd::Pose(a) } => {
@@ -440,6 +468,13 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}", a.run()?);
             Ok(())
         }
+        Cmd::TrainEncoder(args) => {
+            println!("{}", ksi_cli::encoder_cmd::train_encoder_cmd(&args)?);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Features(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::features(&a.session, a.frames, a.json)),
+        Cmd::Bench { what: BenchCmd::Match(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::matching(a.n, a.reps)),
+        Cmd::Bench { what: BenchCmd::Ksi(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::ksi(a.encoder.as_deref(), a.reps)),
         Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
         Cmd::Bench { what: BenchCmd::Ingest { frames, size, quality } } => {
             let (w, h) = parse_size(&size)?;

@@ -10,7 +10,6 @@
 
 use std::fmt;
 use std::path::Path;
-use std::time::{Duration, Instant};
 
 use ksi_core::Mask;
 use ksi_features::Keypoint;
@@ -95,16 +94,9 @@ impl fmt::Display for KsiStepTimes {
     }
 }
 
-fn median(reps: usize, mut f: impl FnMut()) -> f64 {
-    let mut t: Vec<Duration> = (0..reps.max(1))
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed()
-        })
-        .collect();
-    t.sort();
-    t[t.len() / 2].as_secs_f64() * 1e3
+/// Median wall time of `reps` runs of `f`, in milliseconds (ksi-semantic's benchmark timer).
+fn median(reps: usize, f: impl FnMut()) -> f64 {
+    ksi_semantic::bench::median(reps, f).as_secs_f64() * 1e3
 }
 
 fn paint(raster: &mut InstanceRaster, masks: &[Mask]) {

@@ -85,7 +85,7 @@ fn ms(d: std::time::Duration) -> f64 {
 }
 
 /// Median wall time of `reps` (at least 1) runs of `f`.
-pub(crate) fn median(reps: usize, mut f: impl FnMut()) -> std::time::Duration {
+pub fn median(reps: usize, mut f: impl FnMut()) -> std::time::Duration {
     let mut t: Vec<_> = (0..reps.max(1))
         .map(|_| {
             let s = Instant::now();

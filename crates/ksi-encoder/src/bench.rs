@@ -12,7 +12,6 @@ use std::fmt;
 use std::path::Path;
 
 use ksi_core::Mask;
-use ksi_features::Keypoint;
 use ksi_semantic::{AssignOptions, EnrichOptions, InstanceRaster, MaskEncoder, assign_keypoints, downsample_area, enrich_float};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -126,32 +125,9 @@ pub fn ksi_step(encoder: Option<&Path>, sizes: KsiStepSizes) -> Result<KsiStepTi
     };
     let dim = enc.dim();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let masks: Vec<Mask> = (0..sizes.masks)
-        .map(|_| {
-            let (cx, cy) = (rng.random_range(0.0..width as f32), rng.random_range(0.0..height as f32));
-            let (rx, ry) = (rng.random_range(8.0..40.0f32), rng.random_range(40.0..200.0f32));
-            let mut m = Mask::new(width, height);
-            for y in (cy - ry).max(0.0) as u32..((cy + ry) as u32).min(height) {
-                for x in (cx - rx).max(0.0) as u32..((cx + rx) as u32).min(width) {
-                    let (u, v) = ((x as f32 - cx) / rx, (y as f32 - cy) / ry);
-                    if u * u + v * v <= 1.0 {
-                        m.set(x as i64, y as i64, true);
-                    }
-                }
-            }
-            m
-        })
-        .collect();
+    let masks = ksi_semantic::bench::synthetic_masks(&mut rng, sizes.masks, width, height);
     let refs: Vec<&Mask> = masks.iter().collect();
-    let kps: Vec<Keypoint> = (0..sizes.keypoints)
-        .map(|_| Keypoint {
-            x: rng.random_range(0.0..width as f32),
-            y: rng.random_range(0.0..height as f32),
-            size: 4.0,
-            angle: 0.0,
-            response: 1.0,
-        })
-        .collect();
+    let kps = ksi_semantic::bench::random_keypoints(&mut rng, sizes.keypoints, width, height);
     let desc: Vec<f32> = (0..sizes.keypoints * dim).map(|_| rng.random::<f32>()).collect();
     let reps = sizes.reps.max(1);
 

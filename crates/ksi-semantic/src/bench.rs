@@ -18,27 +18,30 @@ use crate::{
     enrich_float,
 };
 
-/// Times assignment, fusion and mask encoding; returns one line per stage (median of `reps`).
-pub fn bench_assign_fuse(keypoints: usize, width: u32, height: u32, masks: usize, reps: usize) -> String {
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut raster = InstanceRaster::empty(width, height);
-    let mut mask_list = Vec::with_capacity(masks);
-    for k in 0..masks {
-        let (cx, cy) = (rng.random_range(0.0..width as f32), rng.random_range(0.0..height as f32));
-        let (rx, ry) = (rng.random_range(8.0..40.0f32), rng.random_range(40.0..200.0f32));
-        let mut m = Mask::new(width, height);
-        for y in (cy - ry).max(0.0) as u32..((cy + ry) as u32).min(height) {
-            for x in (cx - rx).max(0.0) as u32..((cx + rx) as u32).min(width) {
-                let (u, v) = ((x as f32 - cx) / rx, (y as f32 - cy) / ry);
-                if u * u + v * v <= 1.0 {
-                    m.set(x as i64, y as i64, true);
-                    raster.as_raw_mut()[(y * width + x) as usize] = k as u32 + 1;
+/// `n` trunk-like ellipses (half-widths 8-40 px, half-heights 40-200 px) at random centres: the
+/// masks of the KSI benchmarks.
+pub fn synthetic_masks(rng: &mut ChaCha8Rng, n: usize, width: u32, height: u32) -> Vec<Mask> {
+    (0..n)
+        .map(|_| {
+            let (cx, cy) = (rng.random_range(0.0..width as f32), rng.random_range(0.0..height as f32));
+            let (rx, ry) = (rng.random_range(8.0..40.0f32), rng.random_range(40.0..200.0f32));
+            let mut m = Mask::new(width, height);
+            for y in (cy - ry).max(0.0) as u32..((cy + ry) as u32).min(height) {
+                for x in (cx - rx).max(0.0) as u32..((cx + rx) as u32).min(width) {
+                    let (u, v) = ((x as f32 - cx) / rx, (y as f32 - cy) / ry);
+                    if u * u + v * v <= 1.0 {
+                        m.set(x as i64, y as i64, true);
+                    }
                 }
             }
-        }
-        mask_list.push(m);
-    }
-    let kps: Vec<Keypoint> = (0..keypoints)
+            m
+        })
+        .collect()
+}
+
+/// `n` keypoints at uniformly random positions (the KSI benchmarks' keypoints).
+pub fn random_keypoints(rng: &mut ChaCha8Rng, n: usize, width: u32, height: u32) -> Vec<Keypoint> {
+    (0..n)
         .map(|_| Keypoint {
             x: rng.random_range(0.0..width as f32),
             y: rng.random_range(0.0..height as f32),
@@ -46,7 +49,25 @@ pub fn bench_assign_fuse(keypoints: usize, width: u32, height: u32, masks: usize
             angle: 0.0,
             response: 1.0,
         })
-        .collect();
+        .collect()
+}
+
+/// Times assignment, fusion and mask encoding; returns one line per stage (median of `reps`).
+pub fn bench_assign_fuse(keypoints: usize, width: u32, height: u32, masks: usize, reps: usize) -> String {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mask_list = synthetic_masks(&mut rng, masks, width, height);
+    let mut raster = InstanceRaster::empty(width, height);
+    for (k, m) in mask_list.iter().enumerate() {
+        let Some([bx, by, bw, bh]) = m.bbox() else { continue };
+        for y in by as u32..(by + bh) as u32 {
+            for x in bx as u32..(bx + bw) as u32 {
+                if m.get(x as i64, y as i64) {
+                    raster.as_raw_mut()[(y * width + x) as usize] = k as u32 + 1;
+                }
+            }
+        }
+    }
+    let kps = random_keypoints(&mut rng, keypoints, width, height);
     let desc: Vec<f32> = (0..keypoints * 128).map(|_| rng.random::<f32>()).collect();
 
     let t = Instant::now();

@@ -2,6 +2,7 @@
 
 #![allow(dead_code)]
 
+#[allow(unused_imports)] // `Dim` is used by some of the test binaries that share this module
 use ksi_onnx::graph::{Dim, Elem, GraphBuilder, attr_int, attr_ints};
 
 /// Deterministic pseudo-random numbers in [-1, 1).

@@ -29,6 +29,8 @@ PRAGMA user_version = 2;
 --   build_state      "features" while images are being added, "points" once matching and
 --                    triangulation have committed, "complete" once the vocabulary is stored
 --   build_options    JSON of the build options (a resumed build must use the same ones)
+--   feature_options  JSON of the SIFT settings, e.g. {"first_octave":-1,"contrast_threshold":0.04};
+--                    `ksi-loc` extracts queries with the same ones (absent: those defaults)
 CREATE TABLE metadata (
     key   TEXT PRIMARY KEY NOT NULL,
     value TEXT NOT NULL

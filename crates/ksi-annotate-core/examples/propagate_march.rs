@@ -4,7 +4,8 @@
 //! Options (default: the library's defaults): `KSI_CONTEXT_PX=0` turns the context fallback off,
 //! `KSI_SIMILARITY=0` the similarity fallback, `KSI_REFINE=0` the photometric refinement;
 //! `KSI_MARGIN` and `KSI_RADIUS` set its template margin and search radius, `KSI_NEAREST`
-//! the context matches used (0: an affine fitted on the whole context window).
+//! the context matches used (0: an affine fitted on the whole context window); `KSI_ANCHOR=0`
+//! turns off the anchoring to the first frame in the chain.
 //! `KSI_SPACING` (metres, default 0.5) and `KSI_QUICK=1` (the quick world) choose the world.
 //!
 //! `cargo run --release -p ksi-annotate-core --example propagate_march [out_dir]`
@@ -31,7 +32,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let refine_margin: i64 = std::env::var("KSI_MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(d.refine_margin);
     let refine_radius: f64 = std::env::var("KSI_RADIUS").ok().and_then(|v| v.parse().ok()).unwrap_or(d.refine_radius);
     let context_nearest: usize = std::env::var("KSI_NEAREST").ok().and_then(|v| v.parse().ok()).unwrap_or(d.context_nearest);
-    let opts = PropagateOptions { context_px, similarity_fallback, refine, refine_margin, refine_radius, context_nearest, ..d };
+    let anchor = std::env::var("KSI_ANCHOR").map_or(d.anchor, |v| v == "1");
+    let opts = PropagateOptions { context_px, similarity_fallback, refine, refine_margin, refine_radius, context_nearest, anchor, ..d };
     if std::env::var("KSI_DEBUG").is_ok() {
         return debug(&session, &opts);
     }

@@ -25,6 +25,14 @@
 //! `review: Pending`. Coordinates in the fit are in the keypoint convention (pixel centres at
 //! integers), so pixel `(c, r)` of a mask sits at `(c, r)`.
 //!
+//! **Anchoring in chains** ([`PropagateOptions::anchor`], on by default): over several frames
+//! ([`propagate_session`], [`propagate_forward`]) every instance keeps its mask in the first frame
+//! and the composed map from there (each step's map applied after the previous ones). The step's
+//! map, composed, is refined once more against the *first* frame's pixels, and the first frame's
+//! mask is warped by the result, instead of warping the previous, already resampled, propagated
+//! mask. This is the template-update drift correction of KLT trackers (Matthews, Ishikawa and
+//! Baker 2004): a step's error is no longer baked into the next step's template.
+//!
 //! [`propagate_session`] chains the steps over a session (each step starts from the previous
 //! *propagated* result, not from ground truth) and scores every step against the session's own
 //! annotations of the target frame where they exist (synthetic GT), matching instances by
@@ -97,6 +105,9 @@ pub struct PropagateOptions {
     pub refine_margin: i64,
     /// A refined map is kept only if its NCC reaches this.
     pub refine_min_ncc: f64,
+    /// In chained propagation, warp each instance's first-frame mask by the composed map and
+    /// refine that map against the first frame (see the module docs). Default true.
+    pub anchor: bool,
 }
 
 impl Default for PropagateOptions {
@@ -120,6 +131,7 @@ impl Default for PropagateOptions {
             refine_radius: 6.0,
             refine_margin: 2,
             refine_min_ncc: 0.5,
+            anchor: true,
         }
     }
 }
@@ -593,6 +605,20 @@ fn propagate_impl(
     images: GrayPair<'_>,
     opts: &PropagateOptions,
 ) -> Result<(ImageAnnotations, PropagateReport)> {
+    propagate_maps(fa, ann_a, fb, width, height, images, opts).map(|(a, r, _)| (a, r))
+}
+
+/// [`propagate_impl`], also giving the map of every propagated instance (same order as the
+/// output's instances).
+fn propagate_maps(
+    fa: &Features,
+    ann_a: &ImageAnnotations,
+    fb: &Features,
+    width: u32,
+    height: u32,
+    images: GrayPair<'_>,
+    opts: &PropagateOptions,
+) -> Result<(ImageAnnotations, PropagateReport, Vec<Affine>)> {
     let mut report = PropagateReport { keypoints: (fa.len(), fb.len()), ..Default::default() };
     let mut out = ImageAnnotations::new(ann_a.image.clone(), width, height);
     out.status = ImageStatus::Todo;
@@ -602,12 +628,13 @@ fn propagate_impl(
         match_features(fa, fb, &opts.matching).map_err(|e| EditError::Invalid(format!("matching: {e}")))?.pairs
     };
     report.matches = pairs.len();
-    let results: Vec<(InstanceReport, Option<Instance>)> = ann_a
+    let results: Vec<(InstanceReport, Option<(Instance, Affine)>)> = ann_a
         .instances
         .par_iter()
         .enumerate()
         .map(|(idx, inst)| propagate_instance(inst, idx, ann_a, fa, fb, &pairs, width, height, images, opts))
         .collect();
+    let mut maps = Vec::new();
     for (r, inst) in results {
         match r.outcome {
             InstanceOutcome::Propagated(Motion::Affine) => report.affine += 1,
@@ -618,13 +645,14 @@ fn propagate_impl(
         }
         report.context += usize::from(r.context && inst.is_some());
         report.refined += usize::from(r.refined && inst.is_some());
-        if let Some(i) = inst {
+        if let Some((i, m)) = inst {
             out.instances.push(i);
+            maps.push(m);
         }
         report.instances.push(r);
     }
     report.propagated = out.instances.len();
-    Ok((out, report))
+    Ok((out, report, maps))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -639,7 +667,7 @@ fn propagate_instance(
     height: u32,
     images: GrayPair<'_>,
     opts: &PropagateOptions,
-) -> (InstanceReport, Option<Instance>) {
+) -> (InstanceReport, Option<(Instance, Affine)>) {
     let mut rep = InstanceReport {
         id: inst.id,
         track_id: inst.track_id,
@@ -765,7 +793,7 @@ fn finish(
     width: u32,
     height: u32,
     mut rep: InstanceReport,
-) -> (InstanceReport, Option<Instance>) {
+) -> (InstanceReport, Option<(Instance, Affine)>) {
     let warped = warp_mask(mask, m, width, height).unwrap_or_else(|| Mask::new(width, height));
     if warped.area() == 0 {
         rep.outcome = InstanceOutcome::LeftImage;
@@ -775,7 +803,103 @@ fn finish(
     let mut out = Instance::from_mask(inst.id, inst.class, inst.track_id, Source::Propagated, &warped);
     out.review = Review::Pending;
     out.z_order = inst.z_order;
-    (rep, Some(out))
+    (rep, Some((out, *m)))
+}
+
+/// `a` after `b`: `x -> a(b(x))`.
+fn compose(a: &Affine, b: &Affine) -> Affine {
+    [
+        a[0] * b[0] + a[1] * b[3],
+        a[0] * b[1] + a[1] * b[4],
+        a[0] * b[2] + a[1] * b[5] + a[2],
+        a[3] * b[0] + a[4] * b[3],
+        a[3] * b[1] + a[4] * b[4],
+        a[3] * b[2] + a[4] * b[5] + a[5],
+    ]
+}
+
+const IDENTITY: Affine = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+/// A chained propagation ([`PropagateOptions::anchor`]): the first frame's grayscale image, and per
+/// instance id its mask there and the composed map from there to the current frame.
+struct Chain {
+    key_gray: GrayImage,
+    key: HashMap<u32, (Mask, Affine)>,
+}
+
+impl Chain {
+    fn new(key_gray: GrayImage, start: &ImageAnnotations) -> Self {
+        let key = start
+            .instances
+            .iter()
+            .filter_map(|i| i.mask(start.width, start.height).ok().filter(|m| m.area() > 0).map(|m| (i.id, (m, IDENTITY))))
+            .collect();
+        Self { key_gray, key }
+    }
+
+    /// One step from `cur` (on `gray_a`) to `gray_b`, like [`propagate_frames`], then anchored.
+    fn step(
+        &mut self,
+        fa: &Features,
+        gray_a: &GrayImage,
+        cur: &ImageAnnotations,
+        fb: &Features,
+        gray_b: &GrayImage,
+        opts: &PropagateOptions,
+    ) -> Result<(ImageAnnotations, PropagateReport)> {
+        if gray_a.dimensions() != (cur.width, cur.height) {
+            return Err(EditError::Invalid(format!(
+                "annotations are {}x{} but the source image is {}x{}",
+                cur.width,
+                cur.height,
+                gray_a.width(),
+                gray_a.height()
+            )));
+        }
+        let (w, h) = gray_b.dimensions();
+        let (mut out, report, maps) = propagate_maps(fa, cur, fb, w, h, Some((gray_a, gray_b)), opts)?;
+        if !opts.anchor || self.key_gray.dimensions() != (w, h) {
+            self.key.clear();
+            return Ok((out, report));
+        }
+        let key_gray = &self.key_gray;
+        let key = &self.key;
+        let anchored: Vec<Option<(Affine, Instance)>> = out
+            .instances
+            .par_iter()
+            .zip(&maps)
+            .map(|(inst, m)| {
+                let (kmask, prev) = key.get(&inst.id)?;
+                let mut mm = compose(m, prev);
+                if opts.refine
+                    && let Some(r) = refine(kmask, key_gray, gray_b, &mm, opts)
+                {
+                    mm = r;
+                }
+                let warped = warp_mask(kmask, &mm, w, h)?;
+                if warped.area() == 0 {
+                    return None;
+                }
+                let mut a = Instance::from_mask(inst.id, inst.class, inst.track_id, inst.source, &warped);
+                a.review = inst.review;
+                a.z_order = inst.z_order;
+                Some((mm, a))
+            })
+            .collect();
+        let mut next_key = HashMap::with_capacity(anchored.len());
+        for (inst, a) in out.instances.iter_mut().zip(anchored) {
+            // Without an anchored result (no first-frame mask, or it warped out of the image)
+            // the step's own result stands and the instance is no longer anchored.
+            if let Some((mm, a)) = a
+                && let Some((kmask, _)) = self.key.remove(&inst.id)
+            {
+                *inst = a;
+                next_key.insert(inst.id, (kmask, mm));
+            }
+        }
+        self.key = next_key;
+        Ok((out, report))
+    }
 }
 
 /// At most this many template pixels per instance (a regular subsample of larger ones).
@@ -987,11 +1111,12 @@ fn run_session(session: &Session, from: usize, steps: usize, opts: &PropagateOpt
         })
         .collect();
     let feats: Vec<(Features, GrayImage)> = feats.into_iter().collect::<Result<_>>()?;
+    let mut chain = Chain::new(feats[0].1.clone(), &start);
     let mut cur = start;
     let mut out = Vec::with_capacity(last - from);
     for (k, frame) in (from + 1..=last).enumerate() {
         let (fa, fb) = (&feats[k], &feats[k + 1]);
-        let (mut next, report) = propagate_frames(&fa.0, &fa.1, &cur, &fb.0, &fb.1, opts)?;
+        let (mut next, report) = chain.step(&fa.0, &fa.1, &cur, &fb.0, &fb.1, opts)?;
         next.image = session.meta.frames[frame].image.clone();
         let gt = session.read_annotations(frame)?;
         let (mean_iou, gt_missing, recall, recall_iou50, mean_iou_large, large) = match &gt {
@@ -1091,12 +1216,13 @@ pub fn propagate_forward(
     let total = last - from;
     let mut prev_gray = gray(&session.read_image(from)?);
     let mut prev_feat = gray_features(&prev_gray, opts)?;
+    let mut chain = Chain::new(prev_gray.clone(), start);
     let mut cur = start.clone();
     let mut out = Vec::with_capacity(total);
     for frame in from + 1..=last {
         let g = gray(&session.read_image(frame)?);
         let feat = gray_features(&g, opts)?;
-        let (next, report) = propagate_frames(&prev_feat, &prev_gray, &cur, &feat, &g, opts)?;
+        let (next, report) = chain.step(&prev_feat, &prev_gray, &cur, &feat, &g, opts)?;
         let img = &g;
         let mut target = match crate::autosave::recover(session, frame) {
             Some(a) => a,
@@ -1220,6 +1346,55 @@ mod tests {
         let inv = invert(&m).expect("inv");
         let p = apply(&inv, apply(&m, [3.0, 4.0]));
         assert!((p[0] - 3.0).abs() < 1e-9 && (p[1] - 4.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn composition_applies_the_right_map_first() {
+        let a: Affine = [1.1, 0.1, 5.0, -0.05, 0.9, -3.0];
+        let b: Affine = [0.8, -0.2, 1.0, 0.3, 1.2, 7.0];
+        let p = [3.0, -4.0];
+        let (x, y) = (apply(&compose(&a, &b), p), apply(&a, apply(&b, p)));
+        assert!((x[0] - y[0]).abs() < 1e-12 && (x[1] - y[1]).abs() < 1e-12, "{x:?} {y:?}");
+        assert_eq!(compose(&a, &IDENTITY), a);
+    }
+
+    #[test]
+    fn anchored_chain_follows_a_moving_mask() {
+        let (w, h) = (200u32, 160u32);
+        let frames: Vec<GrayImage> = (0..9).map(|k| gray(&textured(w, h, 3 * k))).collect();
+        let mut m = Mask::new(w, h);
+        for r in 40..120 {
+            for c in 40..110 {
+                if (c - 75i64).pow(2) * 4 + (r - 80i64).pow(2) * 3 < 5200 {
+                    m.set(c, r, true);
+                }
+            }
+        }
+        let mut ann = ImageAnnotations::new("a.png", w, h);
+        ann.instances.push(Instance::from_mask(1, Class::Trunk, Some(9), Source::Synthetic, &m));
+        let opts = PropagateOptions::default();
+        let feats: Vec<Features> = frames.iter().map(|g| gray_features(g, &opts).expect("sift")).collect();
+        let mut chain = Chain::new(frames[0].clone(), &ann);
+        let mut cur = ann;
+        for k in 1..frames.len() {
+            let (next, rep) = chain.step(&feats[k - 1], &frames[k - 1], &cur, &feats[k], &frames[k], &opts).expect("step");
+            assert_eq!(rep.propagated, 1, "step {k}: {rep:?}");
+            cur = next;
+        }
+        // Eight steps of 3 px: the composed map from the first frame is a 24 px shift.
+        let (_, map) = chain.key.get(&1).expect("still anchored");
+        assert!((map[2] - 24.0).abs() < 0.75 && map[5].abs() < 0.75, "{map:?}");
+        assert!((map[0] - 1.0).abs() < 0.02 && (map[4] - 1.0).abs() < 0.02 && map[1].abs() < 0.02 && map[3].abs() < 0.02, "{map:?}");
+        let mut truth = Mask::new(w, h);
+        for r in 0..h as i64 {
+            for c in 0..w as i64 {
+                truth.set(c, r, m.get(c - 24, r));
+            }
+        }
+        let got = &cur.instances[0];
+        assert_eq!((got.track_id, got.source), (Some(9), Source::Propagated));
+        let iou = got.mask(w, h).expect("mask").iou(&truth).expect("iou");
+        assert!(iou > 0.95, "IoU after 8 anchored steps {iou}");
     }
 
     #[test]

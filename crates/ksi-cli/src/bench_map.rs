@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use ksi_mapper::world::WorldInfo;
-use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus};
+use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus, SiftSettings};
 use ksi_sim::{Month, SimConfig};
 
 /// `ksi bench map`.
@@ -25,6 +25,12 @@ pub struct BenchMapArgs {
     /// Map without KSI (plain SIFT only).
     #[arg(long)]
     pub no_ksi: bool,
+    /// SIFT first octave (-1: 2x upsampling, OpenCV's default; 0: input resolution).
+    #[arg(long, default_value_t = -1, allow_hyphen_values = true)]
+    pub first_octave: i32,
+    /// SIFT contrast threshold.
+    #[arg(long, default_value_t = 0.04)]
+    pub contrast_threshold: f64,
     /// Keep the generated world and map here (default: a temporary folder).
     #[arg(long)]
     pub dir: Option<PathBuf>,
@@ -56,18 +62,22 @@ impl BenchMapArgs {
             std::fs::remove_file(&map).with_context(|| format!("removing {}", map.display()))?;
         }
         let ksi = !self.no_ksi;
+        let sift = SiftSettings { first_octave: self.first_octave, contrast_threshold: self.contrast_threshold };
+        sift.validate()?;
         let stats = ksi_mapper::build_map(
             &march,
             &map,
             &AnnotationMasks,
-            &BuildOptions { ksi, max_keypoints: self.max_keypoints, ..BuildOptions::default() },
+            &BuildOptions { ksi, max_keypoints: self.max_keypoints, sift, ..BuildOptions::default() },
         )?;
         let info = WorldInfo::find(&september)?;
         let mut s = format!(
-            "ksi bench map: {} March + {} September frames at {width}x{height}, SIFT (max {} keypoints){}, {} threads (world generated in {gen_s:.1} s)\n\n",
+            "ksi bench map: {} March + {} September frames at {width}x{height}, SIFT (max {} keypoints, first octave {}, contrast {}){}, {} threads (world generated in {gen_s:.1} s)\n\n",
             stats.images,
             self.frames,
             self.max_keypoints,
+            sift.first_octave,
+            sift.contrast_threshold,
             if ksi { " + KSI" } else { "" },
             rayon::current_num_threads()
         );
@@ -89,6 +99,18 @@ impl BenchMapArgs {
             s.push_str(&format!(
                 "localisation ({label}): {ok}/{} localised, per query median {med:.1} ms, mean {mean:.1} ms (features + retrieval + matching + PnP); {wall:.2} s wall including the map load\n",
                 r.len()
+            ));
+            let part = |f: fn(&ksi_mapper::QueryStages) -> f64| {
+                let mut v: Vec<f64> = r.iter().map(|q| f(&q.stages_ms)).collect();
+                crate::bench::stats(&mut v).0
+            };
+            s.push_str(&format!(
+                "  median per stage: read {:.1} ms, features + KSI {:.1} ms, retrieval {:.1} ms, matching {:.1} ms, PnP {:.1} ms\n",
+                part(|q| q.read),
+                part(|q| q.features),
+                part(|q| q.retrieval),
+                part(|q| q.matching),
+                part(|q| q.pnp)
             ));
         }
         Ok(s)

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use ksi_mapdb::MapDb;
 use ksi_mapper::world::WorldInfo;
-use ksi_mapper::{AnnotationMasks, BuildOptions, FeatureKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus};
+use ksi_mapper::{AnnotationMasks, BuildOptions, FeatureKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus, SiftSettings};
 
 /// `ksi-map build <session>/`.
 #[derive(Debug, Clone, clap::Args)]
@@ -33,6 +33,14 @@ pub struct BuildArgs {
     /// Keypoints per image (strongest first).
     #[arg(long, default_value_t = 2000)]
     pub max_keypoints: usize,
+    /// SIFT first octave: -1 upsamples 2x first (OpenCV's and COLMAP's default), 0 starts at the
+    /// input resolution (VLFeat's default: ~3.5x faster, about half the keypoints). Stored in the
+    /// map; `ksi-loc` uses the map's.
+    #[arg(long, default_value_t = -1, allow_hyphen_values = true)]
+    pub first_octave: i32,
+    /// SIFT contrast threshold (stored in the map like --first-octave).
+    #[arg(long, default_value_t = 0.04)]
+    pub contrast_threshold: f64,
     /// Pair each image with its k nearest camera centres (viewing angle < 30 deg).
     #[arg(long, default_value_t = 5)]
     pub k: usize,
@@ -59,6 +67,7 @@ impl BuildArgs {
             feature,
             ksi: !self.no_ksi,
             max_keypoints: self.max_keypoints,
+            sift: SiftSettings { first_octave: self.first_octave, contrast_threshold: self.contrast_threshold },
             frames: self.frames,
             pairs: PairOptions { k: self.k, ..PairOptions::default() },
             resume: self.resume,

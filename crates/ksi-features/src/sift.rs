@@ -25,11 +25,14 @@ pub struct SiftOptions {
     /// Shrink the image so its longest side is at most this many pixels before extracting
     /// (0 = no resize). Keypoints are reported in input-image coordinates either way.
     pub resize_max_side: u32,
+    /// kornia's `fast` mode: the symmetric row filter for the horizontal Gaussian passes (same
+    /// kernel, folded taps; not bit-exact with OpenCV's). Default false.
+    pub fast_blur: bool,
 }
 
 impl Default for SiftOptions {
     fn default() -> Self {
-        Self { max_keypoints: 0, upsample: true, contrast_threshold: 0.04, resize_max_side: 0 }
+        Self { max_keypoints: 0, upsample: true, contrast_threshold: 0.04, resize_max_side: 0, fast_blur: false }
     }
 }
 
@@ -57,7 +60,7 @@ pub fn sift(img: &GrayImage, opts: &SiftOptions) -> Result<Features, FeatureErro
     let cfg = SiftConfig { n_features: opts.max_keypoints, contrast_threshold: opts.contrast_threshold, ..SiftConfig::default() };
     let mut ws = SiftWorkspace::new();
     let first = if opts.upsample { FirstOctave::Double } else { FirstOctave::Native };
-    let f = sift_detect_and_compute(&mut ws, &src, w, h, &cfg, first, usize::MAX, false)
+    let f = sift_detect_and_compute(&mut ws, &src, w, h, &cfg, first, usize::MAX, opts.fast_blur)
         .map_err(|e| FeatureError::Extractor(format!("SIFT: {e}")))?;
     let keypoints = f
         .keypoints
@@ -111,5 +114,54 @@ mod tests {
         }
         let e = sift(&img, &SiftOptions { resize_max_side: 10, ..opts }).expect_err("too small after resize");
         assert!(e.to_string().contains("resize_max_side 10"), "{e}");
+    }
+
+    /// A textured 203x157 image (odd sizes exercise every vector tail): smooth waves plus LCG
+    /// blobs, deterministic.
+    fn texture() -> GrayImage {
+        let mut seed = 0x2545_f491_u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let blobs: Vec<(f32, f32, f32, f32)> =
+            (0..120).map(|_| (rnd() * 203.0, rnd() * 157.0, 1.5 + 6.0 * rnd(), rnd() * 255.0 - 128.0)).collect();
+        GrayImage::from_fn(203, 157, |c, r| {
+            let (x, y) = (c as f32, r as f32);
+            let mut v = 128.0 + 40.0 * (x * 0.11).sin() * (y * 0.07).cos();
+            for &(bx, by, br, a) in &blobs {
+                v += a * (-((x - bx).powi(2) + (y - by).powi(2)) / (2.0 * br * br)).exp();
+            }
+            image::Luma([v.clamp(0.0, 255.0) as u8])
+        })
+    }
+
+    fn fnv(h: &mut u64, bits: u32) {
+        for b in bits.to_le_bytes() {
+            *h = (*h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    /// Bit-exactness of the vendored kornia patch (`vendor/kornia-imgproc`, AVX2/FMA Gaussian
+    /// passes): keypoints and descriptors hash to the values upstream kornia-imgproc 0.2.0 gave on
+    /// this image, before the patch, with both first octaves.
+    #[test]
+    fn sift_output_is_bit_identical_to_upstream_kornia() {
+        let img = texture();
+        for (upsample, want) in [(true, 0x394a_c42e_4203_cf5e_u64), (false, 0xfbf4_cdbe_4760_f7c1)] {
+            let f = sift(&img, &SiftOptions { upsample, ..SiftOptions::default() }).expect("sift");
+            let mut h = 0xcbf2_9ce4_8422_2325u64;
+            for k in &f.keypoints {
+                for v in [k.x, k.y, k.size, k.angle, k.response] {
+                    fnv(&mut h, v.to_bits());
+                }
+            }
+            for d in &f.descriptors {
+                fnv(&mut h, d.to_bits());
+            }
+            eprintln!("upsample {upsample}: {} keypoints, hash {h:#018x}", f.len());
+            assert!(f.len() > 50, "{} keypoints", f.len());
+            assert_eq!(h, want, "upsample {upsample}: {} keypoints, hash {h:#018x}", f.len());
+        }
     }
 }

@@ -26,7 +26,7 @@ use serde::Serialize;
 
 use crate::extract::{match_descriptors, to_map_keypoint};
 use crate::vocab::{VocabOptions, learn_vocabulary};
-use crate::{Extractor, FeatureKind, KsiOptions, MapperError, MaskSource, PairOptions, Result, input, pairs_from_poses};
+use crate::{Extractor, FeatureKind, KsiOptions, MapperError, MaskSource, PairOptions, Result, SiftSettings, input, pairs_from_poses};
 
 /// Options of [`build_map`].
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +37,8 @@ pub struct BuildOptions {
     pub ksi: bool,
     /// Keypoints per image (strongest first).
     pub max_keypoints: usize,
+    /// SIFT settings (stored in the map; queries use the map's).
+    pub sift: SiftSettings,
     /// Use at most this many frames (0 = all).
     pub frames: usize,
     /// Pair selection.
@@ -68,6 +70,7 @@ impl Default for BuildOptions {
             feature: FeatureKind::Sift,
             ksi: true,
             max_keypoints: 2000,
+            sift: SiftSettings::default(),
             frames: 0,
             pairs: PairOptions::default(),
             matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
@@ -89,6 +92,7 @@ impl BuildOptions {
             "ksi": self.ksi,
             "max_keypoints": self.max_keypoints,
             "frames": self.frames,
+            "sift": { "first_octave": self.sift.first_octave, "contrast_threshold": self.sift.contrast_threshold },
         })
     }
 }
@@ -329,7 +333,8 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
     if n < 2 {
         return Err(input(format!("{}: {n} frame(s); a map needs at least 2", session_dir.display())));
     }
-    let extractor = Extractor::new(opts.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?;
+    let extractor = Extractor::new(opts.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?
+        .with_sift(opts.sift)?;
     let camera = session.camera().clone();
     let meta = MapMeta {
         feature_type: opts.feature.name().into(),
@@ -364,10 +369,14 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
         if stored.is_empty() {
             db.set_metadata("build_options", &identity)?;
         }
+        if db.metadata("feature_options")?.is_none() {
+            db.set_metadata("feature_options", &opts.sift.to_json())?;
+        }
         db
     } else {
         let db = MapDb::create(map_path, &meta)?;
         db.set_metadata("build_options", &identity)?;
+        db.set_metadata("feature_options", &opts.sift.to_json())?;
         db
     };
     db.set_metadata("build_state", "features")?;

@@ -131,6 +131,7 @@ mod tests {
             matches: 0,
             inliers: 0,
             time_ms: 10.0,
+            stages_ms: Default::default(),
             pose: None,
             gt_lane: lane.into(),
             t_err_m: t,

@@ -14,6 +14,7 @@ use ksi_semantic::{
     AssignOptions, BinaryFusion, ClassSet, EnrichOptions, InstanceRaster, RandomProjectionConfig, RandomProjectionEncoder, SemanticImage,
     SignCode, assign_keypoints, l2_normalize,
 };
+use serde::Serialize;
 
 use crate::{MapperError, Result, input};
 
@@ -49,6 +50,57 @@ impl FeatureKind {
             FeatureKind::Sift => 128,
             FeatureKind::Orb => 32,
         }
+    }
+}
+
+/// SIFT settings of a map, stored in its metadata (`feature_options`) so that queries extract
+/// the same way.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SiftSettings {
+    /// -1: upsample 2x before the pyramid (OpenCV's and COLMAP's default); 0: start at the input
+    /// resolution (VLFeat's default; about 3.5x faster at 640x360 and about half the keypoints).
+    pub first_octave: i32,
+    /// Contrast threshold (OpenCV's default 0.04).
+    pub contrast_threshold: f64,
+}
+
+impl Default for SiftSettings {
+    fn default() -> Self {
+        Self { first_octave: -1, contrast_threshold: 0.04 }
+    }
+}
+
+impl SiftSettings {
+    /// Checks the values.
+    pub fn validate(&self) -> Result<()> {
+        if !matches!(self.first_octave, -1 | 0) {
+            return Err(input(format!("SIFT first octave must be -1 or 0, got {}", self.first_octave)));
+        }
+        if !(self.contrast_threshold > 0.0 && self.contrast_threshold < 1.0) {
+            return Err(input(format!("SIFT contrast threshold must be in (0, 1), got {}", self.contrast_threshold)));
+        }
+        Ok(())
+    }
+
+    /// The metadata value.
+    pub fn to_json(&self) -> String {
+        serde_json::json!({ "first_octave": self.first_octave, "contrast_threshold": self.contrast_threshold }).to_string()
+    }
+
+    /// Parses the metadata value (`what` names it in errors).
+    pub fn from_json(s: &str, what: &str) -> Result<Self> {
+        let v: serde_json::Value = serde_json::from_str(s).map_err(|e| input(format!("{what}: not JSON: {e}")))?;
+        let first_octave = v
+            .get("first_octave")
+            .and_then(|x| x.as_i64())
+            .ok_or_else(|| input(format!("{what}: field `first_octave` missing or not an integer")))?;
+        let contrast_threshold = v
+            .get("contrast_threshold")
+            .and_then(|x| x.as_f64())
+            .ok_or_else(|| input(format!("{what}: field `contrast_threshold` missing or not a number")))?;
+        let out = Self { first_octave: first_octave as i32, contrast_threshold };
+        out.validate().map_err(|e| input(format!("{what}: {e}")))?;
+        Ok(out)
     }
 }
 
@@ -106,6 +158,7 @@ impl ImageFeatures {
 pub struct Extractor {
     kind: FeatureKind,
     max_keypoints: usize,
+    sift: SiftSettings,
     ksi: KsiOptions,
     encoder: Option<RandomProjectionEncoder>,
     code: Option<SignCode>,
@@ -134,7 +187,19 @@ impl Extractor {
         } else {
             (None, None)
         };
-        Ok(Self { kind, max_keypoints, ksi, encoder, code })
+        Ok(Self { kind, max_keypoints, sift: SiftSettings::default(), ksi, encoder, code })
+    }
+
+    /// Uses these SIFT settings (default: [`SiftSettings::default`]).
+    pub fn with_sift(mut self, sift: SiftSettings) -> Result<Self> {
+        sift.validate()?;
+        self.sift = sift;
+        Ok(self)
+    }
+
+    /// The SIFT settings.
+    pub fn sift_settings(&self) -> SiftSettings {
+        self.sift
     }
 
     /// Feature type.
@@ -186,7 +251,12 @@ impl Extractor {
         let sem_err = |e| MapperError::Semantic { image: name.to_string(), source: e };
         let (keypoints, raw_f32, raw_u8) = match self.kind {
             FeatureKind::Sift => {
-                let opts = SiftOptions { max_keypoints: self.max_keypoints, ..SiftOptions::default() };
+                let opts = SiftOptions {
+                    max_keypoints: self.max_keypoints,
+                    upsample: self.sift.first_octave < 0,
+                    contrast_threshold: self.sift.contrast_threshold,
+                    ..SiftOptions::default()
+                };
                 let f = ksi_features::sift(gray, &opts).map_err(feat)?;
                 (f.keypoints, f.descriptors, Vec::new())
             }

@@ -34,12 +34,12 @@ mod vocab;
 pub mod world;
 
 pub use build::{BuildOptions, BuildStats, build_map};
-pub use extract::{Extractor, FeatureKind, ImageFeatures, KsiOptions};
+pub use extract::{Extractor, FeatureKind, ImageFeatures, KsiOptions, SiftSettings};
 pub use masks::{AnnotationMasks, MaskSource, NoMasks};
 pub use pairs::{PairOptions, pairs_from_poses};
 pub use query::{
-    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStatus, SemanticAnswer, localise_session, localise_with, localised_poses,
-    query_log,
+    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_session, localise_with,
+    localised_poses, query_log,
 };
 pub use tracks::UnionFind;
 pub use vocab::{VocabOptions, learn_vocabulary};

@@ -31,7 +31,7 @@ use serde::Serialize;
 use crate::extract::match_descriptors;
 use crate::vocab::global_descriptor;
 use crate::world::WorldInfo;
-use crate::{Extractor, FeatureKind, KsiOptions, MaskSource, Result, input};
+use crate::{Extractor, FeatureKind, KsiOptions, MaskSource, Result, SiftSettings, input};
 
 /// Where retrieval starts from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -133,6 +133,8 @@ pub struct QueryResult {
     pub inliers: usize,
     /// Wall time of the query (features, retrieval, matching, PnP), milliseconds.
     pub time_ms: f64,
+    /// The parts of `time_ms`.
+    pub stages_ms: QueryStages,
     /// Estimated world_from_camera `[tx, ty, tz, qx, qy, qz, qw]` (only when localised).
     pub pose: Option<[f64; 7]>,
     /// Lane of the GT position (`all` without world.json).
@@ -149,6 +151,21 @@ pub struct QueryResult {
     /// Estimated pose.
     #[serde(skip)]
     pub world_from_camera: Option<Pose>,
+}
+
+/// Where a query's time went, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct QueryStages {
+    /// Reading and decoding the image and its masks.
+    pub read: f64,
+    /// Keypoints, descriptors and KSI enrichment.
+    pub features: f64,
+    /// Retrieval of the top-k map images.
+    pub retrieval: f64,
+    /// Matching against the retrieved images' 3D-point keypoints.
+    pub matching: f64,
+    /// PnP RANSAC and refinement.
+    pub pnp: f64,
 }
 
 /// Pose as `[tx, ty, tz, qx, qy, qz, qw]`.
@@ -201,6 +218,9 @@ pub struct LocalisedMap {
     trunks: Vec<(u64, Point3<f64>)>,
     /// Feature type of the map.
     pub feature: FeatureKind,
+    /// SIFT settings the map was built with (metadata `feature_options`; OpenCV's defaults for
+    /// maps written before it was stored).
+    pub sift: SiftSettings,
     enriched: bool,
 }
 
@@ -215,6 +235,10 @@ impl LocalisedMap {
         {
             return Err(input(format!("{path}: the build did not finish (build_state `{state}`); run `ksi-map build --resume`")));
         }
+        let sift = match db.metadata("feature_options")? {
+            Some(v) => SiftSettings::from_json(&v, &format!("{path}: metadata `feature_options`"))?,
+            None => SiftSettings::default(),
+        };
         let camera = db.cameras()?.into_iter().next().map(|c| c.1).ok_or_else(|| input(format!("{path}: the map has no camera")))?;
         let stored = db.images()?;
         if stored.is_empty() {
@@ -280,6 +304,7 @@ impl LocalisedMap {
             tree,
             trunks,
             feature,
+            sift,
             enriched,
         })
     }
@@ -371,7 +396,8 @@ pub fn localise_with(
             map.camera.height
         )));
     }
-    let extractor = Extractor::new(map.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?;
+    let extractor =
+        Extractor::new(map.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?.with_sift(map.sift)?;
     let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
     let mut rng = match opts.prior {
         Prior::Gps { seed, .. } => ChaCha8Rng::seed_from_u64(seed),
@@ -391,13 +417,23 @@ pub fn localise_with(
             _ => None,
         };
         let t = Instant::now();
+        let mut stages = QueryStages::default();
+        let lap = |t: &mut Instant| {
+            let ms = t.elapsed().as_secs_f64() * 1000.0;
+            *t = Instant::now();
+            ms
+        };
+        let mut ts = Instant::now();
         let frame = &session.meta.frames[i];
         let rgb = session.read_image(i)?;
         let ann = masks.masks(session, i, &rgb)?;
         let gray = image::DynamicImage::ImageRgb8(rgb).to_luma8();
+        stages.read = lap(&mut ts);
         let f = extractor.extract(&gray, ann.as_ref(), &frame.image)?;
         let desc = f.descriptors(opts.ksi).ok_or_else(|| input("internal: enriched descriptors missing"))?;
+        stages.features = lap(&mut ts);
         let retrieved = map.retrieve(&f.plain, prior, opts.top_k)?;
+        stages.retrieval = lap(&mut ts);
         // 2D-3D candidates: query keypoint -> (distance, point, map image, map keypoint).
         let mut best: HashMap<u32, (f32, usize, usize, u32)> = HashMap::new();
         for &r in &retrieved {
@@ -414,6 +450,7 @@ pub fn localise_with(
                 }
             }
         }
+        stages.matching = lap(&mut ts);
         let mut corr: Vec<(u32, (f32, usize, usize, u32))> = best.into_iter().collect();
         corr.sort_by_key(|c| c.0);
         let world_pts: Vec<Point3<f64>> = corr.iter().map(|c| map.points[c.1.1]).collect();
@@ -424,6 +461,7 @@ pub fn localise_with(
         } else {
             pnp_ransac(&camera, &world_pts, &pixels, &opts.pnp).map_err(|e| format!("PnP: {e}"))
         };
+        stages.pnp = lap(&mut ts);
         let time_ms = t.elapsed().as_secs_f64() * 1000.0;
         let gt_lane = match (world, gt_pose) {
             (Some(w), Some(p)) => w.lane_of(p.translation.vector.x, p.translation.vector.y),
@@ -440,6 +478,7 @@ pub fn localise_with(
             matches: corr.len(),
             inliers: 0,
             time_ms,
+            stages_ms: stages,
             pose: None,
             gt_lane,
             t_err_m: None,

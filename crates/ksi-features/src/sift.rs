@@ -26,7 +26,9 @@ pub struct SiftOptions {
     /// (0 = no resize). Keypoints are reported in input-image coordinates either way.
     pub resize_max_side: u32,
     /// kornia's `fast` mode: the symmetric row filter for the horizontal Gaussian passes (same
-    /// kernel, folded taps; not bit-exact with OpenCV's). Default false.
+    /// kernel, folded taps; not bit-exact with OpenCV's). Default false. Measured *slower* on
+    /// x86-64 with the vendored AVX2 passes (131 vs 64 ms per 640x360 frame): it has no vector
+    /// path there. Kept for aarch64, where upstream measured it faster.
     pub fast_blur: bool,
 }
 

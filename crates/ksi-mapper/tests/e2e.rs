@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use ksi_core::{Class, Session};
 use ksi_mapdb::MapDb;
 use ksi_mapper::world::WorldInfo;
-use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus};
+use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus, SiftSettings};
 use ksi_sim::{Month, SimConfig};
 
 /// A small world: 320x180, frames 0.5 m apart along the first alley.
@@ -253,4 +253,51 @@ fn corrupt_and_old_version_maps_give_clear_errors() {
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("w");
     let e = loc(&cut);
     assert!(e.contains("cut.sqlite") && (e.contains("corrupt") || e.contains("malformed")), "{e}");
+}
+
+#[test]
+fn sift_settings_are_stored_in_the_map_and_used_by_queries() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March], 4);
+    let map = tmp.path().join("fo0.sqlite");
+    let sift = SiftSettings { first_octave: 0, contrast_threshold: 0.02 };
+    let opts = BuildOptions { sift, ..small_build() };
+    ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &opts).expect("build");
+    let db = MapDb::open_read_only(&map).expect("open");
+    let stored = db.metadata("feature_options").expect("meta").expect("feature_options written");
+    assert_eq!(SiftSettings::from_json(&stored, "x").expect("parse"), sift);
+    let loaded = ksi_mapper::LocalisedMap::load(&db, true).expect("load");
+    assert_eq!(loaded.sift, sift, "queries must extract like the map");
+    drop(db);
+    // Same-session queries localise with the map's settings (fewer keypoints than the default).
+    let r =
+        ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, None, &QueryOptions { ksi: true, ..QueryOptions::default() })
+            .expect("query");
+    assert!(r.iter().filter(|q| q.status == QueryStatus::Localised).count() >= 3, "{:?}", r.iter().map(|q| &q.reason).collect::<Vec<_>>());
+    assert!(r.iter().all(|q| q.stages_ms.features > 0.0 && q.stages_ms.features <= q.time_ms), "stage times inside the query time");
+    // Resuming with other SIFT settings is refused, naming the map.
+    let e = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &BuildOptions { resume: true, ..small_build() })
+        .expect_err("other settings")
+        .to_string();
+    assert!(e.contains("fo0.sqlite") && e.contains("first_octave"), "{e}");
+    // A damaged value names the key.
+    let db = MapDb::open(&map).expect("open rw");
+    db.set_metadata("feature_options", "{\"first_octave\": 3}").expect("set");
+    let e = ksi_mapper::LocalisedMap::load(&db, true).err().expect("bad feature_options").to_string();
+    assert!(e.contains("feature_options") && e.contains("contrast_threshold"), "{e}");
+    db.set_metadata("feature_options", "{\"first_octave\": 3, \"contrast_threshold\": 0.04}").expect("set");
+    let e = ksi_mapper::LocalisedMap::load(&db, true).err().expect("bad first octave").to_string();
+    assert!(e.contains("feature_options") && e.contains("first octave must be -1 or 0, got 3"), "{e}");
+    // Bad settings are refused before any file is written.
+    let fresh = tmp.path().join("never.sqlite");
+    let e = ksi_mapper::build_map(
+        &sessions[0],
+        &fresh,
+        &AnnotationMasks,
+        &BuildOptions { sift: SiftSettings { first_octave: -2, contrast_threshold: 0.04 }, ..small_build() },
+    )
+    .expect_err("bad first octave")
+    .to_string();
+    assert!(e.contains("first octave"), "{e}");
+    assert!(!fresh.exists(), "no map file for refused options");
 }

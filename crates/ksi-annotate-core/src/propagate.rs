@@ -288,6 +288,12 @@ pub fn propagate_frames(
     gray_b: &GrayImage,
     opts: &PropagateOptions,
 ) -> Result<(ImageAnnotations, PropagateReport)> {
+    check_source_size(gray_a, ann_a)?;
+    propagate_impl(fa, ann_a, fb, gray_b.width(), gray_b.height(), Some((gray_a, gray_b)), opts)
+}
+
+/// The source image must have the annotations' size.
+fn check_source_size(gray_a: &GrayImage, ann_a: &ImageAnnotations) -> Result<()> {
     if gray_a.dimensions() != (ann_a.width, ann_a.height) {
         return Err(EditError::Invalid(format!(
             "annotations are {}x{} but the source image is {}x{}",
@@ -297,7 +303,7 @@ pub fn propagate_frames(
             gray_a.height()
         )));
     }
-    propagate_impl(fa, ann_a, fb, gray_b.width(), gray_b.height(), Some((gray_a, gray_b)), opts)
+    Ok(())
 }
 
 /// 2x3 affine map `[a b c; d e f]`: `x' = a x + b y + c`, `y' = d x + e y + f`.
@@ -847,15 +853,7 @@ impl Chain {
         gray_b: &GrayImage,
         opts: &PropagateOptions,
     ) -> Result<(ImageAnnotations, PropagateReport)> {
-        if gray_a.dimensions() != (cur.width, cur.height) {
-            return Err(EditError::Invalid(format!(
-                "annotations are {}x{} but the source image is {}x{}",
-                cur.width,
-                cur.height,
-                gray_a.width(),
-                gray_a.height()
-            )));
-        }
+        check_source_size(gray_a, cur)?;
         let (w, h) = gray_b.dimensions();
         let (mut out, report, maps) = propagate_maps(fa, cur, fb, w, h, Some((gray_a, gray_b)), opts)?;
         if !opts.anchor || self.key_gray.dimensions() != (w, h) {

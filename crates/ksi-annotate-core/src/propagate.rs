@@ -1329,6 +1329,33 @@ mod tests {
         })
     }
 
+    /// An elliptic trunk mask centred at (`cx`, 80) on a `w` x `h` image, and the annotations
+    /// holding it as instance 1 (track 9).
+    fn ellipse_trunk(w: u32, h: u32, cx: i64) -> (Mask, ImageAnnotations) {
+        let mut m = Mask::new(w, h);
+        for r in 40..120 {
+            for c in cx - 35..cx + 35 {
+                if (c - cx).pow(2) * 4 + (r - 80i64).pow(2) * 3 < 5200 {
+                    m.set(c, r, true);
+                }
+            }
+        }
+        let mut ann = ImageAnnotations::new("a.png", w, h);
+        ann.instances.push(Instance::from_mask(1, Class::Trunk, Some(9), Source::Synthetic, &m));
+        (m, ann)
+    }
+
+    /// `m` moved `dx` pixels to the right.
+    fn shifted(m: &Mask, dx: i64) -> Mask {
+        let mut out = Mask::new(m.width(), m.height());
+        for r in 0..m.height() as i64 {
+            for c in 0..m.width() as i64 {
+                out.set(c, r, m.get(c - dx, r));
+            }
+        }
+        out
+    }
+
     #[test]
     fn affine_fit_and_inverse() {
         let m: Affine = [1.1, 0.1, 5.0, -0.05, 0.9, -3.0];
@@ -1360,16 +1387,7 @@ mod tests {
     fn anchored_chain_follows_a_moving_mask() {
         let (w, h) = (200u32, 160u32);
         let frames: Vec<GrayImage> = (0..9).map(|k| gray(&textured(w, h, 3 * k))).collect();
-        let mut m = Mask::new(w, h);
-        for r in 40..120 {
-            for c in 40..110 {
-                if (c - 75i64).pow(2) * 4 + (r - 80i64).pow(2) * 3 < 5200 {
-                    m.set(c, r, true);
-                }
-            }
-        }
-        let mut ann = ImageAnnotations::new("a.png", w, h);
-        ann.instances.push(Instance::from_mask(1, Class::Trunk, Some(9), Source::Synthetic, &m));
+        let (m, ann) = ellipse_trunk(w, h, 75);
         let opts = PropagateOptions::default();
         let feats: Vec<Features> = frames.iter().map(|g| gray_features(g, &opts).expect("sift")).collect();
         let mut chain = Chain::new(frames[0].clone(), &ann);
@@ -1383,12 +1401,7 @@ mod tests {
         let (_, map) = chain.key.get(&1).expect("still anchored");
         assert!((map[2] - 24.0).abs() < 0.75 && map[5].abs() < 0.75, "{map:?}");
         assert!((map[0] - 1.0).abs() < 0.02 && (map[4] - 1.0).abs() < 0.02 && map[1].abs() < 0.02 && map[3].abs() < 0.02, "{map:?}");
-        let mut truth = Mask::new(w, h);
-        for r in 0..h as i64 {
-            for c in 0..w as i64 {
-                truth.set(c, r, m.get(c - 24, r));
-            }
-        }
+        let truth = shifted(&m, 24);
         let got = &cur.instances[0];
         assert_eq!((got.track_id, got.source), (Some(9), Source::Propagated));
         let iou = got.mask(w, h).expect("mask").iou(&truth).expect("iou");
@@ -1414,26 +1427,10 @@ mod tests {
         let (w, h) = (200u32, 160u32);
         let a = textured(w, h, 0);
         let b = textured(w, h, 7);
-        let mut m = Mask::new(w, h);
-        for r in 40..120 {
-            for c in 60..130 {
-                if (c - 95i64).pow(2) * 4 + (r - 80i64).pow(2) * 3 < 5200 {
-                    m.set(c, r, true);
-                }
-            }
-        }
-        let mut ann = ImageAnnotations::new("a.png", w, h);
-        ann.instances.push(Instance::from_mask(1, Class::Trunk, Some(9), Source::Synthetic, &m));
+        let (m, ann) = ellipse_trunk(w, h, 95);
         let (out, rep) = propagate(&a, &ann, &b, &PropagateOptions::default()).expect("propagate");
         assert_eq!(rep.propagated, 1, "{rep:?}");
-        let mut truth = Mask::new(w, h);
-        for r in 0..h as i64 {
-            for c in 0..w as i64 {
-                if m.get(c - 7, r) {
-                    truth.set(c, r, true);
-                }
-            }
-        }
+        let truth = shifted(&m, 7);
         let got = &out.instances[0];
         assert_eq!(got.track_id, Some(9));
         assert_eq!(got.class, Class::Trunk);

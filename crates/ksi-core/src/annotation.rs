@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::classes::Class;
 use crate::error::{CoreError, Result};
-use crate::mask::{CocoRle, Mask, Polygon, rasterize_polygons};
+use crate::mask::{CocoRle, CroppedMask, Mask, Polygon, rasterize_polygons};
 use crate::schema::{SchemaKind, load};
 
 /// Review status of a whole image (the annotator's todo list).
@@ -140,6 +140,23 @@ impl Instance {
             None => Ok(rasterize_polygons(&self.polygons, width, height)),
         }
     }
+
+    /// The instance's mask decoded into its bounding box only (same pixels as
+    /// [`mask`](Self::mask)); RLE never touches the full frame.
+    pub fn mask_cropped(&self, width: u32, height: u32) -> Result<CroppedMask> {
+        match &self.rle {
+            Some(rle) => {
+                if rle.size != [height, width] {
+                    return Err(CoreError::Mask(format!(
+                        "instance {}: RLE size [{}, {}] but the image is {width}x{height}",
+                        self.id, rle.size[0], rle.size[1]
+                    )));
+                }
+                rle.decode_cropped().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id)))
+            }
+            None => Ok(CroppedMask::from_mask(&rasterize_polygons(&self.polygons, width, height))),
+        }
+    }
 }
 
 /// All annotations of one image.
@@ -200,11 +217,12 @@ impl ImageAnnotations {
                         ),
                     ));
                 }
-                let m = rle.decode().map_err(|e| CoreError::invalid(path, format!("instances[{k}].rle.counts: {e}")))?;
+                // The runs alone give the area and prove the string decodes; no raster needed.
+                let rle_area = rle.area().map_err(|e| CoreError::invalid(path, format!("instances[{k}].rle.counts: {e}")))?;
                 if let Some(area) = inst.area
-                    && area != m.area()
+                    && area != rle_area
                 {
-                    return Err(CoreError::invalid(path, format!("instances[{k}].area: {area} but the mask has {} pixels", m.area())));
+                    return Err(CoreError::invalid(path, format!("instances[{k}].area: {area} but the mask has {rle_area} pixels")));
                 }
             }
         }
@@ -219,17 +237,33 @@ impl ImageAnnotations {
     /// Instance-id raster: each pixel holds the index+1 (into `instances`) of the front-most
     /// instance covering it (highest `z_order`, later instances win ties), 0 for none.
     pub fn index_raster(&self) -> Result<Vec<u32>> {
+        self.index_raster_of(&self.masks_cropped()?)
+    }
+
+    /// Every instance's mask, in file order, each decoded into its bounding box.
+    pub fn masks_cropped(&self) -> Result<Vec<CroppedMask>> {
+        self.instances.iter().map(|inst| inst.mask_cropped(self.width, self.height)).collect()
+    }
+
+    /// [`index_raster`](Self::index_raster) from masks already decoded by
+    /// [`masks_cropped`](Self::masks_cropped) (so callers that need the masks too decode once).
+    pub fn index_raster_of(&self, masks: &[CroppedMask]) -> Result<Vec<u32>> {
         let (w, h) = (self.width, self.height);
+        if masks.len() != self.instances.len() {
+            return Err(CoreError::Mask(format!("{} masks for {} instances of {}", masks.len(), self.instances.len(), self.image)));
+        }
         let mut out = vec![0u32; w as usize * h as usize];
         let mut order: Vec<usize> = (0..self.instances.len()).collect();
         order.sort_by_key(|&i| self.instances[i].z_order);
         for i in order {
-            let m = self.instances[i].mask(w, h)?;
-            for (o, &v) in out.iter_mut().zip(m.as_raw()) {
-                if v != 0 {
-                    *o = i as u32 + 1;
-                }
+            let m = &masks[i];
+            if (m.full_width, m.full_height) != (w, h) {
+                return Err(CoreError::Mask(format!(
+                    "instance {} of {}: mask of a {}x{} image, the image is {w}x{h}",
+                    self.instances[i].id, self.image, m.full_width, m.full_height
+                )));
             }
+            m.paint(&mut out, i as u32 + 1);
         }
         Ok(out)
     }

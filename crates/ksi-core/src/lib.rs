@@ -30,5 +30,5 @@ pub mod session;
 
 pub use annotation::{ImageAnnotations, Instance};
 pub use classes::Class;
-pub use mask::Mask;
+pub use mask::{CroppedMask, Mask};
 pub use session::{Session, SessionMeta};

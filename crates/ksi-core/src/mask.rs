@@ -173,10 +173,7 @@ impl Mask {
 
     /// Mask from uncompressed COCO RLE counts.
     pub fn from_rle_counts(counts: &[u32], width: u32, height: u32) -> Result<Mask> {
-        let total: u64 = counts.iter().map(|&c| c as u64).sum();
-        if total != width as u64 * height as u64 {
-            return Err(CoreError::Mask(format!("RLE counts sum to {total}, expected {width}x{height}")));
-        }
+        check_rle_total(counts, width, height)?;
         let (w, h) = (width as usize, height as usize);
         let mut m = Mask::new(width, height);
         let mut i = 0usize;
@@ -191,6 +188,174 @@ impl Mask {
         }
         Ok(m)
     }
+}
+
+/// A mask stored only within its bounding box: `mask` holds columns `x0..x0 + mask.width()` and
+/// rows `y0..y0 + mask.height()` of a `full_width` x `full_height` image; every pixel outside is
+/// background. An empty mask is a 0 x 0 crop at (0, 0).
+///
+/// Trunk and pole masks cover a few percent of a frame, so code that only reads a mask
+/// (rasterising several into an index image, resampling one for an encoder) works on the crop
+/// and never allocates or scans the full frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CroppedMask {
+    /// Left column of the crop in the image.
+    pub x0: u32,
+    /// Top row of the crop in the image.
+    pub y0: u32,
+    /// Width of the image the mask belongs to.
+    pub full_width: u32,
+    /// Height of the image the mask belongs to.
+    pub full_height: u32,
+    /// The crop (tight: its first and last rows and columns each hold a set pixel).
+    pub mask: Mask,
+}
+
+impl CroppedMask {
+    /// The crop of a full-image mask to its bounding box.
+    pub fn from_mask(m: &Mask) -> Self {
+        let (w, h) = (m.width as usize, m.height as usize);
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+        for y in 0..h {
+            let row = &m.data[y * w..(y + 1) * w];
+            if row.iter().fold(0u8, |a, &v| a | v) == 0 {
+                continue;
+            }
+            y0 = y0.min(y);
+            y1 = y;
+            if let Some(first) = row.iter().position(|&v| v != 0) {
+                x0 = x0.min(first);
+            }
+            if let Some(last) = row.iter().rposition(|&v| v != 0) {
+                x1 = x1.max(last);
+            }
+        }
+        if y0 == usize::MAX {
+            return Self::empty(m.width, m.height);
+        }
+        let (cw, ch) = (x1 - x0 + 1, y1 - y0 + 1);
+        let mut data = Vec::with_capacity(cw * ch);
+        for y in y0..=y1 {
+            data.extend_from_slice(&m.data[y * w + x0..y * w + x1 + 1]);
+        }
+        Self {
+            x0: x0 as u32,
+            y0: y0 as u32,
+            full_width: m.width,
+            full_height: m.height,
+            mask: Mask { width: cw as u32, height: ch as u32, data },
+        }
+    }
+
+    /// An empty mask of a `full_width` x `full_height` image.
+    pub fn empty(full_width: u32, full_height: u32) -> Self {
+        Self { x0: 0, y0: 0, full_width, full_height, mask: Mask::new(0, 0) }
+    }
+
+    /// Whether no pixel is set.
+    pub fn is_empty(&self) -> bool {
+        self.mask.data.is_empty()
+    }
+
+    /// Number of foreground pixels.
+    pub fn area(&self) -> u64 {
+        self.mask.area()
+    }
+
+    /// The full-image mask.
+    pub fn to_full(&self) -> Mask {
+        let mut m = Mask::new(self.full_width, self.full_height);
+        let (fw, cw) = (self.full_width as usize, self.mask.width as usize);
+        for (r, row) in self.mask.data.chunks_exact(cw.max(1)).enumerate() {
+            let start = (self.y0 as usize + r) * fw + self.x0 as usize;
+            m.data[start..start + cw].copy_from_slice(row);
+        }
+        m
+    }
+
+    /// Calls `f(offset, row)` for each crop row: `offset` indexes the first crop pixel of that row
+    /// in a row-major full-image buffer, `row` holds the crop row's 0/1 bytes.
+    pub fn for_each_row(&self, mut f: impl FnMut(usize, &[u8])) {
+        let (fw, cw) = (self.full_width as usize, self.mask.width as usize);
+        if cw == 0 {
+            return;
+        }
+        for (r, row) in self.mask.data.chunks_exact(cw).enumerate() {
+            f((self.y0 as usize + r) * fw + self.x0 as usize, row);
+        }
+    }
+
+    /// Sets `out[pixel] = value` on every foreground pixel of a row-major full-image buffer
+    /// (`out.len()` must be `full_width * full_height`).
+    pub fn paint<T: Copy>(&self, out: &mut [T], value: T) {
+        debug_assert_eq!(out.len(), self.full_width as usize * self.full_height as usize);
+        self.for_each_row(|start, row| {
+            for (o, &v) in out[start..start + row.len()].iter_mut().zip(row) {
+                if v != 0 {
+                    *o = value;
+                }
+            }
+        });
+    }
+
+    /// Mask from uncompressed COCO RLE counts, decoded straight into its bounding box (runs are
+    /// column-major; the counts must sum to `width * height`).
+    pub fn from_rle_counts(counts: &[u32], width: u32, height: u32) -> Result<Self> {
+        check_rle_total(counts, width, height)?;
+        let h = height as usize;
+        // First pass: the bounding box of the foreground runs.
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+        let mut i = 0usize;
+        for (k, &c) in counts.iter().enumerate() {
+            let c = c as usize;
+            if k % 2 == 1 && c > 0 {
+                let (first, last) = (i, i + c - 1);
+                let (ca, cb) = (first / h, last / h);
+                x0 = x0.min(ca);
+                x1 = x1.max(cb);
+                if ca == cb {
+                    y0 = y0.min(first % h);
+                    y1 = y1.max(last % h);
+                } else {
+                    // A run over a column boundary reaches the last row of one column and the
+                    // first row of the next.
+                    y0 = 0;
+                    y1 = h - 1;
+                }
+            }
+            i += c;
+        }
+        if x0 == usize::MAX {
+            return Ok(Self::empty(width, height));
+        }
+        let (cw, ch) = (x1 - x0 + 1, y1 - y0 + 1);
+        let mut data = vec![0u8; cw * ch];
+        let mut i = 0usize;
+        for (k, &c) in counts.iter().enumerate() {
+            if k % 2 == 1 {
+                for j in i..i + c as usize {
+                    let (x, y) = (j / h, j % h);
+                    data[(y - y0) * cw + (x - x0)] = 1;
+                }
+            }
+            i += c as usize;
+        }
+        Ok(Self {
+            x0: x0 as u32,
+            y0: y0 as u32,
+            full_width: width,
+            full_height: height,
+            mask: Mask { width: cw as u32, height: ch as u32, data },
+        })
+    }
+}
+
+fn check_rle_total(counts: &[u32], width: u32, height: u32) -> Result<()> {
+    let total: u64 = counts.iter().map(|&c| c as u64).sum();
+    if total != width as u64 * height as u64 {
+        return Err(CoreError::Mask(format!("RLE counts sum to {total}, expected {width}x{height}")));
+    }
+    Ok(())
 }
 
 /// Compresses uncompressed COCO run counts (column-major, starting with background) into the
@@ -214,6 +379,27 @@ impl CocoRle {
         let [h, w] = self.size;
         let rle = hotcoco::mask::rle_from_string(&self.counts, h, w).map_err(|e| CoreError::Mask(format!("bad RLE counts string: {e}")))?;
         Mask::from_rle_counts(&rle.counts, w, h)
+    }
+
+    /// Decodes into the mask's bounding box only (see [`CroppedMask`]).
+    pub fn decode_cropped(&self) -> Result<CroppedMask> {
+        let [h, w] = self.size;
+        CroppedMask::from_rle_counts(&self.counts()?, w, h)
+    }
+
+    /// Foreground pixel count, from the runs alone (no raster), checking that they cover exactly
+    /// `size`.
+    pub fn area(&self) -> Result<u64> {
+        let counts = self.counts()?;
+        Ok(counts.iter().skip(1).step_by(2).map(|&c| c as u64).sum())
+    }
+
+    /// The uncompressed run counts, checked to cover exactly `size`.
+    fn counts(&self) -> Result<Vec<u32>> {
+        let [h, w] = self.size;
+        let rle = hotcoco::mask::rle_from_string(&self.counts, h, w).map_err(|e| CoreError::Mask(format!("bad RLE counts string: {e}")))?;
+        check_rle_total(&rle.counts, w, h)?;
+        Ok(rle.counts)
     }
 }
 
@@ -321,10 +507,64 @@ mod tests {
         assert_eq!(m.to_rle().counts, "04");
     }
 
+    /// Masks that exercise the cropped decoder: single pixels at the corners, runs that cross
+    /// column boundaries, a full and an empty mask, and pseudo-random blobs.
+    fn crop_cases() -> Vec<Mask> {
+        let (w, h) = (9u32, 7u32);
+        let mut cases = vec![Mask::new(w, h), Mask::from_raw(w, h, vec![1; (w * h) as usize]).expect("full")];
+        for (c, r) in [(0, 0), (8, 6), (8, 0), (0, 6), (4, 3)] {
+            let mut m = Mask::new(w, h);
+            m.set(c, r, true);
+            cases.push(m);
+        }
+        // Column 2 rows 5..7 then column 3 rows 0..2: one column-major run over the boundary.
+        let mut m = Mask::new(w, h);
+        for (c, r) in [(2, 5), (2, 6), (3, 0), (3, 1)] {
+            m.set(c, r, true);
+        }
+        cases.push(m);
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        for density in [5u64, 30, 60] {
+            let mut m = Mask::new(w, h);
+            for r in 1..6 {
+                for c in 2..8 {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    m.set(c, r, (state >> 33) % 100 < density);
+                }
+            }
+            cases.push(m);
+        }
+        cases
+    }
+
+    #[test]
+    fn cropped_decode_matches_the_full_decode() {
+        for (k, m) in crop_cases().into_iter().enumerate() {
+            let rle = m.to_rle();
+            let c = rle.decode_cropped().expect("cropped");
+            assert_eq!(c.to_full(), m, "case {k}");
+            assert_eq!(c, CroppedMask::from_mask(&m), "case {k}");
+            assert_eq!((c.area(), rle.area().expect("area")), (m.area(), m.area()), "case {k}");
+            assert_eq!(c.is_empty(), m.area() == 0, "case {k}");
+            match m.bbox() {
+                // The crop is tight: it is exactly the bounding box.
+                Some([x, y, bw, bh]) => {
+                    assert_eq!((c.x0 as f64, c.y0 as f64, c.mask.width() as f64, c.mask.height() as f64), (x, y, bw, bh), "case {k}")
+                }
+                None => assert_eq!((c.mask.width(), c.mask.height()), (0, 0)),
+            }
+            let mut painted = vec![0u16; 63];
+            c.paint(&mut painted, 7);
+            assert!(painted.iter().zip(m.as_raw()).all(|(&p, &v)| (p == 7) == (v != 0)), "case {k}");
+        }
+    }
+
     #[test]
     fn bad_rle_is_an_error() {
         let r = CocoRle { size: [4, 4], counts: "04".into() };
         assert!(r.decode().is_err());
+        assert!(r.decode_cropped().is_err());
+        assert!(r.area().is_err());
         assert!(Mask::from_raw(3, 3, vec![0; 8]).is_err());
     }
 }

@@ -14,7 +14,7 @@ use std::path::Path;
 
 use ksi_core::Mask;
 use ksi_onnx::{OnnxModel, TensorInfo};
-use ksi_semantic::{ENCODER_SIDE, MaskEncoder, SemanticError, downsample_area};
+use ksi_semantic::{ENCODER_SIDE, MaskEncoder, SemanticError, downsample_area, downsample_area_cropped};
 use rayon::prelude::*;
 
 use crate::export::{INPUT_NAME, OUTPUT_NAME};
@@ -202,6 +202,16 @@ impl MaskEncoder for OnnxMaskEncoder {
         }
         let s = ENCODER_SIDE;
         let grids: Vec<Vec<f32>> = masks.par_iter().map(|m| downsample_area(m, s, s)).collect::<ksi_semantic::Result<_>>()?;
+        self.encode_grids(&grids.concat()).map_err(|e| to_semantic(self.name(), e))
+    }
+    /// Like `encode_batch`, resampling only each mask's bounding box.
+    fn encode_cropped_batch(&self, masks: &[&ksi_core::CroppedMask]) -> ksi_semantic::Result<Vec<f32>> {
+        if masks.is_empty() {
+            return Ok(Vec::new());
+        }
+        let s = ENCODER_SIDE;
+        let grids: Vec<Vec<f32>> =
+            masks.par_iter().map(|m| downsample_area_cropped(m, s, s).map(|(g, _)| g)).collect::<ksi_semantic::Result<_>>()?;
         self.encode_grids(&grids.concat()).map_err(|e| to_semantic(self.name(), e))
     }
 }

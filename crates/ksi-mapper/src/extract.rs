@@ -11,8 +11,8 @@ use ksi_core::{Class, ImageAnnotations};
 use ksi_features::{Keypoint, OrbOptions, SiftOptions};
 use ksi_mapdb::Descriptors;
 use ksi_semantic::{
-    AssignOptions, BinaryFusion, ClassSet, EnrichOptions, InstanceRaster, RandomProjectionConfig, RandomProjectionEncoder, SemanticImage,
-    SignCode, assign_keypoints, l2_normalize,
+    AssignOptions, BinaryFusion, ClassSet, EnrichOptions, InstanceRaster, Overlap, RandomProjectionConfig, RandomProjectionEncoder,
+    SemanticImage, SignCode, assign_keypoints, l2_normalize,
 };
 use serde::Serialize;
 
@@ -268,9 +268,14 @@ impl Extractor {
         };
         let dim = self.kind.dim();
         // Labels over every class (poles and pipes too), for the points' semantic answer.
+        // Each mask is decoded once, into its bounding box, for both rasters and the encoder.
+        let masks = match ann {
+            Some(a) => a.masks_cropped()?,
+            None => Vec::new(),
+        };
         let labels = match ann {
             Some(a) if !a.instances.is_empty() => {
-                let raster = InstanceRaster::from_raw(a.width, a.height, a.index_raster()?).map_err(sem_err)?;
+                let raster = InstanceRaster::from_raw(a.width, a.height, a.index_raster_of(&masks)?).map_err(sem_err)?;
                 assign_keypoints(&raster, &keypoints, &self.ksi.assign)
                     .into_iter()
                     .map(|o| o.and_then(|k| a.instances.get(k as usize)).map(|i| (i.class, i.track_id)))
@@ -279,7 +284,9 @@ impl Extractor {
             _ => vec![None; keypoints.len()],
         };
         let sem = match (&self.encoder, ann) {
-            (Some(enc), Some(a)) => Some(SemanticImage::from_annotations(a, &self.ksi.classes, enc).map_err(sem_err)?),
+            (Some(enc), Some(a)) => {
+                Some(SemanticImage::from_decoded(a, &masks, &self.ksi.classes, Overlap::FrontMost, enc).map_err(sem_err)?)
+            }
             _ => None,
         };
         let (plain, enriched) = match self.kind {

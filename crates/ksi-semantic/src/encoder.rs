@@ -10,7 +10,7 @@
 //! The random projection is hand-written: it is a fixed matrix-vector product over the few
 //! nonzero cells of a downsampled mask, which no crate offers in this sparse form.
 
-use ksi_core::Mask;
+use ksi_core::{CroppedMask, Mask};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -48,13 +48,44 @@ pub trait MaskEncoder: Send + Sync {
         }
         Ok(out)
     }
+    /// [`encode_batch`](MaskEncoder::encode_batch) of masks decoded into their bounding boxes.
+    /// The default expands each to the full image; encoders that resample with
+    /// [`downsample_area_cropped`] override it and never touch the full frame.
+    fn encode_cropped_batch(&self, masks: &[&CroppedMask]) -> Result<Vec<f32>> {
+        let full: Vec<Mask> = masks.iter().map(|m| m.to_full()).collect();
+        self.encode_batch(&full.iter().collect::<Vec<_>>())
+    }
 }
 
 /// Area (box) resampling of a mask to `out_w` x `out_h`: each output cell holds the fraction of
 /// its area covered by the mask, in 0..=1, row-major. Exact for any ratio (source pixels that
 /// straddle cell borders are split by overlap), so it also upsamples masks smaller than the grid.
 pub fn downsample_area(mask: &Mask, out_w: u32, out_h: u32) -> Result<Vec<f32>> {
-    let (w, h) = (mask.width() as usize, mask.height() as usize);
+    let (w, h) = (mask.width(), mask.height());
+    if w == 0 || h == 0 {
+        return Err(SemanticError::Shape { what: "mask to resample: pixels".into(), expected: 1, got: 0 });
+    }
+    Ok(downsample_area_cropped(&CroppedMask::from_mask(mask), out_w, out_h)?.0)
+}
+
+/// Cells of a coverage grid that can be nonzero: columns `x0..x1`, rows `y0..y1` (empty when
+/// `x0 == x1`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GridSupport {
+    /// First column.
+    pub x0: usize,
+    /// One past the last column.
+    pub x1: usize,
+    /// First row.
+    pub y0: usize,
+    /// One past the last row.
+    pub y1: usize,
+}
+
+/// [`downsample_area`] of a mask decoded into its bounding box: the same grid, bit for bit, and
+/// the grid cells the crop touches (every other cell is 0). Only the crop's pixels are read.
+pub fn downsample_area_cropped(mask: &CroppedMask, out_w: u32, out_h: u32) -> Result<(Vec<f32>, GridSupport)> {
+    let (w, h) = (mask.full_width as usize, mask.full_height as usize);
     let (ow, oh) = (out_w as usize, out_h as usize);
     if w == 0 || h == 0 {
         return Err(SemanticError::Shape { what: "mask to resample: pixels".into(), expected: 1, got: 0 });
@@ -62,33 +93,46 @@ pub fn downsample_area(mask: &Mask, out_w: u32, out_h: u32) -> Result<Vec<f32>> 
     if ow == 0 || oh == 0 {
         return Err(SemanticError::Option { name: "downsample size", message: format!("{out_w}x{out_h} is empty") });
     }
+    let mut out = vec![0f32; ow * oh];
+    let (cw, ch) = (mask.mask.width() as usize, mask.mask.height() as usize);
+    if cw == 0 || ch == 0 {
+        return Ok((out, GridSupport { x0: 0, x1: 0, y0: 0, y1: 0 }));
+    }
+    let (x0, y0) = (mask.x0 as usize, mask.y0 as usize);
     let xs = spans(w, ow);
     let ys = spans(h, oh);
-    let data = mask.as_raw();
-    let mut out = vec![0f32; ow * oh];
+    // Output columns and rows the crop overlaps. Cells outside would only ever get `+= 0.0`,
+    // which leaves them (and, inside, the order of the nonzero terms) as the full scan has them.
+    let tx0 = xs.0[xs.1[x0]..xs.1[x0 + 1]].first().map_or(0, |&(t, _)| t as usize);
+    let tx1 = xs.0[xs.1[x0 + cw - 1]..xs.1[x0 + cw]].last().map_or(0, |&(t, _)| t as usize + 1);
+    let ty0 = ys.0[ys.1[y0]..ys.1[y0 + 1]].first().map_or(0, |&(t, _)| t as usize);
+    let ty1 = ys.0[ys.1[y0 + ch - 1]..ys.1[y0 + ch]].last().map_or(0, |&(t, _)| t as usize + 1);
+    let data = mask.mask.as_raw();
     let mut row_profile = vec![0f32; ow];
-    for y in 0..h {
-        let row = &data[y * w..(y + 1) * w];
-        // OR-fold (not `any`) so the empty-row check vectorises: most rows miss the mask.
+    for r in 0..ch {
+        let row = &data[r * cw..(r + 1) * cw];
+        // OR-fold (not `any`) so the empty-row check vectorises.
         if row.iter().fold(0u8, |a, &v| a | v) == 0 {
             continue;
         }
-        row_profile.iter_mut().for_each(|v| *v = 0.0);
-        for (x, &v) in row.iter().enumerate() {
+        row_profile[tx0..tx1].iter_mut().for_each(|v| *v = 0.0);
+        for (c, &v) in row.iter().enumerate() {
             if v != 0 {
+                let x = x0 + c;
                 for &(t, ov) in &xs.0[xs.1[x]..xs.1[x + 1]] {
                     row_profile[t as usize] += ov;
                 }
             }
         }
+        let y = y0 + r;
         for &(t, ov) in &ys.0[ys.1[y]..ys.1[y + 1]] {
-            let dst = &mut out[t as usize * ow..(t as usize + 1) * ow];
-            for (d, &p) in dst.iter_mut().zip(&row_profile) {
+            let dst = &mut out[t as usize * ow + tx0..t as usize * ow + tx1];
+            for (d, &p) in dst.iter_mut().zip(&row_profile[tx0..tx1]) {
                 *d += ov * p;
             }
         }
     }
-    Ok(out)
+    Ok((out, GridSupport { x0: tx0, x1: tx1, y0: ty0, y1: ty1 }))
 }
 
 /// For each source index, the output cells it overlaps with the overlap as a fraction of the
@@ -139,8 +183,10 @@ impl Default for RandomProjectionConfig {
 }
 
 /// Separable box blur of a square `side` x `side` grid with radius `r`, rescaled to keep the L2
-/// norm of the input.
-fn blur_keep_norm(grid: &[f32], side: usize, r: usize) -> Vec<f32> {
+/// norm of the input: the definition the smoothing encoder computes in factored form (kept as the
+/// tests' reference).
+#[cfg(test)]
+pub(crate) fn blur_keep_norm(grid: &[f32], side: usize, r: usize) -> Vec<f32> {
     if r == 0 || grid.is_empty() {
         return grid.to_vec();
     }
@@ -188,12 +234,21 @@ fn blur_keep_norm(grid: &[f32], side: usize, r: usize) -> Vec<f32> {
 /// correlated ones, disjoint masks nearly orthogonal ones.
 ///
 /// `R` is stored cell-major (16384 x D) and only cells with nonzero coverage are visited, so
-/// encoding costs one pass over the mask plus `nonzero cells x D` multiply-adds.
+/// encoding costs one pass over the mask's bounding box plus `nonzero cells x D` multiply-adds.
+///
+/// With `smoothing` r > 0 the embedding is `R (B x) * ||x|| / ||B x||`, B the box blur. Because
+/// B is linear and symmetric, `R B x = (R B) x`: the blurred projection `R B` (each of R's D
+/// planes box-filtered once, when the encoder is built) is applied to the *unblurred* grid, so
+/// only the mask's own cells are visited rather than the blur's much larger support (a trunk a
+/// few cells wide spreads over 2r + 1 = 33 cells with the default r = 16). `||B x||` is computed
+/// on the support grown by r. Same values as blurring first, up to float rounding.
 #[derive(Clone)]
 pub struct RandomProjectionEncoder {
     config: RandomProjectionConfig,
     /// Cell-major projection: row `c` holds the D weights of grid cell `c`.
     weights: Vec<f32>,
+    /// Cell-major `R B` (empty without smoothing).
+    blurred: Vec<f32>,
 }
 
 impl std::fmt::Debug for RandomProjectionEncoder {
@@ -224,7 +279,43 @@ impl RandomProjectionEncoder {
             let g = gaussian_stream(config.seed, k as u64, w.len(), sigma);
             w.copy_from_slice(&g);
         });
-        Ok(Self { config, weights })
+        let blurred = if config.smoothing > 0 {
+            box_filter_planes(&weights, ENCODER_SIDE as usize, config.dim, config.smoothing)
+        } else {
+            Vec::new()
+        };
+        Ok(Self { config, weights, blurred })
+    }
+
+    /// Embedding of a mask decoded into its bounding box (same as [`MaskEncoder::encode`] of the
+    /// full mask).
+    pub fn encode_cropped(&self, mask: &CroppedMask) -> Result<Vec<f32>> {
+        let (grid, support) = downsample_area_cropped(mask, ENCODER_SIDE, ENCODER_SIDE)?;
+        let d = self.config.dim;
+        let mut e = vec![0f32; d];
+        let side = ENCODER_SIDE as usize;
+        let weights = if self.config.smoothing > 0 { &self.blurred } else { &self.weights };
+        for y in support.y0..support.y1 {
+            for x in support.x0..support.x1 {
+                let c = y * side + x;
+                let v = grid[c];
+                if v != 0.0 {
+                    for (o, &wi) in e.iter_mut().zip(&weights[c * d..(c + 1) * d]) {
+                        *o += v * wi;
+                    }
+                }
+            }
+        }
+        if self.config.smoothing > 0 {
+            let n0: f32 = grid.iter().map(|v| v * v).sum::<f32>().sqrt();
+            let n1 = blurred_norm(&grid, side, support, self.config.smoothing);
+            if n1 <= 0.0 {
+                return Ok(vec![0.0; d]);
+            }
+            let scale = n0 / n1;
+            e.iter_mut().for_each(|v| *v *= scale);
+        }
+        Ok(e)
     }
 
     /// The configuration it was built with.
@@ -266,17 +357,104 @@ impl MaskEncoder for RandomProjectionEncoder {
         format!("random-projection(dim {}, seed {:#x})", self.config.dim, self.config.seed)
     }
     fn encode(&self, mask: &Mask) -> Result<Vec<f32>> {
-        let grid = downsample_area(mask, ENCODER_SIDE, ENCODER_SIDE)?;
-        if self.config.smoothing > 0 {
-            return self.encode_grid(&blur_keep_norm(&grid, ENCODER_SIDE as usize, self.config.smoothing));
+        if mask.width() == 0 || mask.height() == 0 {
+            return Err(SemanticError::Shape { what: "mask to resample: pixels".into(), expected: 1, got: 0 });
         }
-        self.encode_grid(&grid)
+        self.encode_cropped(&CroppedMask::from_mask(mask))
     }
     /// Masks are encoded in parallel (rayon); the output order is the input order.
     fn encode_batch(&self, masks: &[&Mask]) -> Result<Vec<f32>> {
         let rows: Vec<Vec<f32>> = masks.par_iter().map(|m| self.encode(m)).collect::<Result<_>>()?;
         Ok(rows.concat())
     }
+    /// Like `encode_batch`, reading only each mask's bounding box.
+    fn encode_cropped_batch(&self, masks: &[&CroppedMask]) -> Result<Vec<f32>> {
+        let rows: Vec<Vec<f32>> = masks.par_iter().map(|m| self.encode_cropped(m)).collect::<Result<_>>()?;
+        Ok(rows.concat())
+    }
+}
+
+/// Box filter (radius `r`, zero padding, divisor `(2r + 1)^2`: the blur of
+/// [`RandomProjectionConfig::smoothing`]) applied to each of the `d` planes of a cell-major
+/// `side` x `side` x `d` array; running sums in f64, one pass per axis.
+fn box_filter_planes(src: &[f32], side: usize, d: usize, r: usize) -> Vec<f32> {
+    let row_len = side * d;
+    let norm = 1.0 / ((2 * r + 1) * (2 * r + 1)) as f64;
+    // Horizontal: within each grid row, cell x gets the sum of cells x - r ..= x + r.
+    let mut h = vec![0f64; src.len()];
+    h.par_chunks_mut(row_len).zip(src.par_chunks(row_len)).for_each(|(out, row)| {
+        let mut sum = vec![0f64; d];
+        for x in 0..=r.min(side - 1) {
+            sum.iter_mut().zip(&row[x * d..(x + 1) * d]).for_each(|(s, &v)| *s += v as f64);
+        }
+        for x in 0..side {
+            out[x * d..(x + 1) * d].copy_from_slice(&sum);
+            if x + r + 1 < side {
+                sum.iter_mut().zip(&row[(x + r + 1) * d..(x + r + 2) * d]).for_each(|(s, &v)| *s += v as f64);
+            }
+            if x >= r {
+                sum.iter_mut().zip(&row[(x - r) * d..(x - r + 1) * d]).for_each(|(s, &v)| *s -= v as f64);
+            }
+        }
+    });
+    // Vertical: grid row y gets the sum of rows y - r ..= y + r.
+    let mut out = vec![0f32; src.len()];
+    let mut sum = vec![0f64; row_len];
+    for y in 0..=r.min(side - 1) {
+        sum.iter_mut().zip(&h[y * row_len..(y + 1) * row_len]).for_each(|(s, &v)| *s += v);
+    }
+    for y in 0..side {
+        out[y * row_len..(y + 1) * row_len].iter_mut().zip(&sum).for_each(|(o, &v)| *o = (v * norm) as f32);
+        if y + r + 1 < side {
+            sum.iter_mut().zip(&h[(y + r + 1) * row_len..(y + r + 2) * row_len]).for_each(|(s, &v)| *s += v);
+        }
+        if y >= r {
+            sum.iter_mut().zip(&h[(y - r) * row_len..(y - r + 1) * row_len]).for_each(|(s, &v)| *s -= v);
+        }
+    }
+    out
+}
+
+/// `||B x||` for a `side` x `side` grid whose nonzero cells lie in `support`, B the box blur of
+/// radius `r` (zero padding, divisor `(2r + 1)^2`); only the support grown by `r` is visited.
+fn blurred_norm(grid: &[f32], side: usize, support: GridSupport, r: usize) -> f32 {
+    if support.x0 >= support.x1 || support.y0 >= support.y1 {
+        return 0.0;
+    }
+    let (bx0, bx1) = (support.x0.saturating_sub(r), (support.x1 + r).min(side));
+    let (by0, by1) = (support.y0.saturating_sub(r), (support.y1 + r).min(side));
+    let bw = bx1 - bx0;
+    // Horizontal box sums of the support's rows, over the grown columns.
+    let rows = support.y1 - support.y0;
+    let mut hsum = vec![0f64; rows * bw];
+    for (k, y) in (support.y0..support.y1).enumerate() {
+        let row = &grid[y * side..(y + 1) * side];
+        let mut prefix = vec![0f64; side + 1];
+        for x in support.x0..support.x1 {
+            prefix[x + 1] = prefix[x] + row[x] as f64;
+        }
+        for x in support.x1..side {
+            prefix[x + 1] = prefix[x];
+        }
+        for (j, x) in (bx0..bx1).enumerate() {
+            let (a, b) = (x.saturating_sub(r).max(support.x0), (x + r + 1).min(support.x1));
+            hsum[k * bw + j] = if a < b { prefix[b] - prefix[a] } else { 0.0 };
+        }
+    }
+    // Vertical box sums of those, over the grown rows.
+    let norm = 1.0 / ((2 * r + 1) * (2 * r + 1)) as f64;
+    let mut total = 0f64;
+    for y in by0..by1 {
+        let (a, b) = (y.saturating_sub(r).max(support.y0), (y + r + 1).min(support.y1));
+        if a >= b {
+            continue;
+        }
+        for j in 0..bw {
+            let v: f64 = (a..b).map(|yy| hsum[(yy - support.y0) * bw + j]).sum::<f64>() * norm;
+            total += v * v;
+        }
+    }
+    total.sqrt() as f32
 }
 
 /// `n` draws of N(0, sigma^2) from a seeded ChaCha8 stream (Box-Muller, both outputs used).

@@ -8,7 +8,7 @@
 //! confident by `score` (for segmentation-network output). Unselected classes and instances a
 //! reviewer rejected are left out, so they neither enrich nor hide selected instances.
 
-use ksi_core::{Class, ImageAnnotations, Mask, annotation::Review};
+use ksi_core::{Class, CroppedMask, ImageAnnotations, annotation::Review};
 use ksi_features::{BinaryFeatures, Features, Keypoint};
 
 use crate::{
@@ -68,19 +68,48 @@ impl SemanticImage {
 
     /// Selects and rasterises once, decodes each mask once and encodes it with every encoder:
     /// one [`SemanticImage`] per encoder (same raster and instances, that encoder's embeddings),
-    /// plus the decoded masks in instance order.
+    /// plus the decoded masks (each within its bounding box) in instance order.
     pub fn from_annotations_multi(
         ann: &ImageAnnotations,
         classes: &ClassSet,
         overlap: Overlap,
         encoders: &[&dyn MaskEncoder],
-    ) -> Result<(Vec<Self>, Vec<Mask>)> {
-        let (w, h) = (ann.width, ann.height);
+    ) -> Result<(Vec<Self>, Vec<CroppedMask>)> {
+        let selected = Self::select(ann, classes, overlap);
+        let masks =
+            selected.iter().map(|&i| ann.instances[i].mask_cropped(ann.width, ann.height)).collect::<std::result::Result<Vec<_>, _>>()?;
+        let images = Self::build(ann, &selected, &masks.iter().collect::<Vec<_>>(), encoders)?;
+        Ok((images, masks))
+    }
+
+    /// [`from_annotations_with`](Self::from_annotations_with) from masks already decoded, one per
+    /// annotation instance in file order (as [`ImageAnnotations::masks_cropped`] gives them), so a
+    /// caller that also needs [`ImageAnnotations::index_raster_of`] decodes each mask once.
+    pub fn from_decoded(
+        ann: &ImageAnnotations,
+        masks: &[CroppedMask],
+        classes: &ClassSet,
+        overlap: Overlap,
+        encoder: &dyn MaskEncoder,
+    ) -> Result<Self> {
+        if masks.len() != ann.instances.len() {
+            return Err(SemanticError::Shape {
+                what: format!("decoded masks of {}", ann.image),
+                expected: ann.instances.len(),
+                got: masks.len(),
+            });
+        }
+        let selected = Self::select(ann, classes, overlap);
+        let refs: Vec<&CroppedMask> = selected.iter().map(|&i| &masks[i]).collect();
+        Ok(Self::build(ann, &selected, &refs, &[encoder])?.remove(0))
+    }
+
+    /// Indices of the selected instances in paint order (the last painted wins a pixel).
+    fn select(ann: &ImageAnnotations, classes: &ClassSet, overlap: Overlap) -> Vec<usize> {
         let mut selected: Vec<usize> = (0..ann.instances.len())
             .filter(|&i| classes.contains(ann.instances[i].class) && ann.instances[i].review != Review::Rejected)
             .collect();
-        // Stable sorts into paint order (the last painted wins a pixel): equal keys keep file
-        // order, so later instances paint over earlier ones.
+        // Stable sorts: equal keys keep file order, so later instances paint over earlier ones.
         match overlap {
             Overlap::FrontMost => selected.sort_by_key(|&i| ann.instances[i].z_order),
             Overlap::MostConfident => selected.sort_by(|&a, &b| {
@@ -88,14 +117,22 @@ impl SemanticImage {
                 key(a).total_cmp(&key(b)).then(ann.instances[a].z_order.cmp(&ann.instances[b].z_order))
             }),
         }
-        let masks = selected.iter().map(|&i| ann.instances[i].mask(w, h)).collect::<std::result::Result<Vec<_>, _>>()?;
+        selected
+    }
+
+    /// Raster and embeddings of the `selected` instances (paint order) with masks `masks`.
+    fn build(ann: &ImageAnnotations, selected: &[usize], masks: &[&CroppedMask], encoders: &[&dyn MaskEncoder]) -> Result<Vec<Self>> {
+        let (w, h) = (ann.width, ann.height);
         let mut raster = InstanceRaster::empty(w, h);
         for (k, m) in masks.iter().enumerate() {
-            for (o, &v) in raster.as_raw_mut().iter_mut().zip(m.as_raw()) {
-                if v != 0 {
-                    *o = k as u32 + 1;
-                }
+            if (m.full_width, m.full_height) != (w, h) {
+                return Err(SemanticError::Shape {
+                    what: format!("mask of instance {} of {}: pixels", ann.instances[selected[k]].id, ann.image),
+                    expected: w as usize * h as usize,
+                    got: m.full_width as usize * m.full_height as usize,
+                });
             }
+            m.paint(raster.as_raw_mut(), k as u32 + 1);
         }
         let instances: Vec<SemanticInstance> = selected
             .iter()
@@ -104,10 +141,9 @@ impl SemanticImage {
                 SemanticInstance { annotation_index: i, id: inst.id, class: inst.class, track_id: inst.track_id }
             })
             .collect();
-        let refs: Vec<_> = masks.iter().collect();
         let mut out = Vec::with_capacity(encoders.len());
         for encoder in encoders {
-            let embeddings = encoder.encode_batch(&refs)?;
+            let embeddings = encoder.encode_cropped_batch(masks)?;
             let dim = encoder.dim();
             if embeddings.len() != masks.len() * dim {
                 return Err(SemanticError::Encoder {
@@ -120,7 +156,7 @@ impl SemanticImage {
         if out.is_empty() {
             return Err(SemanticError::Option { name: "encoders", message: "at least one mask encoder is needed".into() });
         }
-        Ok((out, masks))
+        Ok(out)
     }
 
     /// Embedding of selected instance `k` (panics if `k` is out of range, like slice indexing).

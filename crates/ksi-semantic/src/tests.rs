@@ -401,3 +401,152 @@ fn overlap_rules_front_most_and_most_confident() {
     assert_eq!((images[1].dim, images[1].embeddings.len()), (4, 8));
     assert!(SemanticImage::from_annotations_multi(&ann, &ClassSet::default(), Overlap::FrontMost, &[]).is_err());
 }
+
+/// The full-frame scan `downsample_area` did before masks were cropped: every row of the image,
+/// every output cell of the touched grid rows. The cropped resampler must match it bit for bit.
+fn downsample_full_scan(mask: &Mask, ow: usize, oh: usize) -> Vec<f32> {
+    let (w, h) = (mask.width() as usize, mask.height() as usize);
+    let weights = |n: usize, out: usize| -> Vec<Vec<(usize, f32)>> {
+        let s = out as f64 / n as f64;
+        (0..n)
+            .map(|i| {
+                let (a, b) = (i as f64 * s, (i + 1) as f64 * s);
+                let mut v = Vec::new();
+                let mut t = a.floor() as usize;
+                while (t as f64) < b && t < out {
+                    let ov = (b.min(t as f64 + 1.0) - a.max(t as f64)).max(0.0);
+                    if ov > 0.0 {
+                        v.push((t, ov as f32));
+                    }
+                    t += 1;
+                }
+                v
+            })
+            .collect()
+    };
+    let (xs, ys) = (weights(w, ow), weights(h, oh));
+    let mut out = vec![0f32; ow * oh];
+    for y in 0..h {
+        let row = &mask.as_raw()[y * w..(y + 1) * w];
+        if row.iter().all(|&v| v == 0) {
+            continue;
+        }
+        let mut profile = vec![0f32; ow];
+        for (x, &v) in row.iter().enumerate() {
+            if v != 0 {
+                for &(t, ov) in &xs[x] {
+                    profile[t] += ov;
+                }
+            }
+        }
+        for &(t, ov) in &ys[y] {
+            for (d, &p) in out[t * ow..(t + 1) * ow].iter_mut().zip(&profile) {
+                *d += ov * p;
+            }
+        }
+    }
+    out
+}
+
+/// Trunk-like, building-like, edge-touching, tiny and scattered masks on a 640 x 360 frame.
+fn varied_masks() -> Vec<Mask> {
+    let mut v = vec![
+        ellipse(640, 360, 200.0, 180.0, 20.0, 120.0),
+        ellipse(640, 360, 0.0, 0.0, 90.0, 60.0),
+        ellipse(640, 360, 639.0, 359.0, 150.0, 200.0),
+        ellipse(640, 360, 320.0, 100.0, 1.0, 1.0),
+        Mask::new(640, 360),
+    ];
+    let mut m = Mask::new(640, 360);
+    let mut state = 7u64;
+    for _ in 0..300 {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        m.set(((state >> 20) % 640) as i64, ((state >> 40) % 360) as i64, true);
+    }
+    v.push(m);
+    v
+}
+
+#[test]
+fn cropped_resampling_is_bit_identical_to_the_full_scan() {
+    for (k, m) in varied_masks().iter().enumerate() {
+        let reference = downsample_full_scan(m, 128, 128);
+        assert_eq!(downsample_area(m, 128, 128).expect("grid"), reference, "mask {k}");
+        let (grid, s) = downsample_area_cropped(&ksi_core::CroppedMask::from_mask(m), 128, 128).expect("cropped");
+        assert_eq!(grid, reference, "mask {k}");
+        // Every nonzero cell lies in the reported support.
+        for (c, &v) in grid.iter().enumerate() {
+            if v != 0.0 {
+                let (x, y) = (c % 128, c / 128);
+                assert!((s.x0..s.x1).contains(&x) && (s.y0..s.y1).contains(&y), "mask {k}: cell ({x}, {y}) outside {s:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn factored_smoothing_matches_blurring_the_grid_first() {
+    for r in [1usize, 6, 16, 200] {
+        let enc = RandomProjectionEncoder::new(RandomProjectionConfig { smoothing: r, ..Default::default() }).expect("encoder");
+        for (k, m) in varied_masks().iter().enumerate() {
+            let grid = downsample_area(m, 128, 128).expect("grid");
+            let reference = enc.encode_grid(&encoder::blur_keep_norm(&grid, 128, r)).expect("reference");
+            let got = enc.encode(m).expect("encode");
+            let err = got.iter().zip(&reference).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
+            // The reference blurs with f32 running sums; the factored form sums in f64, so they
+            // differ by the reference's rounding (largest, ~1e-4 relative, for the widest blur).
+            assert!(err <= 3e-4 * norm(&reference).max(1e-6), "r {r}, mask {k}: error {err} of norm {}", norm(&reference));
+            if m.area() == 0 {
+                assert!(got.iter().all(|&v| v == 0.0));
+            }
+        }
+    }
+}
+
+#[test]
+fn cropped_and_full_masks_encode_and_rasterise_alike() {
+    let enc = RandomProjectionEncoder::new(RandomProjectionConfig { smoothing: 16, ..Default::default() }).expect("encoder");
+    let masks = varied_masks();
+    let cropped: Vec<_> = masks.iter().map(ksi_core::CroppedMask::from_mask).collect();
+    let full_refs: Vec<&Mask> = masks.iter().collect();
+    let crop_refs: Vec<_> = cropped.iter().collect();
+    assert_eq!(enc.encode_cropped_batch(&crop_refs).expect("cropped"), enc.encode_batch(&full_refs).expect("full"));
+    // The trait's default (expand, then encode_batch) agrees with the override.
+    struct Plain<'a>(&'a RandomProjectionEncoder);
+    impl MaskEncoder for Plain<'_> {
+        fn dim(&self) -> usize {
+            self.0.dim()
+        }
+        fn name(&self) -> String {
+            "plain".into()
+        }
+        fn encode(&self, mask: &Mask) -> Result<Vec<f32>> {
+            self.0.encode(mask)
+        }
+    }
+    assert_eq!(Plain(&enc).encode_cropped_batch(&crop_refs).expect("default"), enc.encode_cropped_batch(&crop_refs).expect("override"));
+    // One decode for both rasters: from_decoded equals decoding inside from_annotations.
+    let mut ann = ksi_core::ImageAnnotations::new("images/x.png", 640, 360);
+    for (k, m) in masks.iter().enumerate() {
+        let class = if k % 2 == 0 { ksi_core::Class::Trunk } else { ksi_core::Class::Pole };
+        ann.instances.push(ksi_core::Instance::from_mask(k as u32 + 1, class, Some(k as u64), ksi_core::annotation::Source::Synthetic, m));
+    }
+    let decoded = ann.masks_cropped().expect("decode");
+    assert_eq!(decoded, cropped);
+    let a = SemanticImage::from_annotations(&ann, &ClassSet::default(), &enc).expect("semantic");
+    let b = SemanticImage::from_decoded(&ann, &decoded, &ClassSet::default(), Overlap::FrontMost, &enc).expect("decoded");
+    assert_eq!((a.raster.as_raw(), &a.embeddings, a.instances.len()), (b.raster.as_raw(), &b.embeddings, b.instances.len()));
+    assert!(SemanticImage::from_decoded(&ann, &decoded[1..], &ClassSet::default(), Overlap::FrontMost, &enc).is_err());
+    // index_raster_of paints the front-most (here: last) instance, like painting full masks.
+    let raster = ann.index_raster_of(&decoded).expect("raster");
+    let mut expect = vec![0u32; 640 * 360];
+    for (i, m) in masks.iter().enumerate() {
+        for (o, &v) in expect.iter_mut().zip(m.as_raw()) {
+            if v != 0 {
+                *o = i as u32 + 1;
+            }
+        }
+    }
+    assert_eq!(raster, expect);
+    assert_eq!(ann.index_raster().expect("raster"), expect);
+}

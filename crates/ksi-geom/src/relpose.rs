@@ -11,12 +11,21 @@
 //!   counts in pixels through F and leaves the pose to a separate pipeline): the RANSAC loop with
 //!   MSAC scoring of the Sampson error (threshold in pixels, converted with the mean focal
 //!   length), adaptive iteration count; the decomposition of E and the cheirality vote over the
-//!   inliers; and local optimisation in the style of poselib — every time the best model
-//!   improves, Levenberg–Marquardt on `(R, t in S^2)` minimising the Sampson error of its
-//!   inliers — plus a final refinement with re-classification and one last pass with a Cauchy
-//!   loss (scale = the threshold) over the matches within 3 thresholds, so that true matches in
-//!   the noise tail still count. Matches that triangulate behind either camera are not inliers of
-//!   the returned pose.
+//!   inliers; and local optimisation in the style of poselib. Whenever a 5-point model beats
+//!   the best *minimal* score or inlier count so far (not only the refined best), it is refined:
+//!   Levenberg–Marquardt on `(R, t in S^2)` over the matches within sqrt(5) thresholds, with the
+//!   truncated loss `min(r^2, thr^2)` on the Sampson error, so that matches enter and leave the
+//!   fit as the model moves. The refined model replaces the best one when its MSAC score is
+//!   lower. Then a final least-squares refinement on the inliers, re-classified until they
+//!   settle, and one last pass with a Cauchy loss (scale = the threshold) over the matches within
+//!   3 thresholds, so that true matches in the noise tail still count. Matches that triangulate
+//!   behind either camera are not inliers of the returned pose.
+//!
+//! The first version refined a new best model on its own hard inliers only. From a poor 5-point
+//! model that stayed in the wrong basin: on the benchmark of `tools/bench_geometry.py` it ended
+//! with a higher MSAC score than the ground truth in most instances, with twice poselib's
+//! translation-direction error. The two rules above (poselib's) close most of that gap; see
+//! `docs/readme-geom.md`.
 
 use kornia_algebra::Vec2F64;
 use ksi_core::Camera;
@@ -139,6 +148,18 @@ impl Problem {
 
 /// Width (in thresholds) of the match set of the final robust refinement.
 const FINAL_WIDEN: f64 = 3.0;
+/// Levenberg–Marquardt iterations of one local optimisation.
+const LO_ITERS: usize = 25;
+
+/// Local optimisation of a hypothesis: the matches within sqrt(5) thresholds of it, refined with
+/// the truncated loss `min(r^2, thr^2)` (the MSAC score itself), so matches enter and leave the
+/// fit as the model moves (poselib's LO). Refining on the hypothesis's own hard inliers instead
+/// stays in the basin of a poor 5-point model; on the synthetic benchmark it left the MSAC score
+/// well above the ground truth's.
+fn local_optimisation(prob: &Problem, m: Motion, thr: f64, iters: usize) -> Motion {
+    let wide = prob.epipolar_inliers(&m.essential(), 5.0 * thr * thr);
+    refine_loss(prob, &wide, m, iters, Loss::Truncated(thr))
+}
 
 /// Relative pose; see the module docs.
 pub fn relative_pose(cam1: &Camera, cam2: &Camera, px1: &[Point2<f64>], px2: &[Point2<f64>], opts: &RelPoseOptions) -> Result<RelPose> {
@@ -165,6 +186,9 @@ pub fn relative_pose(cam1: &Camera, cam2: &Camera, px1: &[Point2<f64>], px2: &[P
     let mut sample = [0usize; 5];
     // Best essential matrix by MSAC score, with its motion once decomposed/refined.
     let mut best: Option<(Matrix3<f64>, f64, usize, Option<Motion>)> = None;
+    // Best score and inlier count among the minimal models alone: a minimal model that beats
+    // either is refined (poselib's rule), even when the refined best is still ahead of it.
+    let (mut best_minimal_score, mut best_minimal_count) = (f64::INFINITY, 0usize);
     let mut limit = opts.max_iters;
     let mut iterations = 0;
     while iterations < limit {
@@ -172,7 +196,7 @@ pub fn relative_pose(cam1: &Camera, cam2: &Camera, px1: &[Point2<f64>], px2: &[P
         draw_distinct(&mut rng, n, &mut sample);
         let s1: [Vec2F64; 5] = std::array::from_fn(|k| Vec2F64::new(prob.x1[sample[k]].x, prob.x1[sample[k]].y));
         let s2: [Vec2F64; 5] = std::array::from_fn(|k| Vec2F64::new(prob.x2[sample[k]].x, prob.x2[sample[k]].y));
-        let mut improved = false;
+        let mut candidate: Option<(Matrix3<f64>, f64, usize)> = None;
         for e in kornia_3d::pose::essential_5pt(&s1, &s2) {
             let c = e.to_cols_array();
             let e = Matrix3::new(c[0], c[3], c[6], c[1], c[4], c[7], c[2], c[5], c[8]);
@@ -180,24 +204,28 @@ pub fn relative_pose(cam1: &Camera, cam2: &Camera, px1: &[Point2<f64>], px2: &[P
                 continue;
             }
             let (score, count) = prob.score(&e, thr2);
+            let (better_score, more_inliers) = (score < best_minimal_score, count > best_minimal_count);
+            if better_score || more_inliers {
+                best_minimal_score = best_minimal_score.min(score);
+                best_minimal_count = best_minimal_count.max(count);
+                candidate = Some((e, score, count));
+            }
             if best.as_ref().is_none_or(|b| score < b.1) {
                 best = Some((e, score, count, None));
-                improved = true;
             }
         }
-        if !improved {
-            continue;
-        }
         if opts.local_optimisation
-            && let Some((e, score, count, _)) = best
+            && let Some((e, _, count)) = candidate
             && count >= 8
         {
             let inl = prob.epipolar_inliers(&e, thr2);
             if let Some(m) = decompose(&prob, &e, &inl) {
-                let m = refine(&prob, &inl, m, 10);
+                let m = local_optimisation(&prob, m, thr, LO_ITERS);
                 let e2 = m.essential();
                 let (s2, c2) = prob.score(&e2, thr2);
-                best = if s2 < score { Some((e2, s2, c2, Some(m))) } else { Some((e, score, count, Some(m))) };
+                if best.as_ref().is_none_or(|b| s2 < b.1) {
+                    best = Some((e2, s2, c2, Some(m)));
+                }
             }
         }
         let count = best.as_ref().map_or(0, |b| b.2);
@@ -212,6 +240,7 @@ pub fn relative_pose(cam1: &Camera, cam2: &Camera, px1: &[Point2<f64>], px2: &[P
     let mut inliers = prob.epipolar_inliers(&e, thr2);
     let mut m = decompose(&prob, &e, &inliers).ok_or_else(|| GeomError::Degenerate("essential matrix does not decompose".into()))?;
     if opts.local_optimisation {
+        // Least squares on the inliers, re-classified until they settle.
         for _ in 0..3 {
             m = refine(&prob, &inliers, m, 30);
             let next = prob.epipolar_inliers(&m.essential(), thr2);
@@ -221,10 +250,11 @@ pub fn relative_pose(cam1: &Camera, cam2: &Camera, px1: &[Point2<f64>], px2: &[P
                 break;
             }
         }
-        // A hard 1 px cut drops the true matches in the noise tail; a Cauchy loss over a wider set
-        // keeps their information without letting outliers pull.
+        // A hard 1 px cut drops the true matches in the noise tail; a Cauchy loss over a wider
+        // set keeps their information without letting outliers pull. It costs a little at 0.5 px
+        // noise and gains a lot when the noise is as large as the threshold (docs/readme-geom.md).
         let wide = prob.epipolar_inliers(&m.essential(), FINAL_WIDEN * FINAL_WIDEN * thr2);
-        m = refine_robust(&prob, &wide, m, 30, Some(thr));
+        m = refine_loss(&prob, &wide, m, 30, Loss::Cauchy(thr));
         inliers = prob.epipolar_inliers(&m.essential(), thr2);
     }
     for (i, inl) in inliers.iter_mut().enumerate() {
@@ -288,12 +318,21 @@ fn tangent_basis(t: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 /// Levenberg–Marquardt on the Sampson residuals of the `mask` matches over `(R, t in S^2)`:
 /// `R <- exp(w) R`, `t <- normalise(t + B d)`.
 fn refine(prob: &Problem, mask: &[bool], m: Motion, iters: usize) -> Motion {
-    refine_robust(prob, mask, m, iters, None)
+    refine_loss(prob, mask, m, iters, Loss::Squared)
 }
 
-/// [`refine`] with an optional Cauchy loss of scale `cauchy` (normalised units), solved by
-/// iteratively reweighted least squares.
-fn refine_robust(prob: &Problem, mask: &[bool], mut m: Motion, iters: usize, cauchy: Option<f64>) -> Motion {
+/// Loss on the Sampson residuals `r` of [`refine_loss`] (`Cauchy(s)`: `s^2 ln(1 + r^2 / s^2)`).
+#[derive(Clone, Copy)]
+enum Loss {
+    Squared,
+    Cauchy(f64),
+    /// `min(r^2, thr^2)`: the MSAC score itself; matches beyond the threshold have no gradient,
+    /// and which matches those are is re-decided at every iteration.
+    Truncated(f64),
+}
+
+/// Levenberg–Marquardt (iteratively reweighted for the truncated loss) over the `mask` matches.
+fn refine_loss(prob: &Problem, mask: &[bool], mut m: Motion, iters: usize, loss: Loss) -> Motion {
     let idx: Vec<usize> = (0..mask.len()).filter(|&i| mask[i]).collect();
     if idx.len() < 6 {
         return m;
@@ -303,9 +342,10 @@ fn refine_robust(prob: &Problem, mask: &[bool], mut m: Motion, iters: usize, cau
         idx.iter()
             .map(|&i| {
                 let r2 = prob.sampson2(&e, i).min(1e6);
-                match cauchy {
-                    Some(sc) => sc * sc * (r2 / (sc * sc)).ln_1p(),
-                    None => r2,
+                match loss {
+                    Loss::Squared => r2,
+                    Loss::Cauchy(sc) => sc * sc * (r2 / (sc * sc)).ln_1p(),
+                    Loss::Truncated(thr) => r2.min(thr * thr),
                 }
             })
             .sum()
@@ -352,8 +392,18 @@ fn refine_robust(prob: &Problem, mask: &[bool], mut m: Motion, iters: usize, cau
                     dr[(a, b)] = (dr[(a, b)] - k * dd) / sd;
                 }
             }
+            let w = match loss {
+                Loss::Squared => 1.0,
+                Loss::Cauchy(sc) => 1.0 / (1.0 + r * r / (sc * sc)),
+                Loss::Truncated(thr) => {
+                    if r * r < thr * thr {
+                        1.0
+                    } else {
+                        continue;
+                    }
+                }
+            };
             let j = SVector::<f64, 5>::from_fn(|p, _| dr.component_mul(&de[p]).sum());
-            let w = cauchy.map_or(1.0, |sc| 1.0 / (1.0 + r * r / (sc * sc)));
             h += j * j.transpose() * w;
             g += j * (r * w);
         }
@@ -371,7 +421,8 @@ fn refine_robust(prob: &Problem, mask: &[bool], mut m: Motion, iters: usize, cau
             let cand = Motion { r: dr * m.r, t: (m.t + b1 * step[3] + b2 * step[4]).normalize() };
             let cc = cost(&cand);
             if cc < c {
-                let small = step.norm() < 1e-12;
+                // Converged: a negligible step or a negligible relative decrease.
+                let small = step.norm() < 1e-8 || c - cc < 1e-10 * c;
                 m = cand;
                 c = cc;
                 lambda = (lambda * 0.1).max(1e-10);
@@ -463,17 +514,61 @@ mod tests {
     }
 
     #[test]
-    fn local_optimisation_does_not_hurt_and_random_matches_fail() {
-        let (cam, pose, a, b, _) = scene(1000, 0.2, 1.0, 5);
-        let on = relative_pose(&cam, &cam, &a, &b, &RelPoseOptions::default()).expect("lo");
-        let off = relative_pose(&cam, &cam, &a, &b, &RelPoseOptions { local_optimisation: false, ..Default::default() }).expect("plain");
-        let err = |r: &RelPose| rotation_error_deg(&r.cam2_from_cam1.rotation, &pose.rotation);
-        assert!(err(&on) <= err(&off) + 1e-3, "LO {} vs plain {}", err(&on), err(&off));
+    fn search_reaches_the_ground_truth_msac_score() {
+        // The RANSAC + LO result should score (MSAC, the objective it optimises) no worse than
+        // the true pose. Refining only a new best model on its own hard inliers (the first
+        // version) stayed above it in one of these scenes by 1.5 %
+        // (and in most of the instances of tools/bench_geometry.py).
+        let mut worse = Vec::new();
+        for seed in 0..16 {
+            let (cam, pose, a, b, _) = scene(2000, 0.2, 0.5, 200 + seed);
+            let r = relative_pose(&cam, &cam, &a, &b, &RelPoseOptions { seed, max_iters: 100, min_iters: 100, ..Default::default() })
+                .expect("pose");
+            let h = |p: &Point2<f64>| Vector3::new(p.x, p.y, 1.0);
+            let prob = Problem {
+                x1: normalise_all(&cam, &a, "a").expect("a").iter().map(h).collect(),
+                x2: normalise_all(&cam, &b, "b").expect("b").iter().map(h).collect(),
+            };
+            let thr = 1.0 / mean_focal(&cam);
+            let essential = |iso: &Isometry3<f64>| {
+                Motion { r: iso.rotation.to_rotation_matrix().into_inner(), t: iso.translation.vector.normalize() }.essential()
+            };
+            let (got, _) = prob.score(&essential(&r.cam2_from_cam1), thr * thr);
+            let (truth, _) = prob.score(&essential(&pose), thr * thr);
+            if got > truth * 1.001 {
+                worse.push((seed, got / (thr * thr), truth / (thr * thr)));
+            }
+        }
+        assert!(worse.is_empty(), "scenes scoring above the true pose (seed, ours, truth): {worse:?}");
+    }
+
+    #[test]
+    fn local_optimisation_helps_and_random_matches_fail() {
+        // One scene can go either way at this noise level; the medians over several cannot.
+        let (mut on_rot, mut off_rot, mut on_dir, mut off_dir) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for seed in 0..12 {
+            let (cam, pose, a, b, _) = scene(1000, 0.2, 1.0, 100 + seed);
+            let on = relative_pose(&cam, &cam, &a, &b, &RelPoseOptions { seed, ..Default::default() }).expect("lo");
+            let off = relative_pose(&cam, &cam, &a, &b, &RelPoseOptions { seed, local_optimisation: false, ..Default::default() })
+                .expect("plain");
+            for (r, rot, dir) in [(&on, &mut on_rot, &mut on_dir), (&off, &mut off_rot, &mut off_dir)] {
+                rot.push(rotation_error_deg(&r.cam2_from_cam1.rotation, &pose.rotation));
+                dir.push(direction_error_deg(&r.cam2_from_cam1.translation.vector, &pose.translation.vector));
+            }
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let (on_r, off_r, on_d, off_d) = (median(&mut on_rot), median(&mut off_rot), median(&mut on_dir), median(&mut off_dir));
+        eprintln!("median rotation error: LO {on_r:.4} vs plain {off_r:.4} deg; direction: LO {on_d:.3} vs plain {off_d:.3} deg");
+        assert!(on_r < 0.7 * off_r && on_d < 0.7 * off_d, "LO {on_r} / {on_d} vs plain {off_r} / {off_d}");
         // Pure noise: no model with 15 inliers at 1 px... with 40 random matches.
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let rnd = |rng: &mut ChaCha8Rng| Point2::new(rng.random_range(0.0..640.0), rng.random_range(0.0..360.0));
         let a: Vec<_> = (0..40).map(|_| rnd(&mut rng)).collect();
         let b: Vec<_> = (0..40).map(|_| rnd(&mut rng)).collect();
+        let cam = Camera::zed2_blt(640, 360);
         assert!(matches!(relative_pose(&cam, &cam, &a, &b, &RelPoseOptions::default()), Err(GeomError::TooFewInliers { .. })));
     }
 

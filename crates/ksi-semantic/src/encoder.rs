@@ -1,6 +1,7 @@
 //! Mask encoders: instance mask in, fixed-length embedding out.
 //!
-//! Takes a binary [`Mask`] of the full image; gives a `dim()`-long `f32` embedding (not
+//! Takes a binary [`Mask`] of the full image, or a [`CroppedMask`] (the mask within its bounding
+//! box, which is what the map builder decodes); gives a `dim()`-long `f32` embedding (not
 //! normalised). [`MaskEncoder`] is the interface: the training-free
 //! [`RandomProjectionEncoder`] implements it here, and a trained convolutional autoencoder (the
 //! paper's, run through ONNX) will implement it in another crate; both see the mask through

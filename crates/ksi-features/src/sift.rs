@@ -144,8 +144,8 @@ mod tests {
         }
     }
 
-    /// Bit-exactness of the vendored kornia patch (`vendor/kornia-imgproc`, AVX2/FMA Gaussian
-    /// passes): keypoints and descriptors hash to the values upstream kornia-imgproc 0.2.0 gave on
+    /// Bit-exactness of the vendored kornia patch (`vendor/kornia-imgproc`: AVX2 Gaussian passes,
+    /// HAL batches, extremum prefilter, descriptor collection and scatter): keypoints and descriptors hash to the values upstream kornia-imgproc 0.2.0 gave on
     /// this image, before the patch, with both first octaves.
     #[test]
     fn sift_output_is_bit_identical_to_upstream_kornia() {

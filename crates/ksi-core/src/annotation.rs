@@ -154,7 +154,7 @@ impl Instance {
                 }
                 rle.decode_cropped().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id)))
             }
-            None => Ok(CroppedMask::from_mask(&rasterize_polygons(&self.polygons, width, height))),
+            None => Ok(CroppedMask::from_polygons(&self.polygons, width, height)),
         }
     }
 }

@@ -298,6 +298,41 @@ impl CroppedMask {
         });
     }
 
+    /// The even-odd fill of polygons (see [`rasterize_polygons`]), rasterised only within the
+    /// polygons' bounding box and then cropped tight.
+    pub fn from_polygons(polys: &[Polygon], width: u32, height: u32) -> Self {
+        let finite =
+            polys.iter().flat_map(|p| p.outer.iter().chain(p.holes.iter().flatten())).all(|v| v[0].is_finite() && v[1].is_finite());
+        if !finite {
+            // No box to trust (JSON cannot carry NaN, so only a caller can pass it): the full fill.
+            return Self::from_mask(&rasterize_polygons(polys, width, height));
+        }
+        let pts = || polys.iter().flat_map(|p| p.outer.iter());
+        let min_x = pts().map(|v| v[0]).fold(f64::INFINITY, f64::min);
+        let min_y = pts().map(|v| v[1]).fold(f64::INFINITY, f64::min);
+        let max_x = pts().map(|v| v[0]).fold(f64::NEG_INFINITY, f64::max);
+        let max_y = pts().map(|v| v[1]).fold(f64::NEG_INFINITY, f64::max);
+        if polys.iter().all(|p| p.outer.is_empty()) {
+            return Self::empty(width, height);
+        }
+        let x0 = min_x.floor().clamp(0.0, width as f64) as u32;
+        let y0 = min_y.floor().clamp(0.0, height as f64) as u32;
+        let x1 = max_x.ceil().clamp(0.0, width as f64) as u32;
+        let y1 = max_y.ceil().clamp(0.0, height as f64) as u32;
+        if x1 <= x0 || y1 <= y0 {
+            return Self::empty(width, height);
+        }
+        // Shifting the vertices by whole pixels keeps every pixel centre's inside test.
+        let shift = |r: &Vec<[f64; 2]>| r.iter().map(|v| [v[0] - x0 as f64, v[1] - y0 as f64]).collect::<Vec<_>>();
+        let shifted: Vec<Polygon> =
+            polys.iter().map(|p| Polygon { outer: shift(&p.outer), holes: p.holes.iter().map(shift).collect() }).collect();
+        let boxed = Self::from_mask(&rasterize_polygons(&shifted, x1 - x0, y1 - y0));
+        if boxed.is_empty() {
+            return Self::empty(width, height);
+        }
+        Self { x0: x0 + boxed.x0, y0: y0 + boxed.y0, full_width: width, full_height: height, mask: boxed.mask }
+    }
+
     /// Mask from uncompressed COCO RLE counts, decoded straight into its bounding box (runs are
     /// column-major; the counts must sum to `width * height`).
     pub fn from_rle_counts(counts: &[u32], width: u32, height: u32) -> Result<Self> {
@@ -557,6 +592,26 @@ mod tests {
             c.paint(&mut painted, 7);
             assert!(painted.iter().zip(m.as_raw()).all(|(&p, &v)| (p == 7) == (v != 0)), "case {k}");
         }
+    }
+
+    #[test]
+    fn polygon_crops_match_the_full_fill() {
+        let polys = vec![
+            Polygon { outer: vec![[2.3, 1.7], [15.2, 3.0], [12.0, 18.5], [1.0, 12.0]], holes: vec![square(5.0, 5.0, 9.0, 9.0)] },
+            Polygon { outer: vec![[20.0, 2.0], [29.5, 2.0], [29.5, 7.0]], holes: vec![] },
+            // Partly outside the image.
+            Polygon { outer: square(-4.0, 15.0, 3.0, 25.0), holes: vec![] },
+        ];
+        let full = rasterize_polygons(&polys, 30, 20);
+        let c = CroppedMask::from_polygons(&polys, 30, 20);
+        assert_eq!(c.to_full(), full);
+        assert_eq!(c, CroppedMask::from_mask(&full), "tight, like the crop of the full fill");
+        // Degenerate and empty inputs give the empty crop.
+        assert!(CroppedMask::from_polygons(&[], 30, 20).is_empty());
+        assert!(CroppedMask::from_polygons(&[Polygon { outer: square(40.0, 40.0, 50.0, 50.0), holes: vec![] }], 30, 20).is_empty());
+        // A NaN vertex: whatever the scanline filler makes of it, the crop agrees with the full fill.
+        let nan = [Polygon { outer: vec![[f64::NAN, 1.0], [2.0, 12.0], [13.0, 1.0], [9.0, 9.0]], holes: vec![] }];
+        assert_eq!(CroppedMask::from_polygons(&nan, 30, 20).to_full(), rasterize_polygons(&nan, 30, 20));
     }
 
     #[test]

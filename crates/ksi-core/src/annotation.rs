@@ -127,33 +127,28 @@ impl Instance {
 
     /// The instance's raster mask (RLE if present, else the polygons filled).
     pub fn mask(&self, width: u32, height: u32) -> Result<Mask> {
-        match &self.rle {
-            Some(rle) => {
-                if rle.size != [height, width] {
-                    return Err(CoreError::Mask(format!(
-                        "instance {}: RLE size [{}, {}] but the image is {width}x{height}",
-                        self.id, rle.size[0], rle.size[1]
-                    )));
-                }
-                rle.decode().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id)))
-            }
+        match self.rle_of(width, height)? {
+            Some(rle) => rle.decode().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id))),
             None => Ok(rasterize_polygons(&self.polygons, width, height)),
+        }
+    }
+
+    /// The RLE, checked to be of a `width` x `height` image.
+    fn rle_of(&self, width: u32, height: u32) -> Result<Option<&CocoRle>> {
+        match &self.rle {
+            Some(rle) if rle.size != [height, width] => Err(CoreError::Mask(format!(
+                "instance {}: RLE size [{}, {}] but the image is {width}x{height}",
+                self.id, rle.size[0], rle.size[1]
+            ))),
+            other => Ok(other.as_ref()),
         }
     }
 
     /// The instance's mask decoded into its bounding box only (same pixels as
     /// [`mask`](Self::mask)); RLE never touches the full frame.
     pub fn mask_cropped(&self, width: u32, height: u32) -> Result<CroppedMask> {
-        match &self.rle {
-            Some(rle) => {
-                if rle.size != [height, width] {
-                    return Err(CoreError::Mask(format!(
-                        "instance {}: RLE size [{}, {}] but the image is {width}x{height}",
-                        self.id, rle.size[0], rle.size[1]
-                    )));
-                }
-                rle.decode_cropped().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id)))
-            }
+        match self.rle_of(width, height)? {
+            Some(rle) => rle.decode_cropped().map_err(|e| CoreError::Mask(format!("instance {}: {e}", self.id))),
             None => Ok(CroppedMask::from_polygons(&self.polygons, width, height)),
         }
     }

@@ -289,7 +289,7 @@ pub fn propagate_frames(
     opts: &PropagateOptions,
 ) -> Result<(ImageAnnotations, PropagateReport)> {
     check_source_size(gray_a, ann_a)?;
-    propagate_impl(fa, ann_a, fb, gray_b.width(), gray_b.height(), Some((gray_a, gray_b)), opts)
+    propagate_maps(fa, ann_a, fb, gray_b.width(), gray_b.height(), Some((gray_a, gray_b)), opts).map(|(a, r, _)| (a, r))
 }
 
 /// The source image must have the annotations' size.
@@ -597,25 +597,13 @@ pub fn propagate_features(
     height: u32,
     opts: &PropagateOptions,
 ) -> Result<(ImageAnnotations, PropagateReport)> {
-    propagate_impl(fa, ann_a, fb, width, height, None, opts)
+    propagate_maps(fa, ann_a, fb, width, height, None, opts).map(|(a, r, _)| (a, r))
 }
 
 type GrayPair<'a> = Option<(&'a GrayImage, &'a GrayImage)>;
 
-fn propagate_impl(
-    fa: &Features,
-    ann_a: &ImageAnnotations,
-    fb: &Features,
-    width: u32,
-    height: u32,
-    images: GrayPair<'_>,
-    opts: &PropagateOptions,
-) -> Result<(ImageAnnotations, PropagateReport)> {
-    propagate_maps(fa, ann_a, fb, width, height, images, opts).map(|(a, r, _)| (a, r))
-}
-
-/// [`propagate_impl`], also giving the map of every propagated instance (same order as the
-/// output's instances).
+/// Propagation of `ann_a` onto frame B, with the map of every propagated instance (same order
+/// as the output's instances).
 fn propagate_maps(
     fa: &Features,
     ann_a: &ImageAnnotations,

@@ -7,6 +7,9 @@
 //! - [`orb`]: ORB (oriented FAST + rotated BRIEF, ORB-SLAM3 flavour) from `kornia-imgproc`,
 //!   N x 32 bytes ([`BinaryFeatures`]).
 //!
+//! [`Descriptors`] is the owned, shape-checked N x D matrix every later stage (KSI, matching, the
+//! map) passes around; [`DescriptorsRef`] its borrowed view.
+//!
 //! Both extractors come from `kornia-imgproc` (pure Rust, OpenCV-compatible); this crate only
 //! adapts inputs (0..255 scale, optional down-scaling), validates sizes and maps keypoints back.
 
@@ -17,7 +20,7 @@ mod types;
 
 pub use orb::{OrbOptions, orb};
 pub use sift::{SiftOptions, sift};
-pub use types::{BinaryFeatures, Descriptors, Features, Keypoint};
+pub use types::{BinaryFeatures, DType, Descriptors, DescriptorsRef, Features, Keypoint};
 
 /// Errors of feature extraction.
 #[derive(Debug, thiserror::Error)]
@@ -31,6 +34,14 @@ pub enum FeatureError {
         height: u32,
         /// What is wrong.
         message: String,
+    },
+    /// A descriptor buffer is not a whole number of rows of a width >= 1.
+    #[error("descriptors: {len} elements is not a whole number of rows of width {dim} (>= 1)")]
+    Shape {
+        /// Elements in the buffer.
+        len: usize,
+        /// Row width.
+        dim: usize,
     },
     /// The extractor rejected its parameters or input.
     #[error("{0}")]

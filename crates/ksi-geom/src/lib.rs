@@ -1,6 +1,7 @@
 //! Multi-view geometry of the KSI suite: the solvers behind `ksi-map build`, `ksi-loc query`
 //! and `ksi eval pose`.
 //!
+//! - [`epipolar`]: posed cameras -> fundamental matrix; Sampson distance of a match.
 //! - [`triangulate`]: one track, known poses -> 3D point with angle / depth / reprojection filters.
 //! - [`pnp`]: 2D-3D correspondences -> `world_from_camera` (P3P LO-RANSAC + LM refinement).
 //! - [`relpose`]: 2D-2D matches -> `cam2_from_cam1` (5-point LO-RANSAC, cheirality, refinement).
@@ -15,12 +16,14 @@
 //! Every function returns a [`GeomError`] on bad input or when no reliable estimate exists.
 
 pub mod cam;
+pub mod epipolar;
 mod error;
 pub mod pnp;
 pub mod relpose;
 pub mod traj;
 pub mod triangulate;
 
+pub use epipolar::{fundamental_from_poses, sampson_px, sampson_sq};
 pub use error::{GeomError, Result};
 pub use pnp::{PnpOptions, PnpResult, pnp_ransac};
 pub use relpose::{RelPose, RelPoseOptions, relative_pose};

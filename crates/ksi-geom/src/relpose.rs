@@ -97,12 +97,7 @@ impl Problem {
     /// Squared Sampson error of match `i` under `e`, normalised units.
     #[inline]
     fn sampson2(&self, e: &Matrix3<f64>, i: usize) -> f64 {
-        let (a, b) = (&self.x1[i], &self.x2[i]);
-        let ea = e * a;
-        let etb = e.tr_mul(b);
-        let c = b.dot(&ea);
-        let d = ea.x * ea.x + ea.y * ea.y + etb.x * etb.x + etb.y * etb.y;
-        if d <= 1e-300 { f64::INFINITY } else { c * c / d }
+        crate::epipolar::sampson_sq(e, &self.x1[i], &self.x2[i])
     }
 
     /// MSAC score and inlier count.

@@ -210,23 +210,21 @@ impl MapDb {
         let name = &image.name;
         let n = keypoints.len();
         for (kind, d) in std::iter::once(("plain", plain)).chain(enriched.map(|e| ("enriched", e))) {
-            if d.dim != self.meta.descriptor_dim {
+            if d.dim() != self.meta.descriptor_dim {
                 return Err(MapError::invalid(
                     &self.path,
                     format!(
                         "image `{name}`: {kind} descriptors have dim {} but the map's descriptor_dim is {}",
-                        d.dim, self.meta.descriptor_dim
+                        d.dim(),
+                        self.meta.descriptor_dim
                     ),
                 ));
             }
-            match d.count() {
-                Some(c) if c == n => {}
-                _ => {
-                    return Err(MapError::invalid(
-                        &self.path,
-                        format!("image `{name}`: {} {kind} descriptor elements of dim {} for {n} keypoints", d.len_elements(), d.dim),
-                    ));
-                }
+            if d.rows() != n {
+                return Err(MapError::invalid(
+                    &self.path,
+                    format!("image `{name}`: {} {kind} descriptor elements of dim {} for {n} keypoints", d.len_elements(), d.dim()),
+                ));
             }
         }
         let q = image.world_from_camera.rotation.quaternion();
@@ -265,7 +263,7 @@ impl MapDb {
                 .prepare_cached("INSERT INTO descriptors(image_id, kind, count, dim, dtype, data) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
                 .map_err(e("descriptors"))?;
             for (kind, d) in std::iter::once(("plain", plain)).chain(enriched.map(|e| ("enriched", e))) {
-                st.execute(params![id, kind, n as i64, d.dim as i64, d.dtype().name(), d.encode()]).map_err(e("descriptors"))?;
+                st.execute(params![id, kind, n as i64, d.dim() as i64, d.dtype().name(), d.to_le_bytes()]).map_err(e("descriptors"))?;
             }
         }
         tx.commit().map_err(e("commit"))?;
@@ -479,7 +477,9 @@ impl MapDb {
                 format!("image {image}: {kind} descriptor blob of {} bytes for {count} x {dim} {dtype}", data.len()),
             ));
         }
-        Ok(Some(Descriptors::decode(dim as usize, dt, data)))
+        Descriptors::from_le_bytes(dt, dim as usize, data)
+            .map(Some)
+            .map_err(|e| MapError::corrupt(&self.path, format!("image {image}: {kind} descriptors: {e}")))
     }
 
     /// All 3D points with their tracks, by id.
@@ -604,9 +604,10 @@ impl MapDb {
             offset += count;
         }
         let descriptors = match dtype {
-            Some(DType::U8) => Descriptors::u8(dim, bytes),
-            _ => Descriptors::f32(dim, f32s),
-        };
+            Some(DType::U8) => Descriptors::binary(dim, bytes),
+            _ => Descriptors::float(dim, f32s),
+        }
+        .map_err(|e| MapError::corrupt(&self.path, format!("{kind} descriptors: {e}")))?;
         Ok(StackedDescriptors { images: ranges, descriptors })
     }
 

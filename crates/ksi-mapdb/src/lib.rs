@@ -25,6 +25,6 @@ pub use db::{APPLICATION_ID, MapDb, SCHEMA_SQL, SCHEMA_VERSION};
 pub use error::{MapError, Result};
 pub use export::{ExportStats, PlyColour, colmap_camera};
 pub use types::{
-    CameraId, DType, DescriptorData, Descriptors, ImageId, ImageRecord, KEYPOINT_BYTES, Keypoint, MapMeta, Observation, Point3dRecord,
+    CameraId, DType, Descriptors, ImageId, ImageRecord, KEYPOINT_BYTES, Keypoint, MapMeta, Observation, Point3dRecord,
     PointId, StackedDescriptors, StoredImage, StoredPoint, Vocabulary,
 };

@@ -47,21 +47,11 @@ pub struct MapMeta {
     pub source_session: String,
 }
 
-/// One keypoint: position in pixels (OpenCV pixel centres), diameter in pixels and orientation
-/// in degrees (OpenCV `KeyPoint::angle`, -1 when not computed). Stored as 4 x f32 LE.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Keypoint {
-    /// Column, pixels.
-    pub x: f32,
-    /// Row, pixels.
-    pub y: f32,
-    /// Diameter, pixels.
-    pub size: f32,
-    /// Orientation, degrees.
-    pub angle: f32,
-}
+pub use ksi_features::{DType, Descriptors, Keypoint};
 
-/// Bytes per stored keypoint.
+/// Bytes per stored keypoint: x, y, size and angle as f32 LE (OpenCV pixel centres, diameter in
+/// pixels, degrees with -1 when not computed). The detector response is not stored and reads
+/// back as 0.
 pub const KEYPOINT_BYTES: usize = 16;
 
 pub(crate) fn encode_keypoints(kps: &[Keypoint]) -> Vec<u8> {
@@ -79,129 +69,9 @@ pub(crate) fn decode_keypoints(bytes: &[u8]) -> Vec<Keypoint> {
         .chunks_exact(KEYPOINT_BYTES)
         .map(|c| {
             let f = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
-            Keypoint { x: f(0), y: f(4), size: f(8), angle: f(12) }
+            Keypoint { x: f(0), y: f(4), size: f(8), angle: f(12), response: 0.0 }
         })
         .collect()
-}
-
-/// Element type of a descriptor buffer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DType {
-    /// 32-bit float, little-endian (SIFT, KSI-enriched).
-    F32,
-    /// Bytes (binary descriptors such as ORB).
-    U8,
-}
-
-impl DType {
-    /// Name as stored (`f32`, `u8`).
-    pub fn name(self) -> &'static str {
-        match self {
-            DType::F32 => "f32",
-            DType::U8 => "u8",
-        }
-    }
-    /// Bytes per element.
-    pub fn size(self) -> usize {
-        match self {
-            DType::F32 => 4,
-            DType::U8 => 1,
-        }
-    }
-    pub(crate) fn from_name(s: &str) -> Option<DType> {
-        match s {
-            "f32" => Some(DType::F32),
-            "u8" => Some(DType::U8),
-            _ => None,
-        }
-    }
-}
-
-/// A contiguous row-major descriptor buffer.
-#[derive(Debug, Clone, PartialEq)]
-pub enum DescriptorData {
-    /// `count * dim` floats.
-    F32(Vec<f32>),
-    /// `count * dim` bytes.
-    U8(Vec<u8>),
-}
-
-/// The descriptors of one image: `count` rows of `dim` elements, row k for keypoint k.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Descriptors {
-    /// Elements per row.
-    pub dim: usize,
-    /// The rows, contiguous.
-    pub data: DescriptorData,
-}
-
-impl Descriptors {
-    /// Float descriptors (`data.len()` must be a multiple of `dim`).
-    pub fn f32(dim: usize, data: Vec<f32>) -> Self {
-        Self { dim, data: DescriptorData::F32(data) }
-    }
-    /// Byte descriptors (`data.len()` must be a multiple of `dim`).
-    pub fn u8(dim: usize, data: Vec<u8>) -> Self {
-        Self { dim, data: DescriptorData::U8(data) }
-    }
-    /// Element type.
-    pub fn dtype(&self) -> DType {
-        match self.data {
-            DescriptorData::F32(_) => DType::F32,
-            DescriptorData::U8(_) => DType::U8,
-        }
-    }
-    /// Number of elements.
-    pub fn len_elements(&self) -> usize {
-        match &self.data {
-            DescriptorData::F32(v) => v.len(),
-            DescriptorData::U8(v) => v.len(),
-        }
-    }
-    /// Number of rows (`None` if `dim` is 0 or the length is not a multiple of `dim`).
-    pub fn count(&self) -> Option<usize> {
-        let n = self.len_elements();
-        (self.dim > 0 && n.is_multiple_of(self.dim)).then_some(n / self.dim)
-    }
-    /// The float rows, if the buffer holds floats.
-    pub fn as_f32(&self) -> Option<&[f32]> {
-        match &self.data {
-            DescriptorData::F32(v) => Some(v),
-            DescriptorData::U8(_) => None,
-        }
-    }
-    /// The byte rows, if the buffer holds bytes.
-    pub fn as_u8(&self) -> Option<&[u8]> {
-        match &self.data {
-            DescriptorData::U8(v) => Some(v),
-            DescriptorData::F32(_) => None,
-        }
-    }
-    /// Row `k`'s floats.
-    pub fn row_f32(&self, k: usize) -> Option<&[f32]> {
-        self.as_f32().and_then(|v| v.get(k * self.dim..(k + 1) * self.dim))
-    }
-
-    pub(crate) fn encode(&self) -> Vec<u8> {
-        match &self.data {
-            DescriptorData::U8(v) => v.clone(),
-            DescriptorData::F32(v) => {
-                let mut out = Vec::with_capacity(v.len() * 4);
-                for x in v {
-                    out.extend_from_slice(&x.to_le_bytes());
-                }
-                out
-            }
-        }
-    }
-
-    pub(crate) fn decode(dim: usize, dtype: DType, bytes: Vec<u8>) -> Self {
-        match dtype {
-            DType::U8 => Self::u8(dim, bytes),
-            DType::F32 => Self::f32(dim, bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()),
-        }
-    }
 }
 
 /// A posed image to add to the map.

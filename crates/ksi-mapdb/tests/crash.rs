@@ -23,7 +23,7 @@ fn content(k: u32, base: &(Vec<Keypoint>, Vec<f32>, Vec<f32>)) -> (Vec<Keypoint>
     kps[0].x = k as f32;
     plain[0] = k as f32;
     enr[0] = -(k as f32);
-    (kps, Descriptors::f32(DIM, plain), Descriptors::f32(DIM, enr))
+    (kps, Descriptors::float(DIM, plain).expect("descriptors"), Descriptors::float(DIM, enr).expect("descriptors"))
 }
 
 fn base() -> (Vec<Keypoint>, Vec<f32>, Vec<f32>) {

@@ -17,12 +17,12 @@ fn two_image_map(path: &std::path::Path) -> (MapDb, [Point3<f64>; 3]) {
     for k in 0..2 {
         let img = image(&format!("images/{k:06}.png"), c, k);
         // Keypoint 0 is an unmatched one; keypoints 1..=3 are the points' projections.
-        let mut kps = vec![Keypoint { x: 10.0, y: 20.0, size: 3.0, angle: -1.0 }];
+        let mut kps = vec![Keypoint { x: 10.0, y: 20.0, size: 3.0, angle: -1.0, response: 0.0 }];
         for p in &pts {
             let uv = cam.project(&(img.world_from_camera.inverse() * p)).expect("in front");
-            kps.push(Keypoint { x: uv.x as f32, y: uv.y as f32, size: 4.0, angle: 90.0 });
+            kps.push(Keypoint { x: uv.x as f32, y: uv.y as f32, size: 4.0, angle: 90.0, response: 0.0 });
         }
-        ids.push(db.add_image(&img, &kps, &Descriptors::f32(4, floats(16, k as u32)), None).expect("add"));
+        ids.push(db.add_image(&img, &kps, &Descriptors::float(4, floats(16, k as u32)).expect("descriptors"), None).expect("add"));
     }
     let obs = |j: u32| [(ids[0], j + 1), (ids[1], j + 1)];
     db.add_points(&[

@@ -20,11 +20,12 @@ use ksi_core::{Camera, Class, Pose, Session};
 use ksi_geom::{TriangulationOptions, View, triangulate_track};
 use ksi_mapdb::{Descriptors, ImageId, ImageRecord, MapDb, MapMeta, Observation, Point3dRecord};
 use ksi_match::MatchOptions;
-use nalgebra::{Matrix3, Point2, Vector3};
+use ksi_geom::{fundamental_from_poses, sampson_px};
+use nalgebra::Point2;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::extract::{match_descriptors, to_map_keypoint};
+use crate::extract::match_descriptors;
 use crate::vocab::{VocabOptions, learn_vocabulary};
 use crate::{Extractor, FeatureKind, KsiOptions, MapperError, MaskSource, PairOptions, Result, SiftSettings, input, pairs_from_poses};
 
@@ -212,114 +213,6 @@ fn labels_of(
     }
 }
 
-/// Fundamental matrix taking pixels of camera 1 to epipolar lines of camera 2.
-pub(crate) fn fundamental(c1: &Camera, p1: &Pose, c2: &Camera, p2: &Pose) -> Matrix3<f64> {
-    let cam2_from_cam1 = p2.inverse() * p1;
-    let t = cam2_from_cam1.translation.vector;
-    let tx = Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0);
-    let e = tx * cam2_from_cam1.rotation.to_rotation_matrix().matrix();
-    let k1 = c1.k_matrix().try_inverse().unwrap_or_else(Matrix3::identity);
-    let k2 = c2.k_matrix().try_inverse().unwrap_or_else(Matrix3::identity);
-    k2.transpose() * e * k1
-}
-
-/// Sampson distance (pixels) of a correspondence to the epipolar geometry `f`.
-pub(crate) fn sampson_px(f: &Matrix3<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
-    let x1 = Vector3::new(a.x, a.y, 1.0);
-    let x2 = Vector3::new(b.x, b.y, 1.0);
-    let fx1 = f * x1;
-    let ftx2 = f.transpose() * x2;
-    let num = x2.dot(&fx1);
-    let den = fx1.x * fx1.x + fx1.y * fx1.y + ftx2.x * ftx2.x + ftx2.y * ftx2.y;
-    if den <= 0.0 { f64::INFINITY } else { (num * num / den).sqrt() }
-}
-
-/// Distance between two descriptor rows: L2 for floats, Hamming bits for bytes.
-fn row_distance(a: &Descriptors, i: usize, b: &Descriptors, j: usize) -> f32 {
-    let dim = a.dim;
-    match (a.as_f32(), b.as_f32(), a.as_u8(), b.as_u8()) {
-        (Some(x), Some(y), _, _) => {
-            let (x, y) = (&x[i * dim..(i + 1) * dim], &y[j * dim..(j + 1) * dim]);
-            x.iter().zip(y).map(|(p, q)| (p - q) * (p - q)).sum::<f32>().sqrt()
-        }
-        (_, _, Some(x), Some(y)) => {
-            let (x, y) = (&x[i * dim..(i + 1) * dim], &y[j * dim..(j + 1) * dim]);
-            x.iter().zip(y).map(|(p, q)| (p ^ q).count_ones()).sum::<u32>() as f32
-        }
-        _ => f32::INFINITY,
-    }
-}
-
-/// Guided matching (see [`BuildOptions::guided`]): for each keypoint of A, its nearest and
-/// second-nearest descriptor among B's keypoints within `max_px` (Sampson) of its epipolar line;
-/// kept when the ratio test passes and, with `opts.mutual`, A's keypoint is also the nearest of
-/// B's among A's candidates for it. Returns (one-way ratio passes, kept pairs).
-pub(crate) fn guided_match(
-    ka: &[Point2<f64>],
-    da: &Descriptors,
-    kb: &[Point2<f64>],
-    db: &Descriptors,
-    f: &Matrix3<f64>,
-    max_px: f64,
-    opts: &MatchOptions,
-) -> std::result::Result<(usize, Vec<(u32, u32)>), String> {
-    if da.dim != db.dim || da.dtype() != db.dtype() {
-        return Err(format!("descriptor kinds differ ({} vs {} wide)", da.dim, db.dim));
-    }
-    let (na, nb) = (da.len_elements() / da.dim.max(1), db.len_elements() / db.dim.max(1));
-    if na != ka.len() || nb != kb.len() {
-        return Err(format!("{na}/{nb} descriptor rows for {}/{} keypoints", ka.len(), kb.len()));
-    }
-    let lines_a: Vec<Vector3<f64>> = ka.iter().map(|p| f * Vector3::new(p.x, p.y, 1.0)).collect();
-    let lines_b: Vec<Vector3<f64>> = kb.iter().map(|p| f.transpose() * Vector3::new(p.x, p.y, 1.0)).collect();
-    let max2 = max_px * max_px;
-    // Best of each B keypoint over A (for the mutual check): (distance, index).
-    let mut best_b = vec![(f32::INFINITY, u32::MAX); nb];
-    let mut best_a = vec![(f32::INFINITY, f32::INFINITY, u32::MAX); na];
-    for i in 0..na {
-        let l = lines_a[i];
-        let la2 = l.x * l.x + l.y * l.y;
-        for j in 0..nb {
-            let x2 = Vector3::new(kb[j].x, kb[j].y, 1.0);
-            let num = x2.dot(&l);
-            let lb = lines_b[j];
-            let den = la2 + lb.x * lb.x + lb.y * lb.y;
-            if den <= 0.0 || num * num > max2 * den {
-                continue;
-            }
-            let d = row_distance(da, i, db, j);
-            let e = &mut best_a[i];
-            if d < e.0 {
-                *e = (d, e.0, j as u32);
-            } else if d < e.1 {
-                e.1 = d;
-            }
-            if d < best_b[j].0 {
-                best_b[j] = (d, i as u32);
-            }
-        }
-    }
-    let mut raw = 0;
-    let mut out = Vec::new();
-    for (i, &(d1, d2, j)) in best_a.iter().enumerate() {
-        if j == u32::MAX {
-            continue;
-        }
-        if opts.ratio < 1.0 && d2.is_finite() && d1 >= opts.ratio * d2 {
-            continue;
-        }
-        if opts.max_distance.is_some_and(|m| d1 > m) {
-            continue;
-        }
-        raw += 1;
-        if opts.mutual && best_b[j as usize].1 != i as u32 {
-            continue;
-        }
-        out.push((i as u32, j));
-    }
-    Ok((raw, out))
-}
-
 /// Builds (or, with `opts.resume`, continues) the map of `session_dir` in `map_path`.
 pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, opts: &BuildOptions) -> Result<BuildStats> {
     let t_total = Instant::now();
@@ -423,8 +316,7 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
                         camera: cam_id,
                         world_from_camera: poses[i].world_from_camera,
                     };
-                    let kps: Vec<ksi_mapdb::Keypoint> = f.keypoints.iter().map(to_map_keypoint).collect();
-                    let id = db.add_image(&rec, &kps, &f.plain, f.enriched.as_ref())?;
+                    let id = db.add_image(&rec, &f.keypoints, &f.plain, f.enriched.as_ref())?;
                     let desc = if opts.ksi { f.enriched.clone().unwrap_or_else(|| f.plain.clone()) } else { f.plain.clone() };
                     ImageData {
                         id,
@@ -464,10 +356,11 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
         .par_iter()
         .map(|&(a, b)| {
             let (da, db_) = (&images[a], &images[b]);
-            let f = fundamental(&camera, &da.pose, &camera, &db_.pose);
+            let f = fundamental_from_poses(&camera, &da.pose, &camera, &db_.pose);
             let (raw, m) = if opts.guided {
-                guided_match(&da.keypoints, &da.desc, &db_.keypoints, &db_.desc, &f, opts.max_epipolar_px, &opts.matching)
-                    .map_err(|e| input(format!("matching images {} and {}: {e}", da.id, db_.id)))?
+                let g = ksi_match::guided_match(&da.keypoints, &da.desc, &db_.keypoints, &db_.desc, &f, opts.max_epipolar_px, &opts.matching)
+                    .map_err(|e| MapperError::Match { what: format!("images {} and {}", da.id, db_.id), source: e })?;
+                (g.one_way, g.pairs)
             } else {
                 let m = match_descriptors(&da.desc, &db_.desc, &opts.matching, &format!("images {} and {}", da.id, db_.id))?;
                 (m.len(), m.pairs)
@@ -615,7 +508,7 @@ fn resumed_image(
     pose: Pose,
     opts: &BuildOptions,
 ) -> Result<ImageData> {
-    let kps: Vec<ksi_features::Keypoint> = db.keypoints(id)?.iter().map(crate::extract::from_map_keypoint).collect();
+    let kps = db.keypoints(id)?;
     let desc = db.descriptors(id, opts.ksi)?.ok_or_else(|| {
         input(format!("{}: image {id} has no {} descriptors", db.path().display(), if opts.ksi { "enriched" } else { "plain" }))
     })?;
@@ -624,56 +517,4 @@ fn resumed_image(
     let labels = labels_of(ann.as_ref(), &kps, KsiOptions::default().assign.radius)?;
     let colours = kps.iter().map(|k| colour_at(&rgb, k.x as f64, k.y as f64)).collect();
     Ok(ImageData { id, pose, keypoints: kps.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect(), desc, labels, colours })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nalgebra::{Point3, Translation3, UnitQuaternion};
-
-    #[test]
-    fn sampson_distance_is_zero_for_true_correspondences_and_grows_off_the_line() {
-        let cam = Camera::pinhole(640, 360, 350.0, 350.0, 320.0, 180.0);
-        let p1 = Pose::identity();
-        let p2 = Pose::from_parts(Translation3::new(0.3, 0.05, 0.4), UnitQuaternion::from_euler_angles(0.02, -0.1, 0.03));
-        let f = fundamental(&cam, &p1, &cam, &p2);
-        for xyz in [[0.5, -0.2, 5.0], [-1.0, 0.3, 3.0], [0.1, 0.1, 9.0]] {
-            let w = Point3::from(xyz);
-            let a = cam.project(&(p1.inverse() * w)).expect("in front");
-            let b = cam.project(&(p2.inverse() * w)).expect("in front");
-            assert!(sampson_px(&f, &a, &b) < 1e-6, "true match");
-            let off = Point2::new(b.x, b.y + 10.0);
-            let d = sampson_px(&f, &a, &off);
-            assert!(d > 2.0 && d < 10.01, "10 px off in y: {d}");
-        }
-    }
-
-    #[test]
-    fn guided_matching_keeps_true_matches_that_a_look_alike_off_the_epipolar_line_hides() {
-        let cam = Camera::pinhole(640, 360, 350.0, 350.0, 320.0, 180.0);
-        let p1 = Pose::identity();
-        let p2 = Pose::from_parts(Translation3::new(0.5, 0.0, 0.2), UnitQuaternion::from_euler_angles(0.0, 0.05, 0.0));
-        let f = fundamental(&cam, &p1, &cam, &p2);
-        let world = [[0.5, -0.2, 5.0], [-1.0, 0.3, 3.0], [0.1, 0.4, 9.0], [1.2, 0.1, 6.0]];
-        let ka: Vec<Point2<f64>> = world.iter().map(|w| cam.project(&(p1.inverse() * Point3::from(*w))).expect("front")).collect();
-        let mut kb: Vec<Point2<f64>> = world.iter().map(|w| cam.project(&(p2.inverse() * Point3::from(*w))).expect("front")).collect();
-        // Descriptors: one-hot rows; B gets, for each point, a twin with the same descriptor 40 px
-        // below its true position (a repeated trunk elsewhere in the image).
-        let dim = 8;
-        let row = |k: usize| (0..dim).map(|d| if d == k { 1.0f32 } else { 0.0 }).collect::<Vec<f32>>();
-        let da = Descriptors::f32(dim, (0..4).flat_map(row).collect());
-        let twins: Vec<Point2<f64>> = kb.iter().map(|p| Point2::new(p.x, p.y + 40.0)).collect();
-        kb.extend(twins);
-        let db = Descriptors::f32(dim, (0..8).flat_map(|k| row(k % 4)).collect());
-        let opts = MatchOptions { ratio: 0.8, mutual: true, max_distance: None };
-        // Unguided: every query has two equally good candidates, the ratio test rejects all.
-        let unguided = match_descriptors(&da, &db, &opts, "test").expect("match");
-        assert!(unguided.pairs.is_empty(), "{:?}", unguided.pairs);
-        // Guided: the twin is off the epipolar line, the true match survives.
-        let (raw, m) = guided_match(&ka, &da, &kb, &db, &f, 2.0, &opts).expect("guided");
-        assert_eq!(raw, 4);
-        assert_eq!(m, vec![(0, 0), (1, 1), (2, 2), (3, 3)]);
-        // Mismatched inputs are errors, not panics.
-        assert!(guided_match(&ka[..3], &da, &kb, &db, &f, 2.0, &opts).is_err());
-    }
 }

@@ -299,11 +299,11 @@ impl Extractor {
                         None => (vec![None; keypoints.len()], &[][..], self.ksi.encoder.dim),
                     };
                     let out = ksi_semantic::enrich_float(&raw_f32, dim, &assign, emb, emb_dim, &self.ksi.enrich).map_err(sem_err)?;
-                    Some(Descriptors::f32(self.ksi.enrich.output_dim(dim, emb_dim), out))
+                    Some(Descriptors::float(self.ksi.enrich.output_dim(dim, emb_dim), out).map_err(feat)?)
                 } else {
                     None
                 };
-                (Descriptors::f32(dim, unit), enriched)
+                (Descriptors::float(dim, unit).map_err(feat)?, enriched)
             }
             FeatureKind::Orb => {
                 let enriched = match (&self.code, &sem) {
@@ -312,26 +312,16 @@ impl Extractor {
                         let codes = code.codes(&s.embeddings).map_err(sem_err)?;
                         let out = ksi_semantic::enrich_binary(&raw_u8, dim, &assign, &codes, code.bits() / 8, BinaryFusion::Xor)
                             .map_err(sem_err)?;
-                        Some(Descriptors::u8(dim, out))
+                        Some(Descriptors::binary(dim, out).map_err(feat)?)
                     }
-                    (Some(_), None) => Some(Descriptors::u8(dim, raw_u8.clone())),
+                    (Some(_), None) => Some(Descriptors::binary(dim, raw_u8.clone()).map_err(feat)?),
                     _ => None,
                 };
-                (Descriptors::u8(dim, raw_u8), enriched)
+                (Descriptors::binary(dim, raw_u8).map_err(feat)?, enriched)
             }
         };
         Ok(ImageFeatures { keypoints, plain, enriched, labels })
     }
-}
-
-/// Converts to the map's keypoint record.
-pub(crate) fn to_map_keypoint(k: &Keypoint) -> ksi_mapdb::Keypoint {
-    ksi_mapdb::Keypoint { x: k.x, y: k.y, size: k.size, angle: k.angle }
-}
-
-/// Converts a stored keypoint back.
-pub(crate) fn from_map_keypoint(k: &ksi_mapdb::Keypoint) -> Keypoint {
-    Keypoint { x: k.x, y: k.y, size: k.size, angle: k.angle, response: 0.0 }
 }
 
 /// Matches two descriptor sets of the same kind with MNN + ratio.
@@ -341,10 +331,5 @@ pub(crate) fn match_descriptors(
     opts: &ksi_match::MatchOptions,
     what: &str,
 ) -> Result<ksi_match::Matches> {
-    let err = |e| MapperError::Match { what: what.to_string(), source: e };
-    match (a.as_f32(), b.as_f32(), a.as_u8(), b.as_u8()) {
-        (Some(x), Some(y), _, _) => ksi_match::match_float(x, y, a.dim, opts).map_err(err),
-        (_, _, Some(x), Some(y)) => ksi_match::match_binary(x, y, a.dim, opts).map_err(err),
-        _ => Err(input(format!("matching {what}: float against binary descriptors"))),
-    }
+    ksi_match::match_pair(a, b, opts).map_err(|e| MapperError::Match { what: what.to_string(), source: e })
 }

@@ -188,20 +188,6 @@ struct MapImage {
     rows: Vec<(u32, usize)>,
 }
 
-/// The rows `rows` of `d`, in that order.
-fn select_rows(d: &Descriptors, rows: &[u32]) -> Descriptors {
-    let dim = d.dim;
-    match (d.as_f32(), d.as_u8()) {
-        (Some(x), _) => {
-            Descriptors::f32(dim, rows.iter().flat_map(|&r| x[r as usize * dim..(r as usize + 1) * dim].iter().copied()).collect())
-        }
-        (_, Some(x)) => {
-            Descriptors::u8(dim, rows.iter().flat_map(|&r| x[r as usize * dim..(r as usize + 1) * dim].iter().copied()).collect())
-        }
-        _ => Descriptors::f32(dim, Vec::new()),
-    }
-}
-
 /// A map loaded for localisation.
 pub struct LocalisedMap {
     /// The map's camera.
@@ -256,7 +242,7 @@ impl LocalisedMap {
                 ))
             })?;
             let keypoints: Vec<Point2<f64>> = db.keypoints(s.id)?.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect();
-            let rows_total = desc.len_elements() / desc.dim.max(1);
+            let rows_total = desc.rows();
             let mut rows: Vec<(u32, usize)> = db
                 .observations_of_image(s.id)?
                 .into_iter()
@@ -271,7 +257,7 @@ impl LocalisedMap {
                 name: s.record.name.clone(),
                 pose: s.record.world_from_camera,
                 keypoints,
-                desc: select_rows(&desc, &kps),
+                desc: desc.select_rows(&kps).map_err(|e| input(format!("{path}: image `{}`: {e}", s.record.name)))?,
                 rows,
             });
         }

@@ -35,9 +35,9 @@ impl Default for VocabOptions {
 /// Descriptor rows as floats (bits unpacked for binary descriptors), and the row width.
 fn as_float_rows(d: &Descriptors) -> (Vec<f32>, usize) {
     match (d.as_f32(), d.as_u8()) {
-        (Some(v), _) => (v.to_vec(), d.dim),
-        (_, Some(b)) => (b.iter().flat_map(|&byte| (0..8).map(move |k| ((byte >> k) & 1) as f32)).collect(), d.dim * 8),
-        _ => (Vec::new(), d.dim),
+        (Some(v), _) => (v.to_vec(), d.dim()),
+        (_, Some(b)) => (b.iter().flat_map(|&byte| (0..8).map(move |k| ((byte >> k) & 1) as f32)).collect(), d.dim() * 8),
+        _ => (Vec::new(), d.dim()),
     }
 }
 
@@ -183,7 +183,7 @@ mod tests {
                     v.push(if d == centre { 1.0 } else { 0.0 } + rng.random_range(-0.05f32..0.05));
                 }
             }
-            Descriptors::f32(dim, v)
+            Descriptors::float(dim, v).expect("whole rows")
         };
         let imgs = [image(0, &mut rng), image(3, &mut rng), image(6, &mut rng)];
         let (vocab, globals) =

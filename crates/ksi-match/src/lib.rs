@@ -21,16 +21,20 @@
 //! (kornia's SIFT/ORB matchers) are single-pass one-directional or guided matchers without a
 //! mutual check over a shared distance pass.
 //!
+//! [`guided_match`] restricts the candidates to an epipolar band (COLMAP's guided matching).
+//!
 //! [`match_float_two_pass`] / [`match_binary_two_pass`] give the paper's homogeneous variant
 //! (semantic keypoints against semantic ones, background against background) for the ablation.
 
-use ksi_features::{BinaryFeatures, Descriptors, Features};
+use ksi_features::{BinaryFeatures, Descriptors, DescriptorsRef, Features};
 use rayon::prelude::*;
 
 mod binary;
 mod float;
+mod guided;
 mod two_pass;
 
+pub use guided::{GuidedMatches, guided_match};
 pub use two_pass::{match_binary_two_pass, match_float_two_pass};
 
 /// Errors of matching: the inputs do not describe two compatible descriptor matrices.
@@ -99,7 +103,7 @@ impl Default for MatchOptions {
 }
 
 impl MatchOptions {
-    fn validate(&self) -> Result<(), MatchError> {
+    pub(crate) fn validate(&self) -> Result<(), MatchError> {
         if self.ratio.is_nan() || self.ratio <= 0.0 {
             return Err(MatchError::Option { name: "ratio", message: format!("must be > 0, got {}", self.ratio) });
         }
@@ -307,15 +311,15 @@ fn empty_or_mismatch(query: (usize, usize), train: (usize, usize), opts: &MatchO
 }
 
 /// Matches two descriptor matrices of the same kind and width.
-pub fn match_descriptors(query: Descriptors<'_>, train: Descriptors<'_>, opts: &MatchOptions) -> Result<Matches, MatchError> {
+pub fn match_descriptors(query: DescriptorsRef<'_>, train: DescriptorsRef<'_>, opts: &MatchOptions) -> Result<Matches, MatchError> {
     match (query, train) {
-        (Descriptors::Float { dim: a, data: q }, Descriptors::Float { dim: b, data: t }) => {
+        (DescriptorsRef::Float { dim: a, data: q }, DescriptorsRef::Float { dim: b, data: t }) => {
             if let Some(m) = empty_or_mismatch((q.len(), a), (t.len(), b), opts)? {
                 return Ok(m);
             }
             match_float(q, t, a, opts)
         }
-        (Descriptors::Binary { bytes: a, data: q }, Descriptors::Binary { bytes: b, data: t }) => {
+        (DescriptorsRef::Binary { bytes: a, data: q }, DescriptorsRef::Binary { bytes: b, data: t }) => {
             if let Some(m) = empty_or_mismatch((q.len(), a), (t.len(), b), opts)? {
                 return Ok(m);
             }
@@ -325,11 +329,16 @@ pub fn match_descriptors(query: Descriptors<'_>, train: Descriptors<'_>, opts: &
     }
 }
 
-fn kind(d: &Descriptors<'_>) -> &'static str {
+fn kind(d: &DescriptorsRef<'_>) -> &'static str {
     match d {
-        Descriptors::Float { .. } => "float",
-        Descriptors::Binary { .. } => "binary",
+        DescriptorsRef::Float { .. } => "float",
+        DescriptorsRef::Binary { .. } => "binary",
     }
+}
+
+/// Matches two owned descriptor matrices (the one float/binary dispatch of the suite).
+pub fn match_pair(query: &Descriptors, train: &Descriptors, opts: &MatchOptions) -> Result<Matches, MatchError> {
+    match_descriptors(query.view(), train.view(), opts)
 }
 
 /// Matches two float feature sets (e.g. SIFT, or KSI-enriched SIFT).

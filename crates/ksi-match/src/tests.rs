@@ -174,7 +174,7 @@ fn empty_sets_and_bad_input() {
     let a = Features { keypoints: vec![], descriptors: vec![0.0; 4], dim: 4 };
     let b = Features { keypoints: vec![], descriptors: vec![0.0; 6], dim: 3 };
     assert_eq!(match_features(&a, &b, &o), Err(MatchError::DimensionMismatch { query: 4, train: 3 }));
-    let e = match_descriptors(a.descriptors_ref(), Descriptors::Binary { bytes: 4, data: &[0; 4] }, &o).expect_err("kind");
+    let e = match_descriptors(a.descriptors_ref(), ksi_features::DescriptorsRef::Binary { bytes: 4, data: &[0; 4] }, &o).expect_err("kind");
     assert!(matches!(e, MatchError::KindMismatch { .. }));
     assert!(match_float(&[1.0], &[1.0], 1, &MatchOptions { ratio: 0.0, ..o }).is_err());
     assert!(match_float(&[1.0], &[1.0], 1, &MatchOptions { ratio: f32::NAN, ..o }).is_err());

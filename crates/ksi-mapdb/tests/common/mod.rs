@@ -41,7 +41,7 @@ pub fn floats(n: usize, seed: u32) -> Vec<f32> {
 pub fn keypoints(n: usize, seed: u32) -> Vec<Keypoint> {
     floats(n * 4, seed)
         .chunks(4)
-        .map(|c| Keypoint { x: c[0] * 600.0 + 300.0, y: c[1] * 300.0 + 150.0, size: c[2].abs() * 10.0, angle: c[3] * 360.0 })
+        .map(|c| Keypoint { x: c[0] * 600.0 + 300.0, y: c[1] * 300.0 + 150.0, size: c[2].abs() * 10.0, angle: c[3] * 360.0, response: 0.0 })
         .collect()
 }
 
@@ -81,8 +81,8 @@ pub fn small_map(path: &std::path::Path, n: usize) -> (MapDb, Vec<ImageId>) {
     let mut ids = Vec::new();
     for k in 0..3 {
         let kps = keypoints(n, k as u32);
-        let plain = Descriptors::f32(8, floats(n * 8, 100 + k as u32));
-        let enr = Descriptors::f32(8, floats(n * 8, 200 + k as u32));
+        let plain = Descriptors::float(8, floats(n * 8, 100 + k as u32)).expect("descriptors");
+        let enr = Descriptors::float(8, floats(n * 8, 200 + k as u32)).expect("descriptors");
         let id = db.add_image(&image(&format!("images/{k:06}.png"), cam, k), &kps, &plain, (k < 2).then_some(&enr)).expect("add image");
         ids.push(id);
     }

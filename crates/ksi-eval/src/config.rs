@@ -224,6 +224,8 @@ pub struct EvalOptions {
     pub progress: bool,
     /// Frames decoded and described at once per session (bounds memory; >= 2).
     pub window: usize,
+    /// The float rows' features and the matcher (default SIFT and MNN).
+    pub pipeline: crate::run::Pipeline,
 }
 
 impl Default for EvalOptions {
@@ -248,6 +250,7 @@ impl Default for EvalOptions {
             require_geometry: false,
             progress: false,
             window: 8,
+            pipeline: crate::run::Pipeline::default(),
         }
     }
 }

@@ -30,7 +30,7 @@ mod stability;
 
 pub use config::{ConfigSpec, DEFAULT_SMOOTHING, Descriptor, EncoderKind, EvalOptions, Ksi, SharedEncoder, Variants};
 pub use report::{ConfigRow, EvalReport, MonthResult, Settings};
-pub use run::{eval_matching, eval_matching_cmd, eval_matching_cmd_with};
+pub use run::{Pipeline, eval_matching, eval_matching_cmd, eval_matching_cmd_with};
 pub use score::{MatchCounts, PairGeometry, Side, reprojection_error, score_matches};
 pub use stability::{StabilityRow, embedding_stability, stability_markdown};
 

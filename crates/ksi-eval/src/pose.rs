@@ -28,7 +28,8 @@ use ksi_core::{Pose, Session};
 use ksi_features::Keypoint;
 use ksi_geom::{ErrorStats, RelPoseOptions};
 use ksi_match::{match_binary, match_float};
-use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode, enrich_float, l2_normalize};
+use ksi_extract::{ExtractOptions, Extractor, FeatureKind, KsiFusion, enrich, plain_descriptors};
+use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode};
 use nalgebra::Point2;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -175,56 +176,38 @@ struct Ctx<'a> {
     configs: Vec<ConfigSpec>,
     encoder: RandomProjectionEncoder,
     code: SignCode,
+    /// SIFT or ORB, without KSI (the rows enrich).
+    features: Extractor,
 }
 
 /// Describes frame `i`: the same steps as the matching experiment's frame loader.
 fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<Frame> {
     let opts = &ctx.opts.base;
     let name = || format!("{}: frame {i} ({})", s.root().display(), s.meta.frames[i].image);
-    let gray = image::DynamicImage::ImageRgb8(s.read_image(i).with_context(name)?).to_luma8();
+    let rgb = s.read_image(i).with_context(name)?;
     let needs_sem = ctx.configs.iter().any(ConfigSpec::uses_ksi);
     let sem = match needs_sem.then(|| s.read_annotations(i)).transpose().with_context(name)?.flatten() {
         Some(a) => Some(SemanticImage::from_annotations(&a, &opts.classes, &ctx.encoder).with_context(name)?),
         None => None,
     };
+    let raw = ctx.features.local(&rgb, &name())?;
+    let instance = sem.as_ref().map_or_else(|| vec![None; raw.keypoints.len()], |se| se.assign(&raw.keypoints, &opts.assign));
+    let (emb, emb_dim) = sem.as_ref().map_or((&[][..], opts.encoder.dim), |se| (&se.embeddings[..], se.dim));
     let mut descs = Vec::with_capacity(ctx.configs.len());
-    let keypoints = match ctx.opts.descriptor {
-        Descriptor::Sift => {
-            let raw = ksi_features::sift(&gray, &opts.sift).with_context(name)?;
-            let instance = sem.as_ref().map_or_else(|| vec![None; raw.keypoints.len()], |se| se.assign(&raw.keypoints, &opts.assign));
-            for c in &ctx.configs {
-                descs.push(match c.ksi {
-                    Ksi::Float(eo) => {
-                        let (emb, emb_dim) = sem.as_ref().map_or((&[][..], opts.encoder.dim), |se| (&se.embeddings[..], se.dim));
-                        let out = enrich_float(&raw.descriptors, raw.dim, &instance, emb, emb_dim, &eo).with_context(name)?;
-                        FrameDesc::Float(out, eo.output_dim(raw.dim, emb_dim))
-                    }
-                    _ => {
-                        // Plain rows match unit descriptors, as in the matching experiment.
-                        let mut d = raw.descriptors.clone();
-                        d.chunks_exact_mut(raw.dim.max(1)).for_each(l2_normalize);
-                        FrameDesc::Float(d, raw.dim)
-                    }
-                });
-            }
-            raw.keypoints
-        }
-        Descriptor::Orb => {
-            let f = ksi_features::orb(&gray, &opts.orb).with_context(name)?;
-            let instance = sem.as_ref().map_or_else(|| vec![None; f.keypoints.len()], |se| se.assign(&f.keypoints, &opts.assign));
-            for c in &ctx.configs {
-                descs.push(match c.ksi {
-                    Ksi::Binary(fusion) => {
-                        let emb = sem.as_ref().map(|se| &se.embeddings[..]);
-                        let (out, bytes) = ctx.code.enrich(&f.descriptors, f.bytes, &instance, emb, fusion).with_context(name)?;
-                        FrameDesc::Binary(out, bytes)
-                    }
-                    _ => FrameDesc::Binary(f.descriptors.clone(), f.bytes),
-                });
-            }
-            f.keypoints
-        }
-    };
+    for c in &ctx.configs {
+        let d = match c.ksi {
+            Ksi::Float(eo) => enrich(&raw.raw, &instance, emb, emb_dim, KsiFusion::Float(eo), &name())?,
+            Ksi::Binary(fusion) => enrich(&raw.raw, &instance, emb, emb_dim, KsiFusion::Binary(&ctx.code, fusion), &name())?,
+            // Plain rows match unit float descriptors, as in the matching experiment.
+            Ksi::Off => plain_descriptors(&raw.raw),
+        };
+        descs.push(match (d.as_f32(), d.as_u8()) {
+            (Some(v), _) => FrameDesc::Float(v.to_vec(), d.dim()),
+            (_, Some(v)) => FrameDesc::Binary(v.to_vec(), d.dim()),
+            _ => bail!("internal: descriptors of no kind"),
+        });
+    }
+    let keypoints = raw.keypoints;
     Ok(Frame { keypoints, descs })
 }
 
@@ -326,7 +309,14 @@ pub fn eval_pose(sessions: &[PathBuf], out_dir: Option<&Path>, opts: &PoseOption
         sessions.iter().map(|p| Session::open(p).with_context(|| format!("opening session {}", p.display()))).collect::<Result<_>>()?;
     let encoder = RandomProjectionEncoder::new(opts.base.encoder).context("building the mask encoder")?;
     let code = SignCode::new(opts.base.encoder.dim, 256, opts.base.sign_code_seed).context("building the sign code")?;
-    let ctx = Ctx { opts, configs, encoder, code };
+    let kind = match opts.descriptor {
+        Descriptor::Sift => FeatureKind::Sift,
+        Descriptor::Orb => FeatureKind::Orb,
+    };
+    let eo =
+        ExtractOptions { sift: opts.base.sift, orb: opts.base.orb, ..ExtractOptions::new(kind, opts.base.sift.max_keypoints) };
+    let features = Extractor::new(eo.with_ksi(false))?;
+    let ctx = Ctx { opts, configs, encoder, code, features };
     let used = |s: &Session| if opts.frames_limit > 0 { s.len().min(opts.frames_limit) } else { s.len() };
     let total: usize = opened.iter().map(|s| used(s).saturating_sub(1) * ctx.configs.len()).sum();
     let pb = if opts.progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };

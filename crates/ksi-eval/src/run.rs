@@ -9,21 +9,62 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ksi_core::image_io::DepthImage;
 use ksi_core::{Pose, Session};
-use ksi_features::{BinaryFeatures, Features};
+use ksi_extract::{ExtractOptions, Extractor, FeatureKind, KsiFusion, LocalFeatures, enrich, plain_descriptors};
+use ksi_features::{BinaryFeatures, Descriptors, Features};
 use ksi_match::{match_binary, match_binary_two_pass, match_float, match_float_two_pass};
-use ksi_semantic::{MaskEncoder, RandomProjectionEncoder, SemanticImage, SignCode, enrich_float, l2_normalize};
+use ksi_semantic::{MaskEncoder, RandomProjectionEncoder, SemanticImage, SignCode};
 use rayon::prelude::*;
 
 use crate::config::{Descriptor, EncoderKind, EvalOptions, Ksi};
 use crate::report::{EvalReport, MonthResult};
 use crate::score::{MatchCounts, PairGeometry, Side, score_matches};
 
+/// Which features the float rows use and which matcher every non-two-pass float row uses:
+/// SIFT and MNN by default (the paper's rows), or a learned ONNX extractor
+/// (`--features aliked --extractor-model m.onnx`) and LightGlue (`--matcher lightglue
+/// --matcher-model lg.onnx`). Row names then say which.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pipeline {
+    /// Float features: `Sift` or a learned kind.
+    pub float_features: FeatureKind,
+    /// The learned extractor's model.
+    pub extractor_model: Option<PathBuf>,
+    /// Matcher of the float rows.
+    pub matcher: ksi_extract::MatcherKind,
+    /// The LightGlue model.
+    pub matcher_model: Option<PathBuf>,
+}
+
+impl Default for Pipeline {
+    fn default() -> Self {
+        Self { float_features: FeatureKind::Sift, extractor_model: None, matcher: ksi_extract::MatcherKind::Mnn, matcher_model: None }
+    }
+}
+
+impl Pipeline {
+    /// Renames the float rows of a report after the features and matcher in use.
+    fn relabel(&self, report: &mut EvalReport) {
+        let features = self.float_features.name().to_uppercase();
+        let lightglue = self.matcher == ksi_extract::MatcherKind::Lightglue;
+        for row in report.configs.iter_mut().filter(|r| r.descriptor == Descriptor::Sift.label()) {
+            if self.float_features != FeatureKind::Sift {
+                row.name = row.name.replacen("SIFT", &features, 1);
+                row.descriptor = features.clone();
+            }
+            if lightglue && !row.matcher.contains("2-pass") {
+                row.name = row.name.replacen("MNN", "LightGlue", 1);
+                row.matcher = "LightGlue (ONNX)".into();
+            }
+        }
+    }
+}
+
 /// Descriptors of one frame for one configuration.
 enum Desc {
     /// The frame's plain descriptors of the configuration's kind.
     Base,
-    Float(Vec<f32>, usize),
-    Binary(Vec<u8>, usize),
+    /// KSI-enriched descriptors.
+    Enriched(Descriptors),
 }
 
 /// Everything a pair needs from one frame.
@@ -53,13 +94,13 @@ impl FrameData {
     /// Descriptor buffer and row width of configuration `c`.
     fn float(&self, c: usize) -> (&[f32], usize) {
         match &self.descs[c] {
-            Desc::Float(v, d) => (v, *d),
+            Desc::Enriched(d) if d.as_f32().is_some() => (d.as_f32().unwrap_or_default(), d.dim()),
             _ => self.sift.as_ref().map_or((&[][..], 128), |f| (&f.descriptors[..], f.dim)),
         }
     }
     fn binary(&self, c: usize) -> (&[u8], usize) {
         match &self.descs[c] {
-            Desc::Binary(v, b) => (v, *b),
+            Desc::Enriched(d) if d.as_u8().is_some() => (d.as_u8().unwrap_or_default(), d.dim()),
             _ => self.orb.as_ref().map_or((&[][..], 32), |f| (&f.descriptors[..], f.bytes)),
         }
     }
@@ -72,14 +113,18 @@ struct Ctx<'a> {
     code: SignCode,
     /// The trained encoder and its sign code, when a row uses it.
     trained: Option<(&'a dyn MaskEncoder, SignCode)>,
-    need_sift: bool,
-    need_orb: bool,
+    /// The float-descriptor rows' extractor (SIFT, or a learned one), when a row needs it.
+    float_features: Option<Extractor>,
+    /// The binary rows' extractor (ORB), when a row needs it.
+    binary_features: Option<Extractor>,
+    /// LightGlue for the float rows matched in one pass.
+    lightglue: Option<ksi_extract::Matcher>,
 }
 
 fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
     let opts = ctx.opts;
     let name = || format!("{}: frame {i} ({})", s.root().display(), s.meta.frames[i].image);
-    let gray = image::DynamicImage::ImageRgb8(s.read_image(i).with_context(name)?).to_luma8();
+    let rgb = s.read_image(i).with_context(name)?;
     let ann = s.read_annotations(i).with_context(name)?;
     // Each mask is decoded once and encoded once per encoder in use.
     let (sem, sem_trained) = match &ann {
@@ -98,13 +143,25 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
     // Raw descriptors are kept for enrichment (so that the KN switch means what it says); the
     // plain baseline matches unit descriptors, like the enriched ones (ratio test and MNN are
     // unchanged by a common scale; this only removes per-keypoint norm differences).
-    let sift_raw = if ctx.need_sift { Some(ksi_features::sift(&gray, &opts.sift).with_context(name)?) } else { None };
-    let sift = sift_raw.as_ref().map(|f| {
-        let mut n = f.clone();
-        n.descriptors.chunks_exact_mut(f.dim.max(1)).for_each(l2_normalize);
-        n
+    let local = |ex: &Option<Extractor>| -> Result<Option<LocalFeatures>> {
+        Ok(match ex {
+            Some(e) => Some(e.local(&rgb, &name())?),
+            None => None,
+        })
+    };
+    let sift_raw = local(&ctx.float_features)?;
+    let sift = sift_raw.as_ref().map(|f| Features {
+        keypoints: f.keypoints.clone(),
+        descriptors: plain_descriptors(&f.raw).as_f32().unwrap_or_default().to_vec(),
+        dim: f.raw.dim(),
     });
-    let orb = if ctx.need_orb { Some(ksi_features::orb(&gray, &opts.orb).with_context(name)?) } else { None };
+    let orb_raw = local(&ctx.binary_features)?;
+    let orb = orb_raw.as_ref().map(|f| BinaryFeatures {
+        keypoints: f.keypoints.clone(),
+        octaves: Vec::new(),
+        descriptors: f.raw.as_u8().unwrap_or_default().to_vec(),
+        bytes: f.raw.dim(),
+    });
     let assign = |kps: &[ksi_features::Keypoint]| match &sem {
         Some(se) => se.assign(kps, &opts.assign),
         None => vec![None; kps.len()],
@@ -125,16 +182,14 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
         let d = match (c.ksi, sem_c) {
             (Ksi::Off, _) => Desc::Base,
             (Ksi::Float(eo), se) => {
-                let f = sift_raw.as_ref().context("internal: SIFT features missing")?;
+                let f = sift_raw.as_ref().context("internal: float features missing")?;
                 let (emb, emb_dim) = se.as_ref().map_or((&[][..], dim_c), |se| (&se.embeddings[..], se.dim));
-                let out = enrich_float(&f.descriptors, f.dim, &sift_instance, emb, emb_dim, &eo).with_context(name)?;
-                Desc::Float(out, eo.output_dim(f.dim, emb_dim))
+                Desc::Enriched(enrich(&f.raw, &sift_instance, emb, emb_dim, KsiFusion::Float(eo), &name())?)
             }
             (Ksi::Binary(fusion), se) => {
-                let f = orb.as_ref().context("internal: ORB features missing")?;
-                let emb = se.as_ref().map(|se| &se.embeddings[..]);
-                let (out, bytes) = code_c.enrich(&f.descriptors, f.bytes, &orb_instance, emb, fusion).with_context(name)?;
-                Desc::Binary(out, bytes)
+                let f = orb_raw.as_ref().context("internal: ORB features missing")?;
+                let emb = se.as_ref().map_or(&[][..], |se| &se.embeddings[..]);
+                Desc::Enriched(enrich(&f.raw, &orb_instance, emb, dim_c, KsiFusion::Binary(code_c, fusion), &name())?)
             }
         };
         descs.push(d);
@@ -173,10 +228,18 @@ fn score_pair(ctx: &Ctx<'_>, s: &Session, a: &FrameData, b: &FrameData, pa: Opti
                     if da != db {
                         bail!("configuration {}: descriptor widths {da} and {db} differ", spec.name());
                     }
-                    if spec.two_pass {
-                        match_float_two_pass(qa, tb, da, &flags(a), &flags(b), &opts.matching)?
-                    } else {
-                        match_float(qa, tb, da, &opts.matching)?
+                    match (&ctx.lightglue, a.sift.as_ref(), b.sift.as_ref()) {
+                        _ if spec.two_pass => match_float_two_pass(qa, tb, da, &flags(a), &flags(b), &opts.matching)?,
+                        (Some(lg), Some(fa), Some(fb)) => {
+                            let (xa, xb) = (Descriptors::float(da, qa.to_vec())?, Descriptors::float(db, tb.to_vec())?);
+                            let size = (s.camera().width, s.camera().height);
+                            lg.match_pair(
+                                ksi_extract::MatchSide { keypoints: &fa.keypoints, descriptors: &xa, size },
+                                ksi_extract::MatchSide { keypoints: &fb.keypoints, descriptors: &xb, size },
+                                spec.name().as_str(),
+                            )?
+                        }
+                        _ => match_float(qa, tb, da, &opts.matching)?,
                     }
                 }
                 Descriptor::Orb => {
@@ -303,6 +366,19 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
         sessions.iter().map(|p| Session::open(p).with_context(|| format!("opening session {}", p.display()))).collect::<Result<_>>()?;
     let need_sift = opts.configs.iter().any(|c| c.descriptor == Descriptor::Sift);
     let need_orb = opts.configs.iter().any(|c| c.descriptor == Descriptor::Orb);
+    // One extractor per descriptor kind, without KSI: the rows enrich with their own encoders.
+    let extractor = |kind: FeatureKind| -> Result<Extractor> {
+        let eo = ExtractOptions { sift: opts.sift, orb: opts.orb, ..ExtractOptions::new(kind, opts.sift.max_keypoints) }
+            .with_ksi(false)
+            .with_model(opts.pipeline.extractor_model.clone());
+        Ok(Extractor::new(eo)?)
+    };
+    let float_features = if need_sift { Some(extractor(opts.pipeline.float_features)?) } else { None };
+    let lightglue = match opts.pipeline.matcher {
+        ksi_extract::MatcherKind::Mnn => None,
+        kind => Some(ksi_extract::Matcher::new(kind, opts.matching, opts.pipeline.matcher_model.as_deref())?),
+    };
+    let binary_features = if need_orb { Some(extractor(FeatureKind::Orb)?) } else { None };
     let encoder = RandomProjectionEncoder::new(opts.encoder).context("building the mask encoder")?;
     let code_bits = opts.orb_code_bits();
     let code = SignCode::new(opts.encoder.dim, code_bits, opts.sign_code_seed).context("building the sign code")?;
@@ -315,7 +391,7 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
     } else {
         None
     };
-    let ctx = Ctx { opts, encoder, code, trained, need_sift, need_orb };
+    let ctx = Ctx { opts, encoder, code, trained, float_features, binary_features, lightglue };
     let total: usize = opened.iter().map(|s| pair_count(frames_used(s, opts), opts.pair_step)).sum();
     let pb = if opts.progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
     pb.set_style(
@@ -329,7 +405,9 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
         months.push(eval_session(&ctx, s, &pb)?);
     }
     pb.finish_and_clear();
-    Ok(EvalReport::new(opts, months))
+    let mut report = EvalReport::new(opts, months);
+    opts.pipeline.relabel(&mut report);
+    Ok(report)
 }
 
 /// Runs [`eval_matching`] with the default configurations (the paper's four rows) on at most

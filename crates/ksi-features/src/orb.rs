@@ -21,7 +21,7 @@ pub const ORB_MIN_SIDE: u32 = 64;
 const PATCH: f32 = 31.0;
 
 /// ORB options.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OrbOptions {
     /// Keep at most this many keypoints, distributed over the pyramid (must be >= 1; a hard cap).
     pub max_keypoints: usize,

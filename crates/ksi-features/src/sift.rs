@@ -14,7 +14,7 @@ use crate::{FeatureError, Features, Keypoint};
 const SIFT_MIN_SIDE: u32 = 16;
 
 /// SIFT options.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SiftOptions {
     /// Keep at most this many keypoints (strongest first); 0 = all.
     pub max_keypoints: usize,

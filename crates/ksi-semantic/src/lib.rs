@@ -32,6 +32,10 @@ pub use enrich::{BinaryFusion, EnrichOptions, Fusion, SignCode, enrich_binary, e
 pub use raster::{ClassSet, InstanceRaster};
 pub use semantic_image::{Overlap, SemanticImage, SemanticInstance};
 
+/// Blur radius (grid cells) of the random-projection encoder used by default by the matching
+/// experiment, the mapper and the localiser (16 cells = 80 px at 640 wide).
+pub const DEFAULT_SMOOTHING: usize = 16;
+
 /// Errors of the semantic stage; each names the input at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum SemanticError {

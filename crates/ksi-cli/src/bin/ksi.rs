@@ -219,6 +219,8 @@ enum EvalCmd {
         /// A trained ONNX mask encoder (`ksi train-encoder`): adds the AE rows next to RP.
         #[arg(long)]
         encoder: Option<PathBuf>,
+        #[command(flatten)]
+        pipeline: ksi_cli::mapper_cmd::PipelineArgs,
     },
     /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
     Pose(ksi_cli::pose_cmd::PoseArgs),
@@ -439,8 +441,9 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder } } => {
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder, pipeline } } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
+            opts.pipeline = pipeline.eval_pipeline()?;
             opts.trained_encoder = encoder.as_deref().map(ksi_cli::encoder_cmd::load_trained_encoder).transpose()?;
             opts.matching.ratio = ratio;
             opts.encoder.smoothing = smooth;

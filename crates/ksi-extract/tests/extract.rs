@@ -1,0 +1,98 @@
+//! The one extractor on every feature kind, and the one matcher (MNN and a LightGlue-shaped
+//! model), on a small synthetic frame and on the small ONNX models ksi-onnx's tests build.
+
+#[path = "../../ksi-onnx/tests/common/mod.rs"]
+mod common;
+
+use std::path::Path;
+
+use common::{GlueLayout, glue_model, superpoint_heads_model};
+use image::RgbImage;
+use ksi_extract::{ExtractOptions, Extractor, FeatureKind, MatchSide, Matcher, MatcherKind};
+use ksi_features::DType;
+use ksi_match::MatchOptions;
+
+/// Frame 0 and 1 of a small March world, with their annotations.
+fn frames(dir: &Path) -> (ksi_core::Session, Vec<(RgbImage, Option<ksi_core::ImageAnnotations>)>) {
+    let cfg = ksi_sim::SimConfig {
+        months: vec![ksi_sim::Month::March],
+        width: 320,
+        height: 180,
+        loop_length: 24.0,
+        frame_spacing: 0.5,
+        max_frames: 2,
+        mcap: false,
+        ..ksi_sim::SimConfig::default()
+    };
+    let w = ksi_sim::write_world(&cfg, dir, false).expect("world");
+    let s = ksi_core::Session::open(&w.sessions[0].1).expect("session");
+    let f = (0..2).map(|i| (s.read_image(i).expect("image"), s.read_annotations(i).expect("annotations"))).collect();
+    (s, f)
+}
+
+#[test]
+fn every_feature_kind_gives_plain_and_ksi_rows_for_every_keypoint() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (_, frames) = frames(tmp.path());
+    let model = tmp.path().join("sp.onnx");
+    std::fs::write(&model, superpoint_heads_model(16, 3)).expect("write model");
+    for kind in FeatureKind::ALL {
+        let opts = ExtractOptions::new(kind, 300).with_model(kind.is_learned().then(|| model.clone()));
+        let ex = Extractor::new(opts).unwrap_or_else(|e| panic!("{kind}: {e}"));
+        let (rgb, ann) = &frames[0];
+        let f = ex.extract(rgb, ann.as_ref(), "frame 0").unwrap_or_else(|e| panic!("{kind}: {e}"));
+        let n = f.keypoints.len();
+        assert!(n > 20 && n <= 300, "{kind}: {n} keypoints");
+        assert_eq!(f.plain.rows(), n, "{kind}");
+        assert_eq!(f.plain.dim(), ex.descriptor_dim(), "{kind}");
+        assert_eq!(f.plain.dtype(), if kind == FeatureKind::Orb { DType::U8 } else { DType::F32 }, "{kind}");
+        let e = f.enriched.as_ref().expect("KSI on by default");
+        assert_eq!((e.rows(), e.dim()), (n, f.plain.dim()), "{kind}");
+        assert_eq!(f.labels.len(), n);
+        // Keypoints on trunks get a label and a different descriptor; background keeps its own.
+        let on = f.labels.iter().filter(|l| l.is_some()).count();
+        assert!(on > 0, "{kind}: no keypoint on an instance");
+        if let (Some(p), Some(q)) = (f.plain.as_f32(), e.as_f32()) {
+            assert!(p.iter().all(|v| v.is_finite()) && q.iter().all(|v| v.is_finite()));
+            assert_ne!(p, q, "{kind}: KSI changed nothing");
+        }
+        // Without masks KSI leaves float rows equal to the plain ones (up to normalisation).
+        let bare = ex.extract(rgb, None, "frame 0").expect("no masks");
+        assert!(bare.labels.iter().all(Option::is_none));
+    }
+    assert!(Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 100)).is_err(), "a learned kind without a model is an error");
+}
+
+#[test]
+fn lightglue_and_mnn_are_choices_of_the_one_matcher() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (s, frames) = frames(tmp.path());
+    let ex_model = tmp.path().join("sp.onnx");
+    std::fs::write(&ex_model, superpoint_heads_model(16, 3)).expect("write");
+    let glue = tmp.path().join("glue.onnx");
+    std::fs::write(&glue, glue_model(16, 0.0, 10.0, 0.05, GlueLayout::Pairs)).expect("write");
+    let ex = Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 300).with_model(Some(ex_model)).with_ksi(false)).expect("extractor");
+    let f: Vec<_> = frames.iter().map(|(rgb, ann)| ex.extract(rgb, ann.as_ref(), "frame").expect("extract")).collect();
+    let size = (s.camera().width, s.camera().height);
+    let side = |k: usize| MatchSide { keypoints: &f[k].keypoints, descriptors: &f[k].plain, size };
+    let mnn = Matcher::new(MatcherKind::Mnn, MatchOptions::default(), None).expect("mnn");
+    let lg = Matcher::new(MatcherKind::Lightglue, MatchOptions::default(), Some(&glue)).expect("lightglue");
+    assert_eq!(lg.kind(), MatcherKind::Lightglue);
+    let a = mnn.match_pair(side(0), side(1), "0-1").expect("mnn");
+    let b = lg.match_pair(side(0), side(1), "0-1").expect("lightglue");
+    assert!(!b.is_empty(), "the glue model matches consecutive frames");
+    // Self-matching with LightGlue's dual softmax and no keypoint term: mostly the identity
+    // (rows with equal descriptors, e.g. on flat sky, may pair with a twin).
+    let own = lg.match_pair(side(0), side(0), "0-0").expect("self");
+    let identity = own.pairs.iter().filter(|(i, j)| i == j).count();
+    assert!(identity * 2 > own.len() && identity > 0, "{identity} of {} self matches are the identity", own.len());
+    assert!(b.distances.iter().all(|d| (0.0..=1.0).contains(d)), "LightGlue distances are 1 - score");
+    assert!(a.pairs.iter().all(|&(i, j)| (i as usize) < f[0].keypoints.len() && (j as usize) < f[1].keypoints.len()));
+    // Binary descriptors are refused by LightGlue with an error naming the pair.
+    let orb = Extractor::new(ExtractOptions::new(FeatureKind::Orb, 200).with_ksi(false)).expect("orb");
+    let o = orb.extract(&frames[0].0, None, "frame 0").expect("orb");
+    let os = MatchSide { keypoints: &o.keypoints, descriptors: &o.plain, size };
+    let e = lg.match_pair(os, os, "orb pair").expect_err("binary");
+    assert!(e.to_string().contains("orb pair"), "{e}");
+    assert!(Matcher::new(MatcherKind::Lightglue, MatchOptions::default(), None).is_err());
+}

@@ -1,5 +1,7 @@
--- KSI map database, schema version 2 (v2 added `vocabulary` and `global_descriptors`; v1 files are
--- refused with a message asking to rebuild the map).
+-- KSI map database, schema version 3 (v2 added `vocabulary` and `global_descriptors`; v3 the build
+-- stages' tables `build`, `keypoint_info`, `pairs`, `matches` and `tracks`, replacing the string
+-- metadata keys `build_state`, `build_options` and `feature_options`; older files are refused with
+-- a message asking to rebuild the map).
 --
 -- One SQLite file per reference map (`ksi-map build march/` -> `march.map.db`), written and read
 -- by the `ksi-mapdb` crate, which executes this file verbatim when it creates a map.
@@ -14,10 +16,10 @@
 -- is the centre of the top-left pixel). All blobs are little-endian and row-major.
 
 PRAGMA application_id = 1263749453; -- 0x4B53494D, "KSIM"
-PRAGMA user_version = 2;
+PRAGMA user_version = 3;
 
 -- Key/value metadata. Keys written by ksi-mapdb:
---   schema_version   "2"
+--   schema_version   "3"
 --   feature_type     e.g. "sift", "orb"
 --   descriptor_dim   e.g. "128"
 --   ksi_params       JSON object (class list, alpha, ... as the mapper chose)
@@ -25,12 +27,7 @@ PRAGMA user_version = 2;
 --   tool_version     e.g. "ksi-map 0.1.0"
 --   source_session   the session folder the map was built from
 --   created_unix     seconds since 1970 when the file was created
--- Keys written by ksi-mapper (`ksi-map build`):
---   build_state      "features" while images are being added, "points" once matching and
---                    triangulation have committed, "complete" once the vocabulary is stored
---   build_options    JSON of the build options (a resumed build must use the same ones)
---   feature_options  JSON of the SIFT settings, e.g. {"first_octave":-1,"contrast_threshold":0.04};
---                    `ksi-loc` extracts queries with the same ones (absent: those defaults)
+-- The build options and state are not metadata keys but the typed `build` table below.
 CREATE TABLE metadata (
     key   TEXT PRIMARY KEY NOT NULL,
     value TEXT NOT NULL
@@ -130,4 +127,54 @@ CREATE TABLE global_descriptors (
     image_id INTEGER PRIMARY KEY REFERENCES images(id) ON DELETE CASCADE,
     dim      INTEGER NOT NULL CHECK (dim > 0),
     data     BLOB    NOT NULL CHECK (length(data) = 4 * dim)
+);
+
+-- ---------------------------------------------------------------- build stages (v3)
+-- `ksi-map build` runs six stages (extract, pairs, match, tracks, triangulate, vocabulary); each
+-- persists its output here (or in the tables above) in one transaction, and the build record
+-- names the last completed one, so that an interrupted build resumes at the next stage and
+-- `ksi-map build --from STAGE` re-runs from STAGE on an existing map.
+
+-- The build record (at most one row): `options` is the JSON of ksi_mapdb::BuildParams (feature
+-- kind, KSI on/off, keypoints per image, frames, SIFT settings, learned model path); `completed`
+-- the last completed stage, NULL while the extraction runs.
+CREATE TABLE build (
+    id        INTEGER PRIMARY KEY CHECK (id = 1),
+    completed TEXT CHECK (completed IN ('extract', 'pairs', 'match', 'tracks', 'triangulate', 'vocabulary')),
+    options   TEXT NOT NULL
+);
+
+-- Per keypoint (same order as the keypoints blob): the class (ksi_core::Class index, 255 = none)
+-- of the instance it lies on, the image colour under it (r, g, b) and the instance's track id
+-- (u64 LE, 2^64 - 1 = none): 12 bytes each. Written by the extract stage, read by triangulate.
+CREATE TABLE keypoint_info (
+    image_id INTEGER PRIMARY KEY REFERENCES images(id) ON DELETE CASCADE,
+    count    INTEGER NOT NULL CHECK (count >= 0),
+    data     BLOB    NOT NULL CHECK (length(data) = 12 * count)
+);
+
+-- Image pairs to match (the pairs stage: k nearest camera centres, viewing angle below 30 deg).
+CREATE TABLE pairs (
+    image_id1 INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    image_id2 INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    PRIMARY KEY (image_id1, image_id2)
+);
+
+-- Verified matches of each pair (the match stage): `raw` matches before the epipolar check,
+-- `count` kept ones as (keypoint of image 1, keypoint of image 2) u32 LE pairs.
+CREATE TABLE matches (
+    image_id1 INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    image_id2 INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    raw       INTEGER NOT NULL CHECK (raw >= 0),
+    count     INTEGER NOT NULL CHECK (count >= 0),
+    data      BLOB    NOT NULL CHECK (length(data) = 8 * count),
+    PRIMARY KEY (image_id1, image_id2)
+);
+
+-- Tracks (the tracks stage): `count` >= 2 observations as (image id i64 LE, keypoint u32 LE),
+-- 12 bytes each, one per image.
+CREATE TABLE tracks (
+    id    INTEGER PRIMARY KEY,
+    count INTEGER NOT NULL CHECK (count >= 2),
+    data  BLOB    NOT NULL CHECK (length(data) = 12 * count)
 );

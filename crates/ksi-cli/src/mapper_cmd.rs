@@ -7,7 +7,53 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use ksi_mapdb::MapDb;
 use ksi_mapper::world::WorldInfo;
-use ksi_mapper::{AnnotationMasks, BuildOptions, FeatureKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus, SiftSettings};
+use ksi_mapper::{
+    AnnotationMasks, BuildOptions, FeatureKind, MatcherKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus, SiftSettings,
+};
+
+/// Parses `--features`.
+pub fn parse_features(s: &str) -> Result<FeatureKind> {
+    FeatureKind::from_name(s).with_context(|| format!("--features `{s}`: expected one of sift, orb, aliked, disk, xfeat"))
+}
+
+/// Parses `--matcher`.
+pub fn parse_matcher(s: &str) -> Result<MatcherKind> {
+    MatcherKind::from_name(s).with_context(|| format!("--matcher `{s}`: expected mnn or lightglue"))
+}
+
+/// `--features`, `--extractor-model`, `--matcher`, `--matcher-model` of `ksi eval matching`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PipelineArgs {
+    /// Features of the float rows: sift, or a learned ONNX extractor (aliked, disk, xfeat; needs
+    /// --extractor-model). The ORB rows stay ORB.
+    #[arg(long, default_value = "sift")]
+    pub features: String,
+    /// The ONNX model of a learned --features kind.
+    #[arg(long)]
+    pub extractor_model: Option<PathBuf>,
+    /// Matcher of the float rows: mnn, or lightglue (needs --matcher-model; two-pass rows stay MNN).
+    #[arg(long, default_value = "mnn")]
+    pub matcher: String,
+    /// The LightGlue ONNX model.
+    #[arg(long)]
+    pub matcher_model: Option<PathBuf>,
+}
+
+impl PipelineArgs {
+    /// The evaluation's pipeline choice.
+    pub fn eval_pipeline(&self) -> Result<ksi_eval::Pipeline> {
+        let float_features = parse_features(&self.features)?;
+        if float_features == FeatureKind::Orb {
+            bail!("--features orb: the ORB rows are always there; --features picks the float rows' features (sift, aliked, disk, xfeat)");
+        }
+        Ok(ksi_eval::Pipeline {
+            float_features,
+            extractor_model: self.extractor_model.clone(),
+            matcher: parse_matcher(&self.matcher)?,
+            matcher_model: self.matcher_model.clone(),
+        })
+    }
+}
 
 /// `ksi-map build <session>/`.
 #[derive(Debug, Clone, clap::Args)]
@@ -17,9 +63,20 @@ pub struct BuildArgs {
     /// Output map file (refused if it exists, unless --resume).
     #[arg(long, default_value = "map.sqlite")]
     pub map: PathBuf,
-    /// Local features: sift or orb.
+    /// Local features: sift, orb, or a learned ONNX extractor (aliked, disk, xfeat; needs
+    /// --extractor-model).
     #[arg(long, default_value = "sift")]
     pub features: String,
+    /// The ONNX model of a learned --features kind (stored in the map; `ksi-loc` uses it).
+    #[arg(long)]
+    pub extractor_model: Option<PathBuf>,
+    /// Matcher of the image pairs: mnn (guided by the known poses) or lightglue (needs
+    /// --matcher-model; its matches are then verified against the same epipolar geometry).
+    #[arg(long, default_value = "mnn")]
+    pub matcher: String,
+    /// The LightGlue ONNX model.
+    #[arg(long)]
+    pub matcher_model: Option<PathBuf>,
     /// Compute and match KSI descriptors (the default).
     #[arg(long, overrides_with = "no_ksi")]
     pub ksi: bool,
@@ -30,6 +87,11 @@ pub struct BuildArgs {
     /// Continue an interrupted build in an existing map file (same options).
     #[arg(long)]
     pub resume: bool,
+    /// Re-run this stage and the later ones on an existing map: extract, pairs, match, tracks,
+    /// triangulate or vocabulary (same extraction options; e.g. `--from match` after changing
+    /// the matcher).
+    #[arg(long)]
+    pub from: Option<String>,
     /// Keypoints per image (strongest first).
     #[arg(long, default_value_t = 2000)]
     pub max_keypoints: usize,
@@ -58,8 +120,7 @@ pub struct BuildArgs {
 impl BuildArgs {
     /// The library options these flags stand for.
     pub fn options(&self) -> Result<BuildOptions> {
-        let feature =
-            FeatureKind::from_name(&self.features).with_context(|| format!("--features `{}`: expected sift or orb", self.features))?;
+        let feature = parse_features(&self.features)?;
         if self.k == 0 {
             bail!("--k 0: every image needs at least one neighbour");
         }
@@ -68,9 +129,19 @@ impl BuildArgs {
             ksi: !self.no_ksi,
             max_keypoints: self.max_keypoints,
             sift: SiftSettings { first_octave: self.first_octave, contrast_threshold: self.contrast_threshold },
+            extractor_model: self.extractor_model.clone(),
+            matcher: parse_matcher(&self.matcher)?,
+            matcher_model: self.matcher_model.clone(),
             frames: self.frames,
             pairs: PairOptions { k: self.k, ..PairOptions::default() },
             resume: self.resume,
+            from: match &self.from {
+                None => None,
+                Some(s) => Some(
+                    ksi_mapdb::BuildStage::from_name(s)
+                        .with_context(|| format!("--from `{s}`: expected one of extract, pairs, match, tracks, triangulate, vocabulary"))?,
+                ),
+            },
             progress: !self.quiet,
             ..BuildOptions::default()
         })
@@ -107,7 +178,12 @@ pub fn ranges(ids: &[u64]) -> String {
 pub fn info(map: &Path) -> Result<String> {
     let db = MapDb::open_read_only(map)?;
     let mut s = format!("{}\n", db.info()?);
-    if let Some(state) = db.metadata("build_state")? {
+    if let Some(r) = db.build_record()? {
+        let state = match r.completed {
+            _ if r.is_complete() => "complete".to_string(),
+            None => "extracting".to_string(),
+            Some(st) => format!("after {st}"),
+        };
         s.push_str(&format!("build state    {state}\n"));
     }
     let inst = db.instances()?;
@@ -168,6 +244,15 @@ pub struct QueryArgs {
     /// Lowe ratio of the 2D-3D matching (1.0 = mutual nearest neighbour only).
     #[arg(long, default_value_t = 0.8)]
     pub ratio: f32,
+    /// 2D-3D matcher: mnn or lightglue (needs --matcher-model).
+    #[arg(long, default_value = "mnn")]
+    pub matcher: String,
+    /// The LightGlue ONNX model.
+    #[arg(long)]
+    pub matcher_model: Option<PathBuf>,
+    /// The learned extractor's ONNX model (default: the one the map was built with).
+    #[arg(long)]
+    pub extractor_model: Option<PathBuf>,
     /// Use at most this many frames (0 = all).
     #[arg(long, default_value_t = 0)]
     pub frames: usize,
@@ -249,12 +334,16 @@ impl QueryArgs {
         if !(self.ratio > 0.0 && self.ratio <= 1.0) {
             bail!("--ratio {}: must be in (0, 1]", self.ratio);
         }
+        let matcher = parse_matcher(&self.matcher)?;
         let opts = |ksi: bool| {
             let mut o = QueryOptions {
                 ksi,
                 prior,
                 top_k: self.top_k,
                 max_keypoints: self.max_keypoints,
+                matcher,
+                matcher_model: self.matcher_model.clone(),
+                extractor_model: self.extractor_model.clone(),
                 frames: self.frames,
                 progress: !self.quiet,
                 ..QueryOptions::default()

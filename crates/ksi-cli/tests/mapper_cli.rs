@@ -41,7 +41,7 @@ fn ksi_map_build_then_ksi_loc_query() {
         &[&os("build"), march.as_os_str(), &os("--map"), map.as_os_str(), &os("--max-keypoints"), &os("1000"), &os("--quiet")],
     );
     assert!(ok, "{err}");
-    for key in ["images          10", "stage times:", "triangulation", "images/s", "KiB/image"] {
+    for key in ["images          10", "stage times:", "triangulate", "images/s", "KiB/image"] {
         assert!(out.contains(key), "build output lacks `{key}`:\n{out}");
     }
     // Building again into the same file without --resume is refused, naming the flag.

@@ -13,7 +13,7 @@ use crate::error::{MapError, Result};
 use crate::types::*;
 
 /// Schema version this crate reads and writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 /// `PRAGMA application_id` of a KSI map: "KSIM".
 pub const APPLICATION_ID: i64 = 0x4B53_494D;
 /// The schema, as in `schemas/map.sql`.
@@ -34,8 +34,8 @@ const SQLITE_MAGIC: &[u8; 16] = b"SQLite format 3\0";
 /// before the next checkpoint. For a map build that is harmless, since `--resume` re-does images
 /// that are missing, and it spares an fsync per image commit. Foreign keys are enforced.
 pub struct MapDb {
-    conn: Connection,
-    path: PathBuf,
+    pub(crate) conn: Connection,
+    pub(crate) path: PathBuf,
     meta: MapMeta,
 }
 
@@ -174,7 +174,7 @@ impl MapDb {
         self.conn.close().map_err(|(_, e)| MapError::sqlite(&path, "close", e))
     }
 
-    fn err(&self, what: &str) -> impl Fn(rusqlite::Error) -> MapError + '_ {
+    pub(crate) fn err(&self, what: &str) -> impl Fn(rusqlite::Error) -> MapError + '_ {
         let what = what.to_string();
         move |e| MapError::sqlite(&self.path, what.clone(), e)
     }
@@ -207,8 +207,24 @@ impl MapDb {
         plain: &Descriptors,
         enriched: Option<&Descriptors>,
     ) -> Result<ImageId> {
+        self.add_image_with_info(image, keypoints, plain, enriched, None)
+    }
+
+    /// [`add_image`](Self::add_image) with the labels and colours of the keypoints (the
+    /// extract stage's output), in the same transaction.
+    pub fn add_image_with_info(
+        &mut self,
+        image: &ImageRecord,
+        keypoints: &[Keypoint],
+        plain: &Descriptors,
+        enriched: Option<&Descriptors>,
+        info: Option<&[crate::KeypointInfo]>,
+    ) -> Result<ImageId> {
         let name = &image.name;
         let n = keypoints.len();
+        if let Some(i) = info.filter(|i| i.len() != n) {
+            return Err(MapError::invalid(&self.path, format!("image `{name}`: {} keypoint labels for {n} keypoints", i.len())));
+        }
         for (kind, d) in std::iter::once(("plain", plain)).chain(enriched.map(|e| ("enriched", e))) {
             if d.dim() != self.meta.descriptor_dim {
                 return Err(MapError::invalid(
@@ -265,6 +281,13 @@ impl MapDb {
             for (kind, d) in std::iter::once(("plain", plain)).chain(enriched.map(|e| ("enriched", e))) {
                 st.execute(params![id, kind, n as i64, d.dim() as i64, d.dtype().name(), d.to_le_bytes()]).map_err(e("descriptors"))?;
             }
+        }
+        if let Some(info) = info {
+            tx.execute(
+                "INSERT INTO keypoint_info(image_id, count, data) VALUES (?1, ?2, ?3)",
+                params![id, n as i64, crate::stages::encode_info(info)],
+            )
+            .map_err(e("keypoint labels"))?;
         }
         tx.commit().map_err(e("commit"))?;
         Ok(ImageId(id))
@@ -613,7 +636,7 @@ impl MapDb {
 
     // ---------------------------------------------------------------- metadata and retrieval
 
-    /// Sets a metadata key (insert or replace), e.g. the mapper's `build_state`.
+    /// Sets a metadata key (insert or replace).
     pub fn set_metadata(&self, key: &str, value: &str) -> Result<()> {
         self.conn
             .execute("INSERT OR REPLACE INTO metadata(key, value) VALUES (?1, ?2)", params![key, value])

@@ -22,7 +22,14 @@ fn round_trip_of_every_record_kind() {
         let c2 = db.add_camera(&cam2).expect("camera");
         img = image("images/000000.png", c1, 0);
         img2 = image("images/000001.png", c2, 1);
-        let a = db.add_image(&img, &kps, &Descriptors::float(8, plain.clone()).expect("descriptors"), Some(&Descriptors::float(8, enr.clone()).expect("descriptors"))).expect("add");
+        let a = db
+            .add_image(
+                &img,
+                &kps,
+                &Descriptors::float(8, plain.clone()).expect("descriptors"),
+                Some(&Descriptors::float(8, enr.clone()).expect("descriptors")),
+            )
+            .expect("add");
         let b = db.add_image(&img2, &[], &Descriptors::float(8, vec![]).expect("descriptors"), None).expect("add empty");
         assert_eq!((a, b), (ImageId(1), ImageId(2)));
         pid = db
@@ -98,7 +105,8 @@ fn u8_descriptors_round_trip() {
         m.encoder = String::new();
         let mut db = MapDb::create(&path, &m).expect("create");
         let c = db.add_camera(&camera()).expect("cam");
-        db.add_image(&image("a.png", c, 0), &keypoints(10, 0), &Descriptors::binary(32, bytes.clone()).expect("descriptors"), None).expect("add");
+        db.add_image(&image("a.png", c, 0), &keypoints(10, 0), &Descriptors::binary(32, bytes.clone()).expect("descriptors"), None)
+            .expect("add");
     }
     let db = MapDb::open_read_only(&path).expect("open ro");
     let d = db.descriptors(ImageId(1), false).expect("d").expect("some");
@@ -111,13 +119,21 @@ fn bad_writes_are_refused_with_clear_errors() {
     let dir = tempfile::tempdir().expect("tmp");
     let (mut db, ids) = small_map(&dir.path().join("m.db"), 5);
     let cam = CameraId(1);
-    let e = db.add_image(&image("images/000000.png", cam, 0), &keypoints(1, 0), &Descriptors::float(8, floats(8, 0)).expect("descriptors"), None).expect_err("dup");
+    let e = db
+        .add_image(&image("images/000000.png", cam, 0), &keypoints(1, 0), &Descriptors::float(8, floats(8, 0)).expect("descriptors"), None)
+        .expect_err("dup");
     assert!(e.to_string().contains("`images/000000.png` is already in the map"), "{e}");
-    let e = db.add_image(&image("x.png", cam, 0), &keypoints(2, 0), &Descriptors::float(8, floats(8, 0)).expect("descriptors"), None).expect_err("count");
+    let e = db
+        .add_image(&image("x.png", cam, 0), &keypoints(2, 0), &Descriptors::float(8, floats(8, 0)).expect("descriptors"), None)
+        .expect_err("count");
     assert!(e.to_string().contains("for 2 keypoints"), "{e}");
-    let e = db.add_image(&image("x.png", cam, 0), &keypoints(1, 0), &Descriptors::float(4, floats(4, 0)).expect("descriptors"), None).expect_err("dim");
+    let e = db
+        .add_image(&image("x.png", cam, 0), &keypoints(1, 0), &Descriptors::float(4, floats(4, 0)).expect("descriptors"), None)
+        .expect_err("dim");
     assert!(e.to_string().contains("descriptor_dim is 8"), "{e}");
-    let e = db.add_image(&image("x.png", CameraId(9), 0), &keypoints(1, 0), &Descriptors::float(8, floats(8, 0)).expect("descriptors"), None).expect_err("cam");
+    let e = db
+        .add_image(&image("x.png", CameraId(9), 0), &keypoints(1, 0), &Descriptors::float(8, floats(8, 0)).expect("descriptors"), None)
+        .expect_err("cam");
     assert!(e.to_string().contains("camera 9 is not in the map"), "{e}");
     assert!(!db.has_image("x.png").expect("has"), "failed writes leave nothing behind");
     let e = db.add_points(&[point([0.0; 3], &[(ids[0], 5)], None, None)]).expect_err("range");

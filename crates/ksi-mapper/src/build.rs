@@ -1,33 +1,30 @@
-//! `ksi-map build`: a session with known poses -> a map database.
+//! `ksi-map build`: a session with known poses -> a map database, in six stages (hloc's
+//! layout, see [`crate::stages`]): extract (decode, masks, features + KSI, labels and colours;
+//! one transaction per image), pairs (k nearest camera centres), match (guided MNN + ratio on
+//! the enriched descriptors when KSI is on, or LightGlue, then the Sampson distance to the GT
+//! epipolar geometry), tracks (union-find), triangulate (`ksi_geom::triangulate_track`: angle,
+//! depth and reprojection filters), vocabulary (k-means + global descriptors). Each stage
+//! persists its output in the map and the typed build record ([`ksi_mapdb::BuildRecord`]) names
+//! the last completed one.
 //!
-//! Stages (each timed): features (decode, masks, SIFT/ORB, KSI, one transaction per image),
-//! pairs (k nearest camera centres), matching + verification (MNN + ratio on the enriched
-//! descriptors when KSI is on, then the Sampson distance to the GT epipolar geometry), tracks
-//! (union-find), triangulation (`ksi_geom::triangulate_track`: angle, depth and reprojection
-//! filters), point write (one transaction), vocabulary (k-means + global descriptors).
-//!
-//! Resume: images already committed are not extracted again (their keypoints and descriptors
-//! are read back; labels and colours are recomputed from the masks and the image, which is
-//! cheap); matching, triangulation and the vocabulary are always redone (points are cleared
-//! first), so an interrupted build resumed with the same options gives the same map.
+//! Resume: the build continues at the first stage that did not complete; images already
+//! committed are not extracted again. `from` re-runs a stage and the later ones on a finished
+//! map (same extraction options; matching, triangulation and vocabulary options may differ).
 
-use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use ksi_core::{Camera, Class, Pose, Session};
-use ksi_geom::{TriangulationOptions, View, triangulate_track};
-use ksi_mapdb::{Descriptors, ImageId, ImageRecord, MapDb, MapMeta, Observation, Point3dRecord};
+use ksi_core::Session;
+use ksi_extract::{ExtractOptions, Matcher, MatcherKind};
+use ksi_geom::TriangulationOptions;
+use ksi_mapdb::{BuildParams, BuildRecord, BuildStage, MapDb, MapMeta};
 use ksi_match::MatchOptions;
-use ksi_geom::{fundamental_from_poses, sampson_px};
-use nalgebra::Point2;
-use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::extract::match_descriptors;
-use crate::vocab::{VocabOptions, learn_vocabulary};
-use crate::{Extractor, FeatureKind, KsiOptions, MapperError, MaskSource, PairOptions, Result, SiftSettings, input, pairs_from_poses};
+use crate::stages::{self, MatchStageOptions};
+use crate::vocab::VocabOptions;
+use crate::{Extractor, FeatureKind, MaskSource, PairOptions, Result, SiftSettings, input};
 
 /// Options of [`build_map`].
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +37,13 @@ pub struct BuildOptions {
     pub max_keypoints: usize,
     /// SIFT settings (stored in the map; queries use the map's).
     pub sift: SiftSettings,
+    /// The ONNX model of a learned feature kind (stored in the map; queries use the map's).
+    pub extractor_model: Option<std::path::PathBuf>,
+    /// Matcher of the image pairs: MNN + ratio (guided or not) or LightGlue (unguided, then the
+    /// same epipolar verification).
+    pub matcher: MatcherKind,
+    /// The LightGlue ONNX model.
+    pub matcher_model: Option<std::path::PathBuf>,
     /// Use at most this many frames (0 = all).
     pub frames: usize,
     /// Pair selection.
@@ -59,8 +63,12 @@ pub struct BuildOptions {
     pub triangulation: TriangulationOptions,
     /// Retrieval vocabulary.
     pub vocab: VocabOptions,
-    /// Continue an interrupted build in an existing map file.
+    /// Continue an interrupted build in an existing map file (from the first stage that did
+    /// not complete).
     pub resume: bool,
+    /// Re-run this stage and the later ones on an existing map (`ksi-map build --from match`);
+    /// the earlier stages must have completed, with the same extraction options.
+    pub from: Option<BuildStage>,
     /// Show progress bars on stderr.
     pub progress: bool,
 }
@@ -72,6 +80,9 @@ impl Default for BuildOptions {
             ksi: true,
             max_keypoints: 2000,
             sift: SiftSettings::default(),
+            extractor_model: None,
+            matcher: MatcherKind::Mnn,
+            matcher_model: None,
             frames: 0,
             pairs: PairOptions::default(),
             matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
@@ -80,21 +91,33 @@ impl Default for BuildOptions {
             triangulation: TriangulationOptions::default(),
             vocab: VocabOptions::default(),
             resume: false,
+            from: None,
             progress: false,
         }
     }
 }
 
 impl BuildOptions {
-    /// The options that shape the map (a resumed build must use the same), as JSON.
-    fn identity(&self) -> serde_json::Value {
-        serde_json::json!({
-            "feature": self.feature.name(),
-            "ksi": self.ksi,
-            "max_keypoints": self.max_keypoints,
-            "frames": self.frames,
-            "sift": { "first_octave": self.sift.first_octave, "contrast_threshold": self.sift.contrast_threshold },
-        })
+    /// The extraction options of the map's images.
+    pub fn extract_options(&self) -> ExtractOptions {
+        ExtractOptions::new(self.feature, self.max_keypoints)
+            .with_sift(self.sift)
+            .with_ksi(self.ksi)
+            .with_model(self.extractor_model.clone())
+    }
+
+    /// The options that decide the map's images (stored in its build record; a resumed or
+    /// re-run build must use the same).
+    pub fn params(&self) -> BuildParams {
+        BuildParams {
+            feature: self.feature.name().into(),
+            ksi: self.ksi,
+            max_keypoints: self.max_keypoints,
+            frames: self.frames,
+            sift_first_octave: self.sift.first_octave,
+            sift_contrast_threshold: self.sift.contrast_threshold,
+            extractor_model: self.extractor_model.as_ref().map(|p| p.display().to_string()),
+        }
     }
 }
 
@@ -167,15 +190,33 @@ impl std::fmt::Display for BuildStats {
     }
 }
 
-/// What the later stages need of each image.
-struct ImageData {
-    id: ImageId,
-    pose: Pose,
-    keypoints: Vec<Point2<f64>>,
-    /// Descriptors matched (enriched with KSI).
-    desc: Descriptors,
-    labels: Vec<Option<(Class, Option<u64>)>>,
-    colours: Vec<[u8; 3]>,
+impl BuildStats {
+    /// Counts of the stages a build did not run (read back from the map).
+    fn fill_skipped(&mut self, db: &MapDb, first: Option<BuildStage>) -> Result<()> {
+        let ran = |s: BuildStage| first.is_some_and(|f| s >= f);
+        if !ran(BuildStage::Extract) {
+            let images = db.images()?;
+            (self.images, self.resumed_images) = (images.len(), images.len());
+            self.keypoints = images.iter().map(|s| s.num_keypoints).sum();
+        }
+        if !ran(BuildStage::Pairs) {
+            self.pairs = db.pairs()?.len();
+        }
+        if !ran(BuildStage::Match) {
+            let m = db.matches()?;
+            self.raw_matches = m.iter().map(|p| p.raw).sum();
+            self.verified_matches = m.iter().map(|p| p.matches.len()).sum();
+        }
+        if !ran(BuildStage::Tracks) {
+            self.tracks = db.tracks()?.len();
+        }
+        if !ran(BuildStage::Triangulate) {
+            let s = stages::point_summary(&db.points3d()?.into_iter().map(|p| p.record).collect::<Vec<_>>());
+            (self.points, self.mean_track_length, self.mean_reproj_px) = (s.points, s.mean_track_length, s.mean_reproj_px);
+            self.points_per_class = s.per_class;
+        }
+        Ok(())
+    }
 }
 
 pub(crate) fn bar(progress: bool, len: usize, what: &str) -> ProgressBar {
@@ -189,35 +230,11 @@ pub(crate) fn bar(progress: bool, len: usize, what: &str) -> ProgressBar {
     b
 }
 
-fn colour_at(rgb: &image::RgbImage, x: f64, y: f64) -> [u8; 3] {
-    let (c, r) = (x.round().clamp(0.0, rgb.width() as f64 - 1.0) as u32, y.round().clamp(0.0, rgb.height() as f64 - 1.0) as u32);
-    rgb.get_pixel(c, r).0
-}
-
-/// Labels of keypoints from annotations (all classes, same tolerance as KSI).
-fn labels_of(
-    ann: Option<&ksi_core::ImageAnnotations>,
-    kps: &[ksi_features::Keypoint],
-    radius: u32,
-) -> Result<Vec<Option<(Class, Option<u64>)>>> {
-    match ann {
-        Some(a) if !a.instances.is_empty() => {
-            let raster = ksi_semantic::InstanceRaster::from_raw(a.width, a.height, a.index_raster()?)
-                .map_err(|e| MapperError::Semantic { image: a.image.clone(), source: e })?;
-            Ok(ksi_semantic::assign_keypoints(&raster, kps, &ksi_semantic::AssignOptions { radius })
-                .into_iter()
-                .map(|o| o.and_then(|k| a.instances.get(k as usize)).map(|i| (i.class, i.track_id)))
-                .collect())
-        }
-        _ => Ok(vec![None; kps.len()]),
-    }
-}
-
-/// Builds (or, with `opts.resume`, continues) the map of `session_dir` in `map_path`.
+/// Builds (or, with `opts.resume`, continues; with `opts.from`, re-runs from that stage) the map
+/// of `session_dir` in `map_path`, stage by stage (see [`crate::stages`]).
 pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, opts: &BuildOptions) -> Result<BuildStats> {
     let t_total = Instant::now();
     let mut stats = BuildStats::default();
-    let stage = |stats: &mut BuildStats, name: &str, t: Instant| stats.stages.push((name.to_string(), t.elapsed().as_secs_f64()));
     let session = Session::open(session_dir)?;
     let poses = session.read_poses()?.ok_or_else(|| {
         input(format!("{}: no poses.tum: `ksi-map build` triangulates from known poses and needs one", session_dir.display()))
@@ -226,53 +243,11 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
     if n < 2 {
         return Err(input(format!("{}: {n} frame(s); a map needs at least 2", session_dir.display())));
     }
-    let extractor = Extractor::new(opts.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?
-        .with_sift(opts.sift)?;
+    opts.sift.validate()?;
+    let extractor = Extractor::new(opts.extract_options())?;
+    let matcher = Matcher::new(opts.matcher, opts.matching, opts.matcher_model.as_deref())?;
     let camera = session.camera().clone();
-    let meta = MapMeta {
-        feature_type: opts.feature.name().into(),
-        descriptor_dim: opts.feature.dim(),
-        ksi_params: extractor.ksi_params(),
-        encoder: extractor.encoder_identity(),
-        tool_version: concat!("ksi-map ", env!("CARGO_PKG_VERSION")).into(),
-        source_session: session_dir.display().to_string(),
-    };
-    let identity = opts.identity().to_string();
-    let mut db = if map_path.exists() {
-        if !opts.resume {
-            return Err(input(format!(
-                "{}: already exists; pass --resume to continue an interrupted build, or remove it",
-                map_path.display()
-            )));
-        }
-        let db = MapDb::open(map_path)?;
-        let stored = db.metadata("build_options")?.unwrap_or_default();
-        // An empty `build_options` means the first build was killed right after creating the file.
-        if (!stored.is_empty() && stored != identity)
-            || db.meta().feature_type != meta.feature_type
-            || db.meta().ksi_params != meta.ksi_params
-        {
-            return Err(input(format!(
-                "{}: was built with options {stored} and KSI {}; this build asks for {identity} and KSI {}: resume with the same options or remove the map",
-                map_path.display(),
-                db.meta().ksi_params,
-                meta.ksi_params
-            )));
-        }
-        if stored.is_empty() {
-            db.set_metadata("build_options", &identity)?;
-        }
-        if db.metadata("feature_options")?.is_none() {
-            db.set_metadata("feature_options", &opts.sift.to_json())?;
-        }
-        db
-    } else {
-        let db = MapDb::create(map_path, &meta)?;
-        db.set_metadata("build_options", &identity)?;
-        db.set_metadata("feature_options", &opts.sift.to_json())?;
-        db
-    };
-    db.set_metadata("build_state", "features")?;
+    let (mut db, first) = open_for_build(map_path, session_dir, &extractor, opts)?;
     let cam_id = match db.cameras()?.first() {
         Some((id, c)) if *c == camera => *id,
         Some((id, c)) => {
@@ -280,218 +255,38 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
         }
         None => db.add_camera(&camera)?,
     };
-
-    // ------------------------------------------------------------ features
-    let t = Instant::now();
-    let pb = bar(opts.progress, n, "features");
-    let mut images: Vec<ImageData> = Vec::with_capacity(n);
-    let chunk = (rayon::current_num_threads() * 2).max(2);
-    let frames: Vec<usize> = (0..n).collect();
-    let existing: Vec<Option<ImageId>> = (0..n).map(|i| db.image_id(&session.meta.frames[i].image)).collect::<Result<_, _>>()?;
-    type Extracted = (usize, Option<ImageId>, Option<crate::ImageFeatures>, Vec<[u8; 3]>);
-    for group in frames.chunks(chunk) {
-        let done: Vec<Result<Extracted>> = group
-            .par_iter()
-            .map(|&i| {
-                if let Some(id) = existing[i] {
-                    return Ok((i, Some(id), None, Vec::new()));
-                }
-                let name = session.meta.frames[i].image.clone();
-                let rgb = session.read_image(i)?;
-                let ann = masks.masks(&session, i, &rgb)?;
-                let gray = image::DynamicImage::ImageRgb8(rgb.clone()).to_luma8();
-                let f = extractor.extract(&gray, ann.as_ref(), &name)?;
-                let colours = f.keypoints.iter().map(|k| colour_at(&rgb, k.x as f64, k.y as f64)).collect();
-                Ok((i, None, Some(f), colours))
-            })
-            .collect();
-        for r in done {
-            let (i, existing, feats, colours) = r?;
-            let frame = &session.meta.frames[i];
-            let data = match (existing, feats) {
-                (None, Some(f)) => {
-                    let rec = ImageRecord {
-                        name: frame.image.clone(),
-                        stamp: frame.timestamp,
-                        camera: cam_id,
-                        world_from_camera: poses[i].world_from_camera,
-                    };
-                    let id = db.add_image(&rec, &f.keypoints, &f.plain, f.enriched.as_ref())?;
-                    let desc = if opts.ksi { f.enriched.clone().unwrap_or_else(|| f.plain.clone()) } else { f.plain.clone() };
-                    ImageData {
-                        id,
-                        pose: poses[i].world_from_camera,
-                        keypoints: f.keypoints.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect(),
-                        desc,
-                        labels: f.labels,
-                        colours,
-                    }
-                }
-                (Some(id), _) => {
-                    stats.resumed_images += 1;
-                    resumed_image(&db, &session, masks, i, id, poses[i].world_from_camera, opts)?
-                }
-                (None, None) => return Err(input("internal: image without features")),
-            };
-            stats.keypoints += data.keypoints.len();
-            images.push(data);
-            pb.inc(1);
-        }
-    }
-    pb.finish_and_clear();
-    stats.images = images.len();
-    stage(&mut stats, "features + KSI + write", t);
-
-    // ------------------------------------------------------------ pairs
-    let t = Instant::now();
-    let image_poses: Vec<Pose> = images.iter().map(|d| d.pose).collect();
-    let pairs = pairs_from_poses(&image_poses, &opts.pairs);
-    stats.pairs = pairs.len();
-    stage(&mut stats, "pairs", t);
-
-    // ------------------------------------------------------------ matching + verification
-    let t = Instant::now();
-    let pb = bar(opts.progress, pairs.len(), "matching");
-    let matched: Vec<Result<(usize, Vec<(usize, u32, usize, u32)>)>> = pairs
-        .par_iter()
-        .map(|&(a, b)| {
-            let (da, db_) = (&images[a], &images[b]);
-            let f = fundamental_from_poses(&camera, &da.pose, &camera, &db_.pose);
-            let (raw, m) = if opts.guided {
-                let g = ksi_match::guided_match(&da.keypoints, &da.desc, &db_.keypoints, &db_.desc, &f, opts.max_epipolar_px, &opts.matching)
-                    .map_err(|e| MapperError::Match { what: format!("images {} and {}", da.id, db_.id), source: e })?;
-                (g.one_way, g.pairs)
-            } else {
-                let m = match_descriptors(&da.desc, &db_.desc, &opts.matching, &format!("images {} and {}", da.id, db_.id))?;
-                (m.len(), m.pairs)
-            };
-            let ok: Vec<(usize, u32, usize, u32)> = m
-                .iter()
-                .filter(|&&(qa, qb)| sampson_px(&f, &da.keypoints[qa as usize], &db_.keypoints[qb as usize]) <= opts.max_epipolar_px)
-                .map(|&(qa, qb)| (a, qa, b, qb))
-                .collect();
-            pb.inc(1);
-            Ok((raw, ok))
-        })
-        .collect();
-    pb.finish_and_clear();
-    let mut verified = Vec::new();
-    for r in matched {
-        let (raw, ok) = r?;
-        stats.raw_matches += raw;
-        verified.extend(ok);
-    }
-    stats.verified_matches = verified.len();
-    stage(&mut stats, "matching + verification", t);
-
-    // ------------------------------------------------------------ tracks
-    let t = Instant::now();
-    let mut offsets = Vec::with_capacity(images.len() + 1);
-    offsets.push(0u32);
-    for d in &images {
-        offsets.push(offsets.last().copied().unwrap_or(0) + d.keypoints.len() as u32);
-    }
-    let total = *offsets.last().unwrap_or(&0) as usize;
-    let mut uf = crate::UnionFind::new(total);
-    for &(a, qa, b, qb) in &verified {
-        uf.union(offsets[a] + qa, offsets[b] + qb);
-    }
-    let mut groups: HashMap<u32, Vec<(usize, u32)>> = HashMap::new();
-    for &(a, qa, b, qb) in &verified {
-        for (img, kp) in [(a, qa), (b, qb)] {
-            let root = uf.find(offsets[img] + kp);
-            groups.entry(root).or_default().push((img, kp));
-        }
-    }
-    let mut tracks: Vec<Vec<(usize, u32)>> = groups
-        .into_values()
-        .map(|mut g| {
-            g.sort_unstable();
-            g.dedup();
-            // One observation per image: a track through two keypoints of one image is
-            // ambiguous there; keep the first and let triangulation's filters judge the rest.
-            g.dedup_by_key(|o| o.0);
-            g
-        })
-        .filter(|g| g.len() >= 2)
-        .collect();
-    tracks.sort_unstable();
-    stats.tracks = tracks.len();
-    stage(&mut stats, "tracks", t);
-
-    // ------------------------------------------------------------ triangulation
-    let t = Instant::now();
-    let pb = bar(opts.progress, tracks.len(), "triangulation");
-    let points: Vec<Point3dRecord> = tracks
-        .par_iter()
-        .filter_map(|track| {
-            pb.inc(1);
-            let views: Vec<View<'_>> = track
-                .iter()
-                .map(|&(img, kp)| View { camera: &camera, world_from_camera: images[img].pose, pixel: images[img].keypoints[kp as usize] })
-                .collect();
-            let tri = triangulate_track(&views, &opts.triangulation).ok()?;
-            let obs: Vec<(usize, u32)> = track.iter().zip(&tri.inliers).filter(|(_, ok)| **ok).map(|(o, _)| *o).collect();
-            if obs.len() < 2 {
-                return None;
+    let mut record = db.build_record()?.ok_or_else(|| input("internal: build record missing"))?;
+    for stage in BuildStage::ALL.into_iter().filter(|s| first.is_some_and(|f| *s >= f)) {
+        let t = Instant::now();
+        match stage {
+            BuildStage::Extract => {
+                let e = stages::extract(&mut db, &session, masks, &extractor, &poses[..n.min(poses.len())], cam_id, opts.progress)?;
+                (stats.images, stats.resumed_images, stats.keypoints) = (e.images, e.resumed, e.keypoints);
             }
-            let mut rgb = [0u32; 3];
-            let mut votes: HashMap<Option<(Class, Option<u64>)>, usize> = HashMap::new();
-            for &(img, kp) in &obs {
-                let c = images[img].colours[kp as usize];
-                for k in 0..3 {
-                    rgb[k] += c[k] as u32;
-                }
-                *votes.entry(images[img].labels[kp as usize]).or_default() += 1;
+            BuildStage::Pairs => stats.pairs = stages::pairs(&mut db, &opts.pairs)?,
+            BuildStage::Match => {
+                let mo = MatchStageOptions {
+                    enriched: opts.ksi,
+                    matcher: matcher.clone(),
+                    guided: opts.guided,
+                    max_epipolar_px: opts.max_epipolar_px,
+                    progress: opts.progress,
+                };
+                (stats.raw_matches, stats.verified_matches) = stages::match_pairs(&mut db, &camera, &mo)?;
             }
-            let m = obs.len() as u32;
-            // Majority over the observations (background counts as a vote); ties go to the
-            // labelled side with the lower class/track for determinism.
-            let label = votes.into_iter().max_by(|a, b| a.1.cmp(&b.1).then_with(|| b.0.cmp(&a.0))).and_then(|(l, _)| l);
-            Some(Point3dRecord {
-                xyz: tri.point,
-                rgb: [(rgb[0] / m) as u8, (rgb[1] / m) as u8, (rgb[2] / m) as u8],
-                error: tri.mean_reproj_px,
-                class: label.map(|l| l.0),
-                track_id: label.and_then(|l| l.1),
-                observations: obs.iter().map(|&(img, kp)| Observation { image: images[img].id, keypoint: kp }).collect(),
-            })
-        })
-        .collect();
-    pb.finish_and_clear();
-    stage(&mut stats, "triangulation", t);
-
-    let t = Instant::now();
-    db.clear_points()?;
-    db.add_points(&points)?;
-    db.set_metadata("build_state", "points")?;
-    stats.points = points.len();
-    if !points.is_empty() {
-        stats.mean_track_length = points.iter().map(|p| p.observations.len()).sum::<usize>() as f64 / points.len() as f64;
-        stats.mean_reproj_px = points.iter().map(|p| p.error).sum::<f64>() / points.len() as f64;
-    }
-    let mut per_class: std::collections::BTreeMap<&'static str, usize> = Default::default();
-    for p in &points {
-        if let Some(c) = p.class {
-            *per_class.entry(c.name()).or_default() += 1;
+            BuildStage::Tracks => stats.tracks = stages::tracks(&mut db)?,
+            BuildStage::Triangulate => {
+                let s = stages::triangulate(&mut db, &camera, &opts.triangulation, opts.progress)?;
+                (stats.points, stats.mean_track_length, stats.mean_reproj_px) = (s.points, s.mean_track_length, s.mean_reproj_px);
+                stats.points_per_class = s.per_class;
+            }
+            BuildStage::Vocabulary => stages::vocabulary(&mut db, &opts.vocab)?,
         }
+        record.completed = Some(stage);
+        db.set_build_record(&record)?;
+        stats.stages.push((stage.name().to_string(), t.elapsed().as_secs_f64()));
     }
-    stats.points_per_class = per_class.into_iter().map(|(c, n)| (c.to_string(), n)).collect();
-    stage(&mut stats, "write points", t);
-
-    // ------------------------------------------------------------ vocabulary
-    let t = Instant::now();
-    let mut plain: Vec<(ImageId, Descriptors)> = Vec::with_capacity(images.len());
-    for d in &images {
-        let p = db.descriptors(d.id, false)?.ok_or_else(|| input(format!("internal: image {} has no plain descriptors", d.id)))?;
-        plain.push((d.id, p));
-    }
-    let (vocab, globals) = learn_vocabulary(&plain.iter().map(|(_, d)| d).collect::<Vec<_>>(), &opts.vocab)?;
-    let globals: Vec<(ImageId, Vec<f32>)> = plain.iter().map(|(id, _)| *id).zip(globals).collect();
-    db.set_vocabulary(&vocab, &globals)?;
-    db.set_metadata("build_state", "complete")?;
-    stage(&mut stats, "vocabulary", t);
-
+    stats.fill_skipped(&db, first)?;
     let path = db.path().to_path_buf();
     db.close()?;
     stats.db_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
@@ -499,22 +294,52 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
     Ok(stats)
 }
 
-fn resumed_image(
-    db: &MapDb,
-    session: &Session,
-    masks: &dyn MaskSource,
-    i: usize,
-    id: ImageId,
-    pose: Pose,
-    opts: &BuildOptions,
-) -> Result<ImageData> {
-    let kps = db.keypoints(id)?;
-    let desc = db.descriptors(id, opts.ksi)?.ok_or_else(|| {
-        input(format!("{}: image {id} has no {} descriptors", db.path().display(), if opts.ksi { "enriched" } else { "plain" }))
-    })?;
-    let rgb = session.read_image(i)?;
-    let ann = masks.masks(session, i, &rgb)?;
-    let labels = labels_of(ann.as_ref(), &kps, KsiOptions::default().assign.radius)?;
-    let colours = kps.iter().map(|k| colour_at(&rgb, k.x as f64, k.y as f64)).collect();
-    Ok(ImageData { id, pose, keypoints: kps.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect(), desc, labels, colours })
+/// Creates the map, or opens it to resume / re-run (checking that it was built with the same
+/// extraction options); returns it with the first stage to run (`None`: the map is complete).
+fn open_for_build(map_path: &Path, session_dir: &Path, extractor: &Extractor, opts: &BuildOptions) -> Result<(MapDb, Option<BuildStage>)> {
+    let params = opts.params();
+    let meta = MapMeta {
+        feature_type: opts.feature.name().into(),
+        descriptor_dim: extractor.descriptor_dim(),
+        ksi_params: extractor.ksi_params(),
+        encoder: extractor.encoder_identity(),
+        tool_version: concat!("ksi-map ", env!("CARGO_PKG_VERSION")).into(),
+        source_session: session_dir.display().to_string(),
+    };
+    if !map_path.exists() {
+        if let Some(s) = opts.from {
+            return Err(input(format!("{}: does not exist; --from {s} re-runs stages of an existing map", map_path.display())));
+        }
+        let db = MapDb::create(map_path, &meta)?;
+        db.set_build_record(&BuildRecord { params, completed: None })?;
+        return Ok((db, Some(BuildStage::Extract)));
+    }
+    if !opts.resume && opts.from.is_none() {
+        return Err(input(format!(
+            "{}: already exists; pass --resume to continue an interrupted build (or --from STAGE to re-run stages), or remove it",
+            map_path.display()
+        )));
+    }
+    let db = MapDb::open(map_path)?;
+    // No record: the first build was killed right after creating the file.
+    let record = db.build_record()?.unwrap_or(BuildRecord { params: params.clone(), completed: None });
+    if record.params != params || db.meta().feature_type != meta.feature_type || db.meta().ksi_params != meta.ksi_params {
+        return Err(input(format!(
+            "{}: was built with {:?} and KSI {}; this build asks for {params:?} and KSI {}: use the same options or remove the map",
+            map_path.display(),
+            record.params,
+            db.meta().ksi_params,
+            meta.ksi_params
+        )));
+    }
+    let next = record.completed.map_or(Some(BuildStage::Extract), BuildStage::next);
+    let first = match (opts.from, next) {
+        (Some(f), Some(n)) if f > n => {
+            return Err(input(format!("{}: --from {f}: stage {n} has not completed yet; resume first (--resume)", map_path.display())));
+        }
+        (Some(f), _) => Some(f),
+        (None, n) => n,
+    };
+    db.set_build_record(&record)?;
+    Ok((db, first))
 }

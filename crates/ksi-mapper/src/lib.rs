@@ -1,6 +1,6 @@
 //! The KSI mapper and localiser: `ksi-map build march/` and `ksi-loc query september/`.
 //!
-//! Build ([`build_map`]) takes a session with GT poses (and annotations, or another
+//! Build ([`build_map`], in the six [`stages`]) takes a session with GT poses (and annotations, or another
 //! [`MaskSource`]) and gives a map database (`ksi-mapdb`): per image its keypoints with plain and
 //! KSI-enriched descriptors; image pairs from the poses (k nearest camera centres, viewing angle
 //! below 30 deg); matches verified against the known relative pose (Sampson distance); tracks by
@@ -18,31 +18,31 @@
 //! Written here: the pipeline glue, pairs, union-find tracks, the k-means vocabulary (a few
 //! dozen lines; no maintained crate offers k-means over f32 rows without pulling in ndarray and
 //! BLAS) and the PNG plots (lines and dots; no plotting crate is needed for three figures).
-//! Wrapped: SIFT/ORB (`ksi-features`), KSI (`ksi-semantic`), matching (`ksi-match`), the k-d
+//! Wrapped: features + KSI and the matcher choice (`ksi-extract`), guided matching (`ksi-match`), the k-d
 //! tree (`kiddo`), triangulation and PnP (`ksi-geom`), SQLite (`ksi-mapdb`).
 
 mod build;
 pub mod eval;
-mod extract;
 mod masks;
 mod pairs;
 mod plot;
 mod query;
 pub mod report;
+pub mod stages;
 mod tracks;
 mod vocab;
 pub mod world;
 
 pub use build::{BuildOptions, BuildStats, build_map};
-pub use extract::{Extractor, FeatureKind, ImageFeatures, KsiOptions, SiftSettings};
+pub use ksi_extract::{ExtractOptions, Extractor, FeatureKind, ImageFeatures, KsiOptions, Matcher, MatcherKind, SiftSettings};
 pub use masks::{AnnotationMasks, MaskSource, NoMasks};
 pub use pairs::{PairOptions, pairs_from_poses};
 pub use query::{
-    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_session, localise_with,
-    localised_poses, query_log,
+    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_frame, localise_session,
+    localise_with, localised_poses, query_log,
 };
 pub use tracks::UnionFind;
-pub use vocab::{VocabOptions, learn_vocabulary};
+pub use vocab::{VocabOptions, global_descriptor, learn_vocabulary};
 
 /// Errors of the mapper and localiser; each names the input at fault.
 #[derive(Debug, thiserror::Error)]
@@ -53,22 +53,9 @@ pub enum MapperError {
     /// The map database.
     #[error(transparent)]
     Map(#[from] ksi_mapdb::MapError),
-    /// Feature extraction failed on an image.
-    #[error("{image}: features: {source}")]
-    Features {
-        /// The image.
-        image: String,
-        /// Why.
-        source: ksi_features::FeatureError,
-    },
-    /// KSI enrichment failed on an image.
-    #[error("{image}: KSI: {source}")]
-    Semantic {
-        /// The image.
-        image: String,
-        /// Why.
-        source: ksi_semantic::SemanticError,
-    },
+    /// Feature extraction, KSI or a learned model failed on an image.
+    #[error(transparent)]
+    Extract(#[from] ksi_extract::ExtractError),
     /// Matching failed.
     #[error("matching {what}: {source}")]
     Match {

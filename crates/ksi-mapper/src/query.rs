@@ -28,10 +28,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde::Serialize;
 
-use crate::extract::match_descriptors;
+use ksi_extract::{ExtractOptions, MatchSide, Matcher, MatcherKind};
+
 use crate::vocab::global_descriptor;
 use crate::world::WorldInfo;
-use crate::{Extractor, FeatureKind, KsiOptions, MaskSource, Result, SiftSettings, input};
+use crate::{Extractor, FeatureKind, MaskSource, Result, SiftSettings, input};
 
 /// Where retrieval starts from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +61,12 @@ pub struct QueryOptions {
     pub max_keypoints: usize,
     /// MNN + ratio.
     pub matching: MatchOptions,
+    /// MNN or LightGlue.
+    pub matcher: MatcherKind,
+    /// The LightGlue ONNX model.
+    pub matcher_model: Option<std::path::PathBuf>,
+    /// The learned extractor's model, overriding the one the map names.
+    pub extractor_model: Option<std::path::PathBuf>,
     /// PnP RANSAC.
     pub pnp: PnpOptions,
     /// Use at most this many frames (0 = all).
@@ -76,6 +83,9 @@ impl Default for QueryOptions {
             top_k: 5,
             max_keypoints: 2000,
             matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
+            matcher: MatcherKind::Mnn,
+            matcher_model: None,
+            extractor_model: None,
             pnp: PnpOptions::default(),
             frames: 0,
             progress: false,
@@ -186,6 +196,8 @@ struct MapImage {
     desc: Descriptors,
     /// Per descriptor row: (keypoint index, point index).
     rows: Vec<(u32, usize)>,
+    /// The keypoints of those rows (for LightGlue).
+    row_keypoints: Vec<ksi_features::Keypoint>,
 }
 
 /// A map loaded for localisation.
@@ -204,9 +216,11 @@ pub struct LocalisedMap {
     trunks: Vec<(u64, Point3<f64>)>,
     /// Feature type of the map.
     pub feature: FeatureKind,
-    /// SIFT settings the map was built with (metadata `feature_options`; OpenCV's defaults for
-    /// maps written before it was stored).
+    /// SIFT settings the map was built with (its build record; OpenCV's defaults for a map
+    /// without one).
     pub sift: SiftSettings,
+    /// The learned extractor's model the map was built with.
+    pub extractor_model: Option<std::path::PathBuf>,
     enriched: bool,
 }
 
@@ -216,15 +230,20 @@ impl LocalisedMap {
         let path = db.path().display().to_string();
         let feature = FeatureKind::from_name(&db.meta().feature_type)
             .ok_or_else(|| input(format!("{path}: feature type `{}` is not one ksi-loc knows", db.meta().feature_type)))?;
-        if let Some(state) = db.metadata("build_state")?
-            && state != "complete"
-        {
-            return Err(input(format!("{path}: the build did not finish (build_state `{state}`); run `ksi-map build --resume`")));
+        let record = db.build_record()?;
+        if let Some(r) = record.as_ref().filter(|r| !r.is_complete()) {
+            let state = r.completed.map_or("none".to_string(), |s| s.to_string());
+            return Err(input(format!("{path}: the build did not finish (last completed stage: {state}); run `ksi-map build --resume`")));
         }
-        let sift = match db.metadata("feature_options")? {
-            Some(v) => SiftSettings::from_json(&v, &format!("{path}: metadata `feature_options`"))?,
+        let sift = match &record {
+            Some(r) => {
+                let s = SiftSettings { first_octave: r.params.sift_first_octave, contrast_threshold: r.params.sift_contrast_threshold };
+                s.validate().map_err(|e| input(format!("{path}: build record: {e}")))?;
+                s
+            }
             None => SiftSettings::default(),
         };
+        let extractor_model = record.and_then(|r| r.params.extractor_model).map(std::path::PathBuf::from);
         let camera = db.cameras()?.into_iter().next().map(|c| c.1).ok_or_else(|| input(format!("{path}: the map has no camera")))?;
         let stored = db.images()?;
         if stored.is_empty() {
@@ -241,7 +260,8 @@ impl LocalisedMap {
                     s.record.name
                 ))
             })?;
-            let keypoints: Vec<Point2<f64>> = db.keypoints(s.id)?.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect();
+            let kps = db.keypoints(s.id)?;
+            let keypoints: Vec<Point2<f64>> = kps.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect();
             let rows_total = desc.rows();
             let mut rows: Vec<(u32, usize)> = db
                 .observations_of_image(s.id)?
@@ -251,13 +271,14 @@ impl LocalisedMap {
                 .collect();
             rows.sort_unstable();
             rows.dedup_by_key(|r| r.0);
-            let kps: Vec<u32> = rows.iter().map(|r| r.0).collect();
+            let sel: Vec<u32> = rows.iter().map(|r| r.0).collect();
             id_to_index.insert(s.id, images.len());
             images.push(MapImage {
                 name: s.record.name.clone(),
                 pose: s.record.world_from_camera,
                 keypoints,
-                desc: desc.select_rows(&kps).map_err(|e| input(format!("{path}: image `{}`: {e}", s.record.name)))?,
+                desc: desc.select_rows(&sel).map_err(|e| input(format!("{path}: image `{}`: {e}", s.record.name)))?,
+                row_keypoints: sel.iter().map(|&k| kps[k as usize]).collect(),
                 rows,
             });
         }
@@ -291,6 +312,7 @@ impl LocalisedMap {
             trunks,
             feature,
             sift,
+            extractor_model,
             enriched,
         })
     }
@@ -354,7 +376,8 @@ pub fn localise_session(
     localise_with(&session, &map, masks, world, opts)
 }
 
-/// [`localise_session`] with an opened session and a loaded map.
+/// [`localise_session`] with an opened session and a loaded map: per frame the stages read,
+/// features, retrieval, 2D-3D matching, PnP and the semantic answer.
 pub fn localise_with(
     session: &Session,
     map: &LocalisedMap,
@@ -362,6 +385,52 @@ pub fn localise_with(
     world: Option<&WorldInfo>,
     opts: &QueryOptions,
 ) -> Result<Vec<QueryResult>> {
+    let gt = check_query_inputs(session, map, opts)?;
+    let localiser = Localiser::new(map, opts, session.camera().clone())?;
+    let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
+    let mut rng = match opts.prior {
+        Prior::Gps { seed, .. } => ChaCha8Rng::seed_from_u64(seed),
+        Prior::None => ChaCha8Rng::seed_from_u64(0),
+    };
+    let pb = crate::build::bar(opts.progress, n, "queries");
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let gt_pose = gt.as_ref().map(|g| g[i].world_from_camera);
+        let prior = match (opts.prior, gt_pose) {
+            (Prior::Gps { sigma_m, .. }, Some(p)) => {
+                let c = p.translation.vector;
+                let (dx, dy) = (gauss(&mut rng) * sigma_m, gauss(&mut rng) * sigma_m);
+                Some(Point3::new(c.x + dx, c.y + dy, c.z))
+            }
+            _ => None,
+        };
+        out.push(localiser.localise_frame(session, masks, i, prior, gt_pose, world)?);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok(out)
+}
+
+/// Localises one frame of `session` against `map`, with an optional position prior (world
+/// metres); GT errors are filled when the session has poses.
+pub fn localise_frame(
+    session: &Session,
+    map: &LocalisedMap,
+    masks: &dyn MaskSource,
+    frame: usize,
+    prior: Option<Point3<f64>>,
+    opts: &QueryOptions,
+) -> Result<QueryResult> {
+    if frame >= session.len() {
+        return Err(input(format!("{}: frame {frame} of {} frames", session.root().display(), session.len())));
+    }
+    let gt = check_query_inputs(session, map, opts)?;
+    let localiser = Localiser::new(map, opts, session.camera().clone())?;
+    localiser.localise_frame(session, masks, frame, prior, gt.as_ref().map(|g| g[frame].world_from_camera), None)
+}
+
+/// Checks that the session can be localised against the map with `opts`; returns its GT poses.
+fn check_query_inputs(session: &Session, map: &LocalisedMap, opts: &QueryOptions) -> Result<Option<Vec<ksi_core::StampedPose>>> {
     if opts.ksi != map.enriched {
         return Err(input("internal: map loaded with the other descriptor kind"));
     }
@@ -382,91 +451,86 @@ pub fn localise_with(
             map.camera.height
         )));
     }
-    let extractor =
-        Extractor::new(map.feature, opts.max_keypoints, KsiOptions { enabled: opts.ksi, ..KsiOptions::default() })?.with_sift(map.sift)?;
-    let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
-    let mut rng = match opts.prior {
-        Prior::Gps { seed, .. } => ChaCha8Rng::seed_from_u64(seed),
-        Prior::None => ChaCha8Rng::seed_from_u64(0),
-    };
-    let pb = crate::build::bar(opts.progress, n, "queries");
-    let camera = session.camera().clone();
-    let mut out = Vec::with_capacity(n);
-    for i in 0..n {
-        let gt_pose = gt.as_ref().map(|g| g[i].world_from_camera);
-        let prior = match (opts.prior, gt_pose) {
-            (Prior::Gps { sigma_m, .. }, Some(p)) => {
-                let c = p.translation.vector;
-                let (dx, dy) = (gauss(&mut rng) * sigma_m, gauss(&mut rng) * sigma_m);
-                Some(Point3::new(c.x + dx, c.y + dy, c.z))
-            }
-            _ => None,
-        };
+    Ok(gt)
+}
+
+/// A 2D-3D correspondence: query keypoint, descriptor distance, point, map image, map keypoint.
+#[derive(Debug, Clone, Copy)]
+struct Correspondence {
+    query: u32,
+    distance: f32,
+    point: usize,
+    image: usize,
+    keypoint: u32,
+}
+
+/// The per-query stages, with the extractor and matcher built once.
+struct Localiser<'a> {
+    map: &'a LocalisedMap,
+    opts: &'a QueryOptions,
+    extractor: Extractor,
+    matcher: Matcher,
+    /// The query session's camera (PnP).
+    camera: Camera,
+}
+
+impl<'a> Localiser<'a> {
+    fn new(map: &'a LocalisedMap, opts: &'a QueryOptions, camera: Camera) -> Result<Self> {
+        let model = opts.extractor_model.clone().or_else(|| map.extractor_model.clone());
+        let eo = ExtractOptions::new(map.feature, opts.max_keypoints).with_sift(map.sift).with_ksi(opts.ksi).with_model(model);
+        let matcher = Matcher::new(opts.matcher, opts.matching, opts.matcher_model.as_deref())?;
+        Ok(Self { map, opts, extractor: Extractor::new(eo)?, matcher, camera })
+    }
+
+    /// Localises frame `i` (read, features, retrieval, matching, PnP, semantic answer).
+    fn localise_frame(
+        &self,
+        session: &Session,
+        masks: &dyn MaskSource,
+        i: usize,
+        prior: Option<Point3<f64>>,
+        gt_pose: Option<Pose>,
+        world: Option<&WorldInfo>,
+    ) -> Result<QueryResult> {
         let t = Instant::now();
         let mut stages = QueryStages::default();
-        let lap = |t: &mut Instant| {
-            let ms = t.elapsed().as_secs_f64() * 1000.0;
-            *t = Instant::now();
+        let mut ts = Instant::now();
+        let mut lap = || {
+            let ms = ts.elapsed().as_secs_f64() * 1000.0;
+            ts = Instant::now();
             ms
         };
-        let mut ts = Instant::now();
         let frame = &session.meta.frames[i];
         let rgb = session.read_image(i)?;
         let ann = masks.masks(session, i, &rgb)?;
-        let gray = image::DynamicImage::ImageRgb8(rgb).to_luma8();
-        stages.read = lap(&mut ts);
-        let f = extractor.extract(&gray, ann.as_ref(), &frame.image)?;
-        let desc = f.descriptors(opts.ksi).ok_or_else(|| input("internal: enriched descriptors missing"))?;
-        stages.features = lap(&mut ts);
-        let retrieved = map.retrieve(&f.plain, prior, opts.top_k)?;
-        stages.retrieval = lap(&mut ts);
-        // 2D-3D candidates: query keypoint -> (distance, point, map image, map keypoint).
-        let mut best: HashMap<u32, (f32, usize, usize, u32)> = HashMap::new();
-        for &r in &retrieved {
-            let m = &map.images[r];
-            if m.rows.is_empty() {
-                continue;
-            }
-            let matches = match_descriptors(desc, &m.desc, &opts.matching, &format!("{} against map image `{}`", frame.image, m.name))?;
-            for (&(q, row), &d) in matches.pairs.iter().zip(&matches.distances) {
-                let (t, p) = m.rows[row as usize];
-                let e = best.entry(q).or_insert((f32::INFINITY, p, r, t));
-                if d < e.0 {
-                    *e = (d, p, r, t);
-                }
-            }
-        }
-        stages.matching = lap(&mut ts);
-        let mut corr: Vec<(u32, (f32, usize, usize, u32))> = best.into_iter().collect();
-        corr.sort_by_key(|c| c.0);
-        let world_pts: Vec<Point3<f64>> = corr.iter().map(|c| map.points[c.1.1]).collect();
-        let pixels: Vec<Point2<f64>> =
-            corr.iter().map(|c| Point2::new(f.keypoints[c.0 as usize].x as f64, f.keypoints[c.0 as usize].y as f64)).collect();
-        let pnp = if corr.len() < 4 {
-            Err(format!("{} 2D-3D correspondences, PnP needs at least 4", corr.len()))
-        } else {
-            pnp_ransac(&camera, &world_pts, &pixels, &opts.pnp).map_err(|e| format!("PnP: {e}"))
-        };
-        stages.pnp = lap(&mut ts);
-        let time_ms = t.elapsed().as_secs_f64() * 1000.0;
-        let gt_lane = match (world, gt_pose) {
-            (Some(w), Some(p)) => w.lane_of(p.translation.vector.x, p.translation.vector.y),
-            _ => "all".into(),
-        };
+        stages.read = lap();
+        let f = self.extractor.extract(&rgb, ann.as_ref(), &frame.image)?;
+        let desc = f.descriptors(self.opts.ksi).ok_or_else(|| input("internal: enriched descriptors missing"))?;
+        stages.features = lap();
+        let retrieved = self.map.retrieve(&f.plain, prior, self.opts.top_k)?;
+        stages.retrieval = lap();
+        let corr = self.correspondences(&f.keypoints, desc, &retrieved, &frame.image)?;
+        stages.matching = lap();
+        let pixels: Vec<Point2<f64>> = corr.iter().map(|c| pixels_of(&f.keypoints, c.query)).collect();
+        let pnp = self.solve(&corr, &pixels);
+        stages.pnp = lap();
         let mut r = QueryResult {
             frame: i,
             image: frame.image.clone(),
             stamp: frame.timestamp,
             status: QueryStatus::Failed,
             reason: None,
-            retrieved: retrieved.iter().map(|&k| map.images[k].name.clone()).collect(),
+            retrieved: retrieved.iter().map(|&k| self.map.images[k].name.clone()).collect(),
             keypoints: f.keypoints.len(),
             matches: corr.len(),
             inliers: 0,
-            time_ms,
+            time_ms: t.elapsed().as_secs_f64() * 1000.0,
             stages_ms: stages,
             pose: None,
-            gt_lane,
+            gt_lane: match (world, gt_pose) {
+                (Some(w), Some(p)) => w.lane_of(p.translation.vector.x, p.translation.vector.y),
+                _ => "all".into(),
+            },
             t_err_m: None,
             r_err_deg: None,
             semantic: None,
@@ -482,38 +546,86 @@ pub fn localise_with(
                 r.world_from_camera = Some(p.world_from_camera);
                 r.inlier_pairs = corr
                     .iter()
+                    .zip(&pixels)
                     .zip(&p.inliers)
                     .filter(|(_, ok)| **ok)
-                    .map(|(c, _)| (pixels_of(&f.keypoints, c.0), c.1.2, map.images[c.1.2].keypoints[c.1.3 as usize]))
+                    .map(|((c, px), _)| (*px, c.image, self.map.images[c.image].keypoints[c.keypoint as usize]))
                     .collect();
                 if let Some(g) = gt_pose {
                     r.t_err_m = Some((p.world_from_camera.translation.vector - g.translation.vector).norm());
                     r.r_err_deg = Some(p.world_from_camera.rotation.angle_to(&g.rotation).to_degrees());
                 }
-                let c = Point3::from(p.world_from_camera.translation.vector);
-                let near = map.nearest_trunk(&c);
-                let gt_trunk = match (world, gt_pose) {
-                    (Some(w), Some(g)) => w.nearest_trunk(g.translation.vector.x, g.translation.vector.y).map(|o| o.0.track_id),
-                    _ => None,
-                };
-                r.semantic = Some(SemanticAnswer {
-                    lane: world.map(|w| w.lane_of(c.x, c.y)),
-                    trunk_track: near.map(|n| n.0),
-                    trunk_row: near.and_then(|n| world.and_then(|w| w.row_of_track(n.0))),
-                    distance_m: near.map(|n| n.1),
-                    gt_trunk_track: gt_trunk,
-                    correct: match (near, gt_trunk) {
-                        (Some(n), Some(g)) => Some(n.0 == g),
-                        _ => None,
-                    },
-                });
+                r.semantic = Some(semantic_answer(self.map, world, &p.world_from_camera, gt_pose));
             }
         }
-        out.push(r);
-        pb.inc(1);
+        Ok(r)
     }
-    pb.finish_and_clear();
-    Ok(out)
+
+    /// 2D-3D correspondences: the query matched against each retrieved image's keypoints that
+    /// observe a point; a query keypoint matched to several points keeps the closest
+    /// descriptor. Sorted by query keypoint.
+    fn correspondences(
+        &self,
+        keypoints: &[ksi_features::Keypoint],
+        desc: &Descriptors,
+        retrieved: &[usize],
+        name: &str,
+    ) -> Result<Vec<Correspondence>> {
+        let size = (self.map.camera.width, self.map.camera.height);
+        let mut best: HashMap<u32, Correspondence> = HashMap::new();
+        for &r in retrieved {
+            let m = &self.map.images[r];
+            if m.rows.is_empty() {
+                continue;
+            }
+            let matches = self.matcher.match_pair(
+                MatchSide { keypoints, descriptors: desc, size },
+                MatchSide { keypoints: &m.row_keypoints, descriptors: &m.desc, size },
+                &format!("{name} against map image `{}`", m.name),
+            )?;
+            for (&(q, row), &d) in matches.pairs.iter().zip(&matches.distances) {
+                let (t, p) = m.rows[row as usize];
+                let e = best.entry(q).or_insert(Correspondence { query: q, distance: f32::INFINITY, point: p, image: r, keypoint: t });
+                if d < e.distance {
+                    *e = Correspondence { query: q, distance: d, point: p, image: r, keypoint: t };
+                }
+            }
+        }
+        let mut corr: Vec<Correspondence> = best.into_values().collect();
+        corr.sort_by_key(|c| c.query);
+        Ok(corr)
+    }
+
+    /// PnP RANSAC on the correspondences (`pixels` are their query pixels); the error says why
+    /// there is no pose.
+    fn solve(&self, corr: &[Correspondence], pixels: &[Point2<f64>]) -> std::result::Result<ksi_geom::PnpResult, String> {
+        if corr.len() < 4 {
+            return Err(format!("{} 2D-3D correspondences, PnP needs at least 4", corr.len()));
+        }
+        let world_pts: Vec<Point3<f64>> = corr.iter().map(|c| self.map.points[c.point]).collect();
+        pnp_ransac(&self.camera, &world_pts, pixels, &self.opts.pnp).map_err(|e| format!("PnP: {e}"))
+    }
+}
+
+/// Which row and trunk the estimated pose is next to, and whether that is the GT trunk.
+fn semantic_answer(map: &LocalisedMap, world: Option<&WorldInfo>, world_from_camera: &Pose, gt_pose: Option<Pose>) -> SemanticAnswer {
+    let c = Point3::from(world_from_camera.translation.vector);
+    let near = map.nearest_trunk(&c);
+    let gt_trunk = match (world, gt_pose) {
+        (Some(w), Some(g)) => w.nearest_trunk(g.translation.vector.x, g.translation.vector.y).map(|o| o.0.track_id),
+        _ => None,
+    };
+    SemanticAnswer {
+        lane: world.map(|w| w.lane_of(c.x, c.y)),
+        trunk_track: near.map(|n| n.0),
+        trunk_row: near.and_then(|n| world.and_then(|w| w.row_of_track(n.0))),
+        distance_m: near.map(|n| n.1),
+        gt_trunk_track: gt_trunk,
+        correct: match (near, gt_trunk) {
+            (Some(n), Some(g)) => Some(n.0 == g),
+            _ => None,
+        },
+    }
 }
 
 fn pixels_of(kps: &[ksi_features::Keypoint], k: u32) -> Point2<f64> {

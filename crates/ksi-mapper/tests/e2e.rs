@@ -204,7 +204,8 @@ fn a_killed_build_resumes_and_the_map_checks() {
         let db = MapDb::open_read_only(&map).expect("open after kill");
         let report = db.check().expect("check");
         assert!(report.is_ok(), "{report}");
-        assert_eq!(db.metadata("build_state").expect("state").as_deref(), Some("features"));
+        let rec = db.build_record().expect("record").expect("written at creation");
+        assert_eq!(rec.completed, None, "killed during extraction");
     }
     let e = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, None, &QueryOptions::default()).expect_err("unfinished");
     assert!(e.to_string().contains("--resume"), "{e}");
@@ -223,7 +224,7 @@ fn a_killed_build_resumes_and_the_map_checks() {
     assert!(report.is_ok(), "{report}");
     assert_eq!(db.images().expect("images").len(), 16);
     assert!(db.info().expect("info").points > 100);
-    assert_eq!(db.metadata("build_state").expect("state").as_deref(), Some("complete"));
+    assert!(db.build_record().expect("record").expect("present").is_complete());
 }
 
 #[test]
@@ -264,8 +265,8 @@ fn sift_settings_are_stored_in_the_map_and_used_by_queries() {
     let opts = BuildOptions { sift, ..small_build() };
     ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &opts).expect("build");
     let db = MapDb::open_read_only(&map).expect("open");
-    let stored = db.metadata("feature_options").expect("meta").expect("feature_options written");
-    assert_eq!(SiftSettings::from_json(&stored, "x").expect("parse"), sift);
+    let stored = db.build_record().expect("record").expect("build record written").params;
+    assert_eq!((stored.sift_first_octave, stored.sift_contrast_threshold), (sift.first_octave, sift.contrast_threshold));
     let loaded = ksi_mapper::LocalisedMap::load(&db, true).expect("load");
     assert_eq!(loaded.sift, sift, "queries must extract like the map");
     drop(db);
@@ -280,14 +281,13 @@ fn sift_settings_are_stored_in_the_map_and_used_by_queries() {
         .expect_err("other settings")
         .to_string();
     assert!(e.contains("fo0.sqlite") && e.contains("first_octave"), "{e}");
-    // A damaged value names the key.
+    // A damaged record names itself and the value.
     let db = MapDb::open(&map).expect("open rw");
-    db.set_metadata("feature_options", "{\"first_octave\": 3}").expect("set");
-    let e = ksi_mapper::LocalisedMap::load(&db, true).err().expect("bad feature_options").to_string();
-    assert!(e.contains("feature_options") && e.contains("contrast_threshold"), "{e}");
-    db.set_metadata("feature_options", "{\"first_octave\": 3, \"contrast_threshold\": 0.04}").expect("set");
+    let mut rec = db.build_record().expect("record").expect("present");
+    rec.params.sift_first_octave = 3;
+    db.set_build_record(&rec).expect("set");
     let e = ksi_mapper::LocalisedMap::load(&db, true).err().expect("bad first octave").to_string();
-    assert!(e.contains("feature_options") && e.contains("first octave must be -1 or 0, got 3"), "{e}");
+    assert!(e.contains("build record") && e.contains("first octave must be -1 or 0, got 3"), "{e}");
     // Bad settings are refused before any file is written.
     let fresh = tmp.path().join("never.sqlite");
     let e = ksi_mapper::build_map(

@@ -1,0 +1,385 @@
+//! The six map-build stages (hloc's layout): each a function that reads its inputs from the map
+//! and replaces its output there in one transaction, so that a stage can be re-run on an
+//! existing map (`ksi-map build --from match`) and an interrupted build resumes at the stage
+//! that did not finish.
+//!
+//! - [`extract`]: session frames + masks -> images with keypoints, plain and KSI descriptors and
+//!   per-keypoint labels and colours (one transaction per image; images already in the map are
+//!   kept, which is what `--resume` relies on);
+//! - [`pairs`]: the images' poses -> pairs (k nearest camera centres, viewing angle);
+//! - [`match_pairs`]: pairs + descriptors -> matches verified against the epipolar geometry of
+//!   the known poses (guided MNN by default, or the [`Matcher`] choice);
+//! - [`tracks`]: verified matches -> union-find tracks, one observation per image;
+//! - [`triangulate`]: tracks + poses -> labelled, coloured 3D points;
+//! - [`vocabulary`]: plain descriptors -> bag-of-words vocabulary and global descriptors.
+
+use std::collections::HashMap;
+
+use ksi_core::{Camera, Class, Pose, Session, StampedPose};
+use ksi_extract::{Extractor, MatchSide, Matcher};
+use ksi_geom::{TriangulationOptions, View, fundamental_from_poses, sampson_px, triangulate_track};
+use ksi_mapdb::{CameraId, Descriptors, ImageId, ImageRecord, KeypointInfo, MapDb, Observation, PairMatches, Point3dRecord};
+use ksi_match::MatchOptions;
+use nalgebra::Point2;
+use rayon::prelude::*;
+
+use crate::vocab::{VocabOptions, learn_vocabulary};
+use crate::{MapperError, MaskSource, PairOptions, Result, input, pairs_from_poses};
+
+fn colour_at(rgb: &image::RgbImage, x: f64, y: f64) -> [u8; 3] {
+    let (c, r) = (x.round().clamp(0.0, rgb.width() as f64 - 1.0) as u32, y.round().clamp(0.0, rgb.height() as f64 - 1.0) as u32);
+    rgb.get_pixel(c, r).0
+}
+
+/// What [`extract`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ExtractSummary {
+    /// Images in the map after the stage.
+    pub images: usize,
+    /// Of which were already there (resume).
+    pub resumed: usize,
+    /// Keypoints over all images.
+    pub keypoints: usize,
+}
+
+/// Stage `extract`: the first `poses.len()` frames of `session` (posed by `poses`) into the map
+/// under camera `camera`; frames whose image is already in the map are kept as they are.
+pub fn extract(
+    db: &mut MapDb,
+    session: &Session,
+    masks: &dyn MaskSource,
+    extractor: &Extractor,
+    poses: &[StampedPose],
+    camera: CameraId,
+    progress: bool,
+) -> Result<ExtractSummary> {
+    let n = session.len().min(poses.len());
+    let pb = crate::build::bar(progress, n, "extract");
+    let mut out = ExtractSummary::default();
+    let existing: Vec<Option<ImageId>> = (0..n).map(|i| db.image_id(&session.meta.frames[i].image)).collect::<Result<_, _>>()?;
+    let todo: Vec<usize> = (0..n).filter(|&i| existing[i].is_none()).collect();
+    for &i in (0..n).filter(|&i| existing[i].is_some()).collect::<Vec<_>>().iter() {
+        let id = existing[i].ok_or_else(|| input("internal: resumed image without id"))?;
+        if db.keypoint_info(id)?.is_none() {
+            // Killed between an image and its labels in an older build: recompute them.
+            let kps = db.keypoints(id)?;
+            let rgb = session.read_image(i)?;
+            let ann = masks.masks(session, i, &rgb)?;
+            db.set_keypoint_info(id, &keypoint_info(extractor, ann.as_ref(), &rgb, &kps)?)?;
+        }
+        out.resumed += 1;
+        pb.inc(1);
+    }
+    let chunk = (rayon::current_num_threads() * 2).max(2);
+    for group in todo.chunks(chunk) {
+        let done: Vec<Result<(usize, ksi_extract::ImageFeatures, Vec<KeypointInfo>)>> = group
+            .par_iter()
+            .map(|&i| {
+                let name = &session.meta.frames[i].image;
+                let rgb = session.read_image(i)?;
+                let ann = masks.masks(session, i, &rgb)?;
+                let f = extractor.extract(&rgb, ann.as_ref(), name)?;
+                let info = f
+                    .keypoints
+                    .iter()
+                    .zip(&f.labels)
+                    .map(|(k, l)| KeypointInfo {
+                        class: l.map(|l| l.0),
+                        track_id: l.and_then(|l| l.1),
+                        rgb: colour_at(&rgb, k.x as f64, k.y as f64),
+                    })
+                    .collect();
+                Ok((i, f, info))
+            })
+            .collect();
+        for r in done {
+            let (i, f, info) = r?;
+            let frame = &session.meta.frames[i];
+            let rec =
+                ImageRecord { name: frame.image.clone(), stamp: frame.timestamp, camera, world_from_camera: poses[i].world_from_camera };
+            db.add_image_with_info(&rec, &f.keypoints, &f.plain, f.enriched.as_ref(), Some(info.as_slice()))?;
+            pb.inc(1);
+        }
+    }
+    pb.finish_and_clear();
+    let images = db.images()?;
+    out.images = images.len();
+    out.keypoints = images.iter().map(|s| s.num_keypoints).sum();
+    Ok(out)
+}
+
+/// Labels and colours of stored keypoints (an image resumed from a map without them).
+fn keypoint_info(
+    extractor: &Extractor,
+    ann: Option<&ksi_core::ImageAnnotations>,
+    rgb: &image::RgbImage,
+    kps: &[ksi_features::Keypoint],
+) -> Result<Vec<KeypointInfo>> {
+    let labels = match ann {
+        Some(a) => ksi_extract::instance_labels(a, &a.masks_cropped()?, kps, &extractor.options().ksi.assign)?,
+        None => vec![None; kps.len()],
+    };
+    Ok(kps
+        .iter()
+        .zip(labels)
+        .map(|(k, l)| KeypointInfo { class: l.map(|l| l.0), track_id: l.and_then(|l| l.1), rgb: colour_at(rgb, k.x as f64, k.y as f64) })
+        .collect())
+}
+
+/// Stage `pairs`: the map images' poses -> pairs; returns their number.
+pub fn pairs(db: &mut MapDb, opts: &PairOptions) -> Result<usize> {
+    let images = db.images()?;
+    let poses: Vec<Pose> = images.iter().map(|s| s.record.world_from_camera).collect();
+    let pairs: Vec<(ImageId, ImageId)> = pairs_from_poses(&poses, opts).into_iter().map(|(a, b)| (images[a].id, images[b].id)).collect();
+    db.set_pairs(&pairs)?;
+    Ok(pairs.len())
+}
+
+/// One map image as the match and triangulation stages need it.
+struct Posed {
+    pose: Pose,
+    kps: Vec<ksi_features::Keypoint>,
+    pixels: Vec<Point2<f64>>,
+}
+
+fn posed(db: &MapDb) -> Result<HashMap<ImageId, Posed>> {
+    let mut out = HashMap::new();
+    for s in db.images()? {
+        let kps = db.keypoints(s.id)?;
+        let pixels = kps.iter().map(|k| Point2::new(k.x as f64, k.y as f64)).collect();
+        out.insert(s.id, Posed { pose: s.record.world_from_camera, kps, pixels });
+    }
+    Ok(out)
+}
+
+/// Options of [`match_pairs`].
+#[derive(Debug, Clone)]
+pub struct MatchStageOptions {
+    /// Match the KSI-enriched descriptors (else the plain ones).
+    pub enriched: bool,
+    /// MNN + ratio (guided) or LightGlue.
+    pub matcher: Matcher,
+    /// Guided MNN (see [`crate::BuildOptions::guided`]); ignored by LightGlue.
+    pub guided: bool,
+    /// Largest Sampson distance to the GT epipolar geometry, pixels.
+    pub max_epipolar_px: f64,
+    /// Progress bar.
+    pub progress: bool,
+}
+
+impl Default for MatchStageOptions {
+    fn default() -> Self {
+        Self {
+            enriched: true,
+            matcher: Matcher::Mnn(MatchOptions { ratio: 0.8, mutual: true, max_distance: None }),
+            guided: true,
+            max_epipolar_px: 2.0,
+            progress: false,
+        }
+    }
+}
+
+/// Stage `match`: every stored pair matched and verified against the epipolar geometry of the
+/// known poses (`camera` is the map's); returns (raw, verified) match counts.
+pub fn match_pairs(db: &mut MapDb, camera: &Camera, opts: &MatchStageOptions) -> Result<(usize, usize)> {
+    let images = posed(db)?;
+    let mut desc: HashMap<ImageId, Descriptors> = HashMap::new();
+    for id in images.keys() {
+        let d = db.descriptors(*id, opts.enriched)?.ok_or_else(|| {
+            input(format!("{}: image {id} has no {} descriptors", db.path().display(), if opts.enriched { "enriched" } else { "plain" }))
+        })?;
+        desc.insert(*id, d);
+    }
+    let pairs = db.pairs()?;
+    let size = (camera.width, camera.height);
+    let pb = crate::build::bar(opts.progress, pairs.len(), "match");
+    let found: Vec<Result<PairMatches>> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            let what = format!("images {a} and {b}");
+            let (ia, ib) = (images.get(&a), images.get(&b));
+            let (Some(ia), Some(ib), Some(da), Some(db_)) = (ia, ib, desc.get(&a), desc.get(&b)) else {
+                return Err(input(format!("pair {a}-{b}: image not in the map")));
+            };
+            let f = fundamental_from_poses(camera, &ia.pose, camera, &ib.pose);
+            let (raw, m) = match &opts.matcher {
+                Matcher::Mnn(mnn) if opts.guided => {
+                    let g = ksi_match::guided_match(&ia.pixels, da, &ib.pixels, db_, &f, opts.max_epipolar_px, mnn)
+                        .map_err(|e| MapperError::Match { what: what.clone(), source: e })?;
+                    (g.one_way, g.pairs)
+                }
+                m => {
+                    let r = m.match_pair(
+                        MatchSide { keypoints: &ia.kps, descriptors: da, size },
+                        MatchSide { keypoints: &ib.kps, descriptors: db_, size },
+                        &what,
+                    )?;
+                    (r.len(), r.pairs)
+                }
+            };
+            let matches = m
+                .into_iter()
+                .filter(|&(qa, qb)| sampson_px(&f, &ia.pixels[qa as usize], &ib.pixels[qb as usize]) <= opts.max_epipolar_px)
+                .collect();
+            pb.inc(1);
+            Ok(PairMatches { image1: a, image2: b, raw, matches })
+        })
+        .collect();
+    pb.finish_and_clear();
+    let found: Vec<PairMatches> = found.into_iter().collect::<Result<_>>()?;
+    let raw = found.iter().map(|m| m.raw).sum();
+    let verified = found.iter().map(|m| m.matches.len()).sum();
+    db.set_matches(&found)?;
+    Ok((raw, verified))
+}
+
+/// Stage `tracks`: verified matches -> tracks (union-find over (image, keypoint); a track keeps
+/// one observation per image); returns their number.
+pub fn tracks(db: &mut MapDb) -> Result<usize> {
+    let images = db.images()?;
+    let index: HashMap<ImageId, usize> = images.iter().enumerate().map(|(k, s)| (s.id, k)).collect();
+    let mut offsets = Vec::with_capacity(images.len() + 1);
+    offsets.push(0u32);
+    for s in &images {
+        offsets.push(offsets.last().copied().unwrap_or(0) + s.num_keypoints as u32);
+    }
+    let total = offsets.last().copied().unwrap_or(0) as usize;
+    let mut uf = crate::UnionFind::new(total);
+    let mut obs = Vec::new();
+    for m in db.matches()? {
+        let (Some(&a), Some(&b)) = (index.get(&m.image1), index.get(&m.image2)) else {
+            return Err(input(format!("matches of {}-{}: image not in the map", m.image1, m.image2)));
+        };
+        for (qa, qb) in m.matches {
+            if qa as usize >= images[a].num_keypoints || qb as usize >= images[b].num_keypoints {
+                return Err(input(format!("matches of {}-{}: keypoint out of range", m.image1, m.image2)));
+            }
+            uf.union(offsets[a] + qa, offsets[b] + qb);
+            obs.push((a, qa, b, qb));
+        }
+    }
+    let mut groups: HashMap<u32, Vec<(usize, u32)>> = HashMap::new();
+    for &(a, qa, b, qb) in &obs {
+        for (img, kp) in [(a, qa), (b, qb)] {
+            let root = uf.find(offsets[img] + kp);
+            groups.entry(root).or_default().push((img, kp));
+        }
+    }
+    let mut tracks: Vec<Vec<(usize, u32)>> = groups
+        .into_values()
+        .map(|mut g| {
+            g.sort_unstable();
+            g.dedup();
+            // One observation per image: a track through two keypoints of one image is
+            // ambiguous there; keep the first and let triangulation's filters judge the rest.
+            g.dedup_by_key(|o| o.0);
+            g
+        })
+        .filter(|g| g.len() >= 2)
+        .collect();
+    tracks.sort_unstable();
+    let stored: Vec<Vec<Observation>> =
+        tracks.iter().map(|t| t.iter().map(|&(img, kp)| Observation { image: images[img].id, keypoint: kp }).collect()).collect();
+    db.set_tracks(&stored)?;
+    Ok(stored.len())
+}
+
+/// What [`triangulate`] stored.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TriangulateSummary {
+    /// Points stored.
+    pub points: usize,
+    /// Mean track length of the stored points.
+    pub mean_track_length: f64,
+    /// Mean reprojection error of the stored points, pixels.
+    pub mean_reproj_px: f64,
+    /// Points labelled with an instance, per class name.
+    pub per_class: Vec<(String, usize)>,
+}
+
+/// Stage `triangulate`: tracks + known poses -> 3D points (replacing any), each coloured with
+/// the mean of its observations and labelled with their majority instance.
+pub fn triangulate(db: &mut MapDb, camera: &Camera, opts: &TriangulationOptions, progress: bool) -> Result<TriangulateSummary> {
+    let images = posed(db)?;
+    let mut info: HashMap<ImageId, Vec<KeypointInfo>> = HashMap::new();
+    for id in images.keys() {
+        let i = db.keypoint_info(*id)?.ok_or_else(|| input(format!("{}: image {id} has no keypoint labels", db.path().display())))?;
+        info.insert(*id, i);
+    }
+    let tracks = db.tracks()?;
+    let pb = crate::build::bar(progress, tracks.len(), "triangulate");
+    let points: Vec<Point3dRecord> = tracks
+        .par_iter()
+        .filter_map(|track| {
+            pb.inc(1);
+            let views: Option<Vec<View<'_>>> = track
+                .iter()
+                .map(|o| {
+                    let im = images.get(&o.image)?;
+                    Some(View { camera, world_from_camera: im.pose, pixel: *im.pixels.get(o.keypoint as usize)? })
+                })
+                .collect();
+            let tri = triangulate_track(&views?, opts).ok()?;
+            let obs: Vec<Observation> = track.iter().zip(&tri.inliers).filter(|(_, ok)| **ok).map(|(o, _)| *o).collect();
+            if obs.len() < 2 {
+                return None;
+            }
+            let mut rgb = [0u32; 3];
+            let mut votes: HashMap<Option<(Class, Option<u64>)>, usize> = HashMap::new();
+            for o in &obs {
+                let k = info.get(&o.image)?.get(o.keypoint as usize)?;
+                for c in 0..3 {
+                    rgb[c] += k.rgb[c] as u32;
+                }
+                *votes.entry(k.class.map(|c| (c, k.track_id))).or_default() += 1;
+            }
+            let m = obs.len() as u32;
+            // Majority over the observations (background counts as a vote); ties go to the
+            // labelled side with the lower class/track for determinism.
+            let label = votes.into_iter().max_by(|a, b| a.1.cmp(&b.1).then_with(|| b.0.cmp(&a.0))).and_then(|(l, _)| l);
+            Some(Point3dRecord {
+                xyz: tri.point,
+                rgb: [(rgb[0] / m) as u8, (rgb[1] / m) as u8, (rgb[2] / m) as u8],
+                error: tri.mean_reproj_px,
+                class: label.map(|l| l.0),
+                track_id: label.and_then(|l| l.1),
+                observations: obs,
+            })
+        })
+        .collect();
+    pb.finish_and_clear();
+    db.clear_points()?;
+    db.add_points(&points)?;
+    Ok(point_summary(&points))
+}
+
+/// Counts, means and labels of stored points.
+pub fn point_summary(points: &[Point3dRecord]) -> TriangulateSummary {
+    let mut out = TriangulateSummary { points: points.len(), ..Default::default() };
+    if !points.is_empty() {
+        out.mean_track_length = points.iter().map(|p| p.observations.len()).sum::<usize>() as f64 / points.len() as f64;
+        out.mean_reproj_px = points.iter().map(|p| p.error).sum::<f64>() / points.len() as f64;
+    }
+    let mut per_class: std::collections::BTreeMap<&'static str, usize> = Default::default();
+    for p in points {
+        if let Some(c) = p.class {
+            *per_class.entry(c.name()).or_default() += 1;
+        }
+    }
+    out.per_class = per_class.into_iter().map(|(c, n)| (c.to_string(), n)).collect();
+    out
+}
+
+/// Stage `vocabulary`: k-means words over the plain descriptors and every image's global
+/// descriptor (replacing any).
+pub fn vocabulary(db: &mut MapDb, opts: &VocabOptions) -> Result<()> {
+    let mut plain: Vec<(ImageId, Descriptors)> = Vec::new();
+    for s in db.images()? {
+        let p = db.descriptors(s.id, false)?.ok_or_else(|| input(format!("internal: image {} has no plain descriptors", s.id)))?;
+        plain.push((s.id, p));
+    }
+    let (vocab, globals) = learn_vocabulary(&plain.iter().map(|(_, d)| d).collect::<Vec<_>>(), opts)?;
+    let globals: Vec<(ImageId, Vec<f32>)> = plain.iter().map(|(id, _)| *id).zip(globals).collect();
+    db.set_vocabulary(&vocab, &globals)?;
+    Ok(())
+}

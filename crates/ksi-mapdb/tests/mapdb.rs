@@ -69,7 +69,7 @@ fn round_trip_of_every_record_kind() {
     let e = db.descriptors(ImageId(1), true).expect("enriched").expect("some");
     assert_eq!(bits(e.as_f32().expect("f32")), bits(&enr), "enriched descriptors byte-exact");
     assert!(db.descriptors(ImageId(2), true).expect("none").is_none());
-    assert_eq!(db.descriptors(ImageId(2), false).expect("empty").expect("some").count(), Some(0));
+    assert_eq!(db.descriptors(ImageId(2), false).expect("empty").expect("some").rows(), 0);
     assert!(db.keypoints(ImageId(7)).is_err());
     assert!(db.descriptors(ImageId(7), false).is_err());
 

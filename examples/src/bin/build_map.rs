@@ -1,19 +1,20 @@
-//! Builds a KSI map from a session with poses and annotations:
-//! `cargo run -p ksi-examples --bin build_map -- <session> <map.sqlite>`
-//! (e.g. a session of `ksi sim --months march --out world/`).
+//! A map database from a session with GT poses (ksi-mapper).
+//!
+//! In: a tiny synthetic March session (made here). Out: `OUT/march.map.sqlite` (keypoints, plain
+//! and KSI descriptors, triangulated points with their class and track id, a BoW vocabulary);
+//! prints the build statistics.
 
-use anyhow::{Context, Result};
 use ksi_mapper::{AnnotationMasks, BuildOptions};
+use ksi_sim::Month;
 
-fn main() -> Result<()> {
-    let mut args = std::env::args().skip(1);
-    let (Some(session), Some(map)) = (args.next(), args.next()) else {
-        anyhow::bail!("usage: build_map <session> <map.sqlite>");
-    };
-    // SIFT + KSI, 2000 keypoints, guided MNN: the defaults of `ksi-map build`.
-    let opts = BuildOptions { progress: true, ..BuildOptions::default() };
-    let stats = ksi_mapper::build_map(session.as_ref(), map.as_ref(), &AnnotationMasks, &opts)
-        .with_context(|| format!("building {map} from {session}"))?;
+fn main() -> anyhow::Result<()> {
+    let out = ksi_examples::out_dir("build_map");
+    let sessions = ksi_examples::tiny_world(&out, &[Month::March], 8, 0.5)?;
+    let map = out.join("march.map.sqlite");
+    // Masks from the session's annotations; KSI and SIFT as `ksi-map build` has them.
+    let stats =
+        ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &BuildOptions { max_keypoints: 1000, ..BuildOptions::default() })?;
     println!("{stats}");
+    println!("map: {}", map.display());
     Ok(())
 }

@@ -7,9 +7,8 @@ use ksi_sim::{MonthScene, SimConfig, World};
 
 /// Median and mean of a list of durations in milliseconds.
 pub fn stats(ms: &mut [f64]) -> (f64, f64) {
-    ms.sort_by(|a, b| a.total_cmp(b));
     let n = ms.len().max(1);
-    let med = if ms.is_empty() { 0.0 } else { ms[ms.len() / 2] };
+    let med = ksi_core::stats::median(ms).unwrap_or(0.0);
     (med, ms.iter().sum::<f64>() / n as f64)
 }
 

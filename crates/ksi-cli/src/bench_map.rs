@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use ksi_mapper::world::WorldInfo;
 use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus, SiftSettings};
 use ksi_sim::{Month, SimConfig};
 
@@ -70,7 +69,6 @@ impl BenchMapArgs {
             &AnnotationMasks,
             &BuildOptions { ksi, max_keypoints: self.max_keypoints, sift, ..BuildOptions::default() },
         )?;
-        let info = WorldInfo::find(&september)?;
         let mut s = format!(
             "ksi bench map: {} March + {} September frames at {width}x{height}, SIFT (max {} keypoints, first octave {}, contrast {}){}, {} threads (world generated in {gen_s:.1} s)\n\n",
             stats.images,
@@ -91,7 +89,7 @@ impl BenchMapArgs {
         for (label, prior) in [("BoW retrieval", Prior::None), ("GPS prior 1 m", Prior::Gps { sigma_m: 1.0, seed: 0 })] {
             let qo = QueryOptions { ksi, prior, max_keypoints: self.max_keypoints, ..QueryOptions::default() };
             let t = Instant::now();
-            let r = ksi_mapper::localise_session(&september, &map, &AnnotationMasks, info.as_ref(), &qo)?;
+            let r = ksi_mapper::localise_session(&september, &map, &AnnotationMasks, &qo)?;
             let wall = t.elapsed().as_secs_f64();
             let mut ms: Vec<f64> = r.iter().map(|q| q.time_ms).collect();
             let (med, mean) = crate::bench::stats(&mut ms);

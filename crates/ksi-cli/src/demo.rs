@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use ksi_core::{Class, Session};
-use ksi_mapper::report::{MatchExample, ReportInput, Run, write_report};
-use ksi_mapper::world::WorldInfo;
+use ksi_eval::html::{MatchExample, ReportInput, Run, write_report};
+use ksi_eval::world::WorldInfo;
 use ksi_mapper::{AnnotationMasks, BuildOptions, BuildStats, LocalisedMap, Prior, QueryOptions, QueryStatus};
 use ksi_sim::SimConfig;
 
@@ -175,7 +175,8 @@ fn map_and_localise(
     }
     let session = Session::open(september)?;
     let world = WorldInfo::find(september)?;
-    let gt: Vec<ksi_core::Pose> = session.read_poses()?.map(|p| p.into_iter().map(|s| s.world_from_camera).collect()).unwrap_or_default();
+    let gt_stamped = session.read_poses()?;
+    let gt: Vec<ksi_core::Pose> = gt_stamped.iter().flatten().map(|s| s.world_from_camera).collect();
     let gps = Prior::Gps { sigma_m: 1.0, seed: 0 };
     let configs = [
         ("SIFT, BoW retrieval", false, Prior::None, [255u8, 140, 0]),
@@ -187,6 +188,7 @@ fn map_and_localise(
     println!("localising {} September frames against the March maps:", session.len());
     let mut all_rows = Vec::new();
     let mut runs_results = Vec::new();
+    let mut runs_scores = Vec::new();
     let mut runs = Vec::new();
     for (label, ksi, prior, _) in &configs {
         let qo = QueryOptions {
@@ -196,16 +198,19 @@ fn map_and_localise(
             progress: opts.progress,
             ..QueryOptions::default()
         };
-        let results = ksi_mapper::localise_with(&session, &maps[*ksi as usize], &AnnotationMasks, world.as_ref(), &qo)?;
+        let results = ksi_mapper::localise_with(&session, &maps[*ksi as usize], &AnnotationMasks, &qo)?;
+        let scores = ksi_eval::loc::score_queries(&results, gt_stamped.as_deref(), world.as_ref());
         let slug: String = label.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect();
-        ksi_core::io::write_atomic(&out.join(format!("queries-{slug}.jsonl")), ksi_mapper::query_log(&results).as_bytes())?;
+        let log = ksi_eval::loc::scored_query_log(&results, &scores);
+        ksi_core::io::write_atomic(&out.join(format!("queries-{slug}.jsonl")), log.as_bytes())?;
         ksi_core::pose::write_tum(&out.join(format!("september-{slug}.tum")), &ksi_mapper::localised_poses(&results))?;
-        all_rows.extend(ksi_mapper::eval::loc_rows(label, &results));
+        all_rows.extend(ksi_eval::loc::loc_rows(label, &results, &scores));
         let ok = results.iter().filter(|r| r.status == QueryStatus::Localised).count();
         runs.push((label.to_string(), ok, results.len()));
         runs_results.push(results);
+        runs_scores.push(scores);
     }
-    let localisation_md = ksi_mapper::eval::loc_markdown(&all_rows);
+    let localisation_md = ksi_eval::loc::loc_markdown(&all_rows);
     println!();
     println!(
         "localisation of September against the March map (median errors over localised queries; recall over all queries, failures count as misses):"
@@ -244,8 +249,11 @@ fn map_and_localise(
             pairs,
         })
     });
-    let report_runs: Vec<Run<'_>> =
-        configs.iter().zip(&runs_results).map(|(c, r)| Run { label: c.0.to_string(), results: r, colour: c.3 }).collect();
+    let report_runs: Vec<Run<'_>> = configs
+        .iter()
+        .zip(runs_results.iter().zip(&runs_scores))
+        .map(|(c, (r, s))| Run { label: c.0.to_string(), results: r, scores: s, colour: c.3 })
+        .collect();
     let build_md: String = builds.iter().map(|(l, s)| format!("### {l}\n{s}\n")).collect();
     let input = ReportInput {
         title: "KSI demo: March map, September localisation".into(),

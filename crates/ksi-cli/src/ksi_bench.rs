@@ -55,20 +55,12 @@ pub struct KsiArgs {
     pub reps: usize,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+fn median_or_nan(v: &mut [f64]) -> f64 {
+    ksi_core::stats::median(v).unwrap_or(f64::NAN)
 }
 
-fn median_of(reps: usize, mut f: impl FnMut()) -> f64 {
-    let mut t: Vec<f64> = (0..reps.max(1))
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    median(&mut t)
+fn median_of(reps: usize, f: impl FnMut()) -> f64 {
+    ksi_core::stats::median_time(reps, f) * 1e3
 }
 
 /// `ksi bench features`: the report text (and the JSON line with `json`).
@@ -109,7 +101,8 @@ pub fn features(session: &Path, frames: usize, json: bool) -> Result<String> {
         prev = Some((f, o));
     }
     let pairs = (n - 1) as f64;
-    let (sift_ms, orb_ms, mnn_l2_ms, mnn_hamming_ms) = (median(&mut t_sift), median(&mut t_orb), median(&mut t_mf), median(&mut t_mb));
+    let (sift_ms, orb_ms, mnn_l2_ms, mnn_hamming_ms) =
+        (median_or_nan(&mut t_sift), median_or_nan(&mut t_orb), median_or_nan(&mut t_mf), median_or_nan(&mut t_mb));
     let threads = rayon::current_num_threads();
     let mut out = String::new();
     let _ = writeln!(out, "ksi (Rust) on {n} frames of {} ({w}x{h}, {threads} threads), medians:", session.display());

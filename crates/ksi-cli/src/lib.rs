@@ -6,6 +6,7 @@ pub mod bench_data;
 pub mod bench_map;
 pub mod demo;
 pub mod encoder_cmd;
+pub mod eval_pairing;
 pub mod ksi_bench;
 pub mod mapper_cmd;
 pub mod pose_cmd;

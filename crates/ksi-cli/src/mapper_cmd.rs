@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use ksi_eval::loc::{QueryScore, loc_markdown, loc_rows, score_queries, scored_query_log};
+use ksi_eval::world::WorldInfo;
 use ksi_mapdb::MapDb;
-use ksi_mapper::world::WorldInfo;
 use ksi_mapper::{AnnotationMasks, BuildOptions, FeatureKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus, SiftSettings};
 
 /// `ksi-map build <session>/`.
@@ -191,21 +192,23 @@ pub fn config_label(ksi: bool, prior: Prior) -> String {
     )
 }
 
-/// One human-readable line per query: status, retrieved images, inliers, time, semantic answer.
-pub fn query_line(r: &QueryResult) -> String {
+/// One human-readable line per query: status, retrieved images, inliers, time, semantic answer
+/// (with its GT score when there is one).
+pub fn query_line(r: &QueryResult, score: Option<&QueryScore>) -> String {
     let retrieved = r.retrieved.join(",");
     match r.status {
         QueryStatus::Localised => {
-            let err = match (r.t_err_m, r.r_err_deg) {
-                (Some(t), Some(d)) => format!(" err {t:.3} m {d:.2} deg"),
+            let err = match score.map(|s| (s.t_err_m, s.r_err_deg)) {
+                Some((Some(t), Some(d))) => format!(" err {t:.3} m {d:.2} deg"),
                 _ => String::new(),
             };
+            let check = score.and_then(|s| s.semantic.as_ref());
             let sem = r.semantic.as_ref().map_or(String::new(), |s| {
                 format!(
                     " | {} trunk {}{}{}",
-                    s.lane.as_deref().unwrap_or("?"),
+                    check.and_then(|c| c.lane.as_deref()).unwrap_or("?"),
                     s.trunk_track.map_or("-".into(), |t| t.to_string()),
-                    s.trunk_row.map_or(String::new(), |r| format!(" (row {r})")),
+                    check.and_then(|c| c.trunk_row).map_or(String::new(), |r| format!(" (row {r})")),
                     s.distance_m.map_or(String::new(), |d| format!(" at {d:.2} m"))
                 )
             });
@@ -264,19 +267,20 @@ impl QueryArgs {
         };
         let ctx = || format!("ksi-loc query {} --map {}", self.session.display(), self.map.display());
         let main_ksi = !self.no_ksi;
-        let results =
-            ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, world.as_ref(), &opts(main_ksi)).with_context(ctx)?;
+        let results = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, &opts(main_ksi)).with_context(ctx)?;
+        let gt = ksi_core::Session::open(&self.session).and_then(|s| s.read_poses()).with_context(ctx)?;
+        let scores = score_queries(&results, gt.as_deref(), world.as_ref());
         let log = self
             .log
             .clone()
             .unwrap_or_else(|| self.out.as_ref().map_or_else(|| PathBuf::from("ksi-loc.jsonl"), |o| o.with_extension("jsonl")));
-        ksi_core::io::write_atomic(&log, ksi_mapper::query_log(&results).as_bytes())?;
+        ksi_core::io::write_atomic(&log, scored_query_log(&results, &scores).as_bytes())?;
         if let Some(o) = &self.out {
             ksi_core::pose::write_tum(o, &ksi_mapper::localised_poses(&results))?;
         }
         let mut s = String::new();
-        for r in &results {
-            s.push_str(&query_line(r));
+        for (r, sc) in results.iter().zip(&scores) {
+            s.push_str(&query_line(r, Some(sc)));
             s.push('\n');
         }
         let ok = results.iter().filter(|r| r.status == QueryStatus::Localised).count();
@@ -284,13 +288,13 @@ impl QueryArgs {
         if let Some(o) = &self.out {
             s.push_str(&format!("poses (localised queries only) {}\n", o.display()));
         }
-        let has_gt = results.iter().any(|r| r.t_err_m.is_some()) || has_poses(&self.session);
+        let has_gt = scores.iter().any(|r| r.t_err_m.is_some()) || has_poses(&self.session);
         if has_gt {
-            let mut rows = ksi_mapper::eval::loc_rows(&config_label(main_ksi, prior), &results);
+            let mut rows = loc_rows(&config_label(main_ksi, prior), &results, &scores);
             if self.compare {
-                let other = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, world.as_ref(), &opts(!main_ksi))
-                    .with_context(ctx)?;
-                let mut both = ksi_mapper::eval::loc_rows(&config_label(!main_ksi, prior), &other);
+                let other = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, &opts(!main_ksi)).with_context(ctx)?;
+                let other_scores = score_queries(&other, gt.as_deref(), world.as_ref());
+                let mut both = loc_rows(&config_label(!main_ksi, prior), &other, &other_scores);
                 if main_ksi {
                     both.extend(rows);
                     rows = both;
@@ -298,7 +302,7 @@ impl QueryArgs {
                     rows.extend(both);
                 }
             }
-            let md = ksi_mapper::eval::loc_markdown(&rows);
+            let md = loc_markdown(&rows);
             s.push_str(&format!("\nmedian errors over localised queries; recall over all queries (a failed query is a miss):\n{md}"));
             if let Some(t) = &self.table {
                 ksi_core::io::write_atomic(t, md.as_bytes())?;

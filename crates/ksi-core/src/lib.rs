@@ -17,6 +17,8 @@ pub mod camera;
 pub mod error;
 pub mod io;
 pub mod pose;
+pub mod progress;
+pub mod stats;
 
 pub use camera::Camera;
 pub use error::{CoreError, Result};

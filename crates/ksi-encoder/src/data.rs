@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::Session;
 use ksi_core::annotation::Review;
 use ksi_semantic::{ClassSet, ENCODER_SIDE, downsample_area};
@@ -116,11 +116,8 @@ pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize,
         }
     }
     let pb = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
-    pb.set_style(
-        ProgressStyle::with_template("masks [{bar:30}] {pos}/{len} frames {elapsed_precise}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    pb.set_style(ksi_core::progress::style("frames"));
+    pb.set_message("masks");
     let side = ENCODER_SIDE;
     let chunks: Vec<Vec<f32>> = frames
         .par_iter()

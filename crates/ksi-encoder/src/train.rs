@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -90,11 +90,7 @@ pub fn train_model(model: &Autoencoder, data: &MaskSet, opts: &TrainOptions) -> 
     let mut adam = AdamW::new(model.vars(), params)?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4241_5443);
     let pb = if opts.progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
-    pb.set_style(
-        ProgressStyle::with_template("train [{bar:30}] {pos}/{len} steps {elapsed_precise} eta {eta} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    pb.set_style(ksi_core::progress::style("steps"));
     let mut report = TrainReport { masks: n, ..TrainReport::default() };
     let mut order: Vec<usize> = (0..n).collect();
     let mut batch = Vec::with_capacity(opts.batch * MaskSet::CELLS);

@@ -7,6 +7,8 @@ use ksi_match::MatchOptions;
 use ksi_semantic::{AssignOptions, BinaryFusion, ClassSet, EnrichOptions, Fusion, MaskEncoder, Overlap, RandomProjectionConfig};
 use serde::Serialize;
 
+use crate::pairing::PairRule;
+
 /// Which mask encoder a KSI row uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 pub enum EncoderKind {
@@ -185,16 +187,13 @@ pub struct Variants {
     pub two_pass: bool,
 }
 
-/// Blur radius (grid cells) of the random-projection encoder used by default in the experiment.
-pub const DEFAULT_SMOOTHING: usize = 16;
-
 /// Options of [`crate::eval_matching`].
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
     /// Use at most this many frames per session (0 = all).
     pub frames_limit: usize,
-    /// Pair frame `i` with frame `i + pair_step` (1 = consecutive frames).
-    pub pair_step: usize,
+    /// Which frames are paired (default: consecutive frames).
+    pub pairing: PairRule,
     /// The rows.
     pub configs: Vec<ConfigSpec>,
     /// SIFT options (default: at most 2000 keypoints).
@@ -230,7 +229,7 @@ impl Default for EvalOptions {
     fn default() -> Self {
         Self {
             frames_limit: 0,
-            pair_step: 1,
+            pairing: PairRule::default(),
             configs: ConfigSpec::paper(),
             sift: SiftOptions { max_keypoints: 2000, ..SiftOptions::default() },
             orb: OrbOptions { max_keypoints: 2000, ..OrbOptions::default() },
@@ -240,7 +239,7 @@ impl Default for EvalOptions {
             // Blurred input (16 cells = 80 px at 640 wide): measured on the default world, the
             // unblurred projection gives the same trunk unrelated embeddings in consecutive
             // frames and KSI then loses matches; with the blur it gains (see the README).
-            encoder: RandomProjectionConfig { smoothing: DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() },
+            encoder: RandomProjectionConfig { smoothing: ksi_semantic::DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() },
             trained_encoder: None,
             overlap: Overlap::FrontMost,
             sign_code_seed: 0x5349_474E,

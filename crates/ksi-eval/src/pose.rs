@@ -22,7 +22,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::pose::StampedPose;
 use ksi_core::{Pose, Session};
 use ksi_features::Keypoint;
@@ -271,15 +271,6 @@ fn slug(c: &ConfigSpec) -> String {
     format!("{}{}", c.descriptor.label().to_lowercase(), if c.uses_ksi() { "_ksi" } else { "" })
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
-}
-
 /// All pairs of one session, every configuration: `[config][pair]`.
 fn session_pairs(ctx: &Ctx<'_>, s: &Session, n: usize, pb: &ProgressBar) -> Result<Vec<Vec<PairResult>>> {
     let nc = ctx.configs.len();
@@ -330,11 +321,7 @@ pub fn eval_pose(sessions: &[PathBuf], out_dir: Option<&Path>, opts: &PoseOption
     let used = |s: &Session| if opts.frames_limit > 0 { s.len().min(opts.frames_limit) } else { s.len() };
     let total: usize = opened.iter().map(|s| used(s).saturating_sub(1) * ctx.configs.len()).sum();
     let pb = if opts.progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
-    pb.set_style(
-        ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} pair-configs {elapsed_precise} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    pb.set_style(ksi_core::progress::style("pair-configs"));
     if let Some(d) = out_dir {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
@@ -405,8 +392,8 @@ pub fn eval_pose(sessions: &[PathBuf], out_dir: Option<&Path>, opts: &PoseOption
                 failed_pairs: failed,
                 rpe_cm: rpe,
                 ape_cm: ape,
-                median_rotation_err_deg: median(rot_errs),
-                median_direction_err_deg: median(dir_errs),
+                median_rotation_err_deg: ksi_core::stats::median(&mut rot_errs),
+                median_direction_err_deg: ksi_core::stats::median(&mut dir_errs),
                 mean_matches: pairs.iter().map(|p| p.matches).sum::<usize>() as f64 / pairs.len().max(1) as f64,
                 mean_inliers: inliers as f64 / ok.max(1) as f64,
                 trajectory,

@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::config::EvalOptions;
+use crate::pairing::{BaselineRule, PairRule};
 use crate::score::MatchCounts;
 
 /// Results of one session (month).
@@ -56,8 +57,14 @@ pub struct EvalReport {
 /// Settings recorded with the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct Settings {
-    /// Pair step (1 = consecutive frames).
+    /// Pair step (1 = consecutive frames; 0 when pairs are chosen by pose).
     pub pair_step: usize,
+    /// The pair rule.
+    pub pairing: PairRule,
+    /// How pairs were chosen, in words.
+    pub pair_rule: String,
+    /// The baseline of this table (pairs by baseline), metres.
+    pub baseline_m: Option<f64>,
     /// Frames limit per session (0 = all).
     pub frames_limit: usize,
     /// Ratio test threshold.
@@ -83,7 +90,7 @@ fn pct(x: Option<f64>) -> String {
 }
 
 impl EvalReport {
-    pub(crate) fn new(opts: &EvalOptions, months: Vec<MonthResult>) -> Self {
+    pub(crate) fn new(opts: &EvalOptions, months: Vec<MonthResult>, baseline_m: Option<f64>) -> Self {
         let matcher = format!("MNN (ratio {}{})", opts.matching.ratio, if opts.matching.mutual { ", mutual" } else { "" });
         let configs = opts
             .configs
@@ -101,7 +108,13 @@ impl EvalReport {
             })
             .collect();
         let settings = Settings {
-            pair_step: opts.pair_step,
+            pair_step: match opts.pairing {
+                PairRule::Step(k) => k,
+                _ => 0,
+            },
+            pairing: opts.pairing.clone(),
+            pair_rule: opts.pairing.describe(),
+            baseline_m,
             frames_limit: opts.frames_limit,
             ratio: opts.matching.ratio,
             mutual: opts.matching.mutual,
@@ -129,32 +142,53 @@ impl EvalReport {
         &self.months[m].counts[c]
     }
 
-    /// Markdown: the accuracy table (per month: (a), (b), matches (semantic-semantic)), then
-    /// the match-domain table and the notes.
+    /// Markdown: the accuracy table (per month: (a), (b), matches (semantic-semantic); with
+    /// pairs chosen by pose also (a') and the matches whose first keypoint is on an instance),
+    /// then the match-domain table and the notes.
     pub fn to_markdown(&self) -> String {
         let mut s = String::new();
-        let step = if self.settings.pair_step == 1 {
-            "consecutive frames".to_string()
-        } else {
-            format!("frames {} apart", self.settings.pair_step)
+        let by_pose = !matches!(self.settings.pairing, PairRule::Step(_));
+        let title = match (&self.settings.pairing, self.settings.baseline_m) {
+            (PairRule::Step(_), _) => self.settings.pair_rule.clone(),
+            (_, Some(b)) => format!("baseline {b} m"),
+            _ => "each month against March, by pose".to_string(),
         };
-        let _ = writeln!(s, "## Matching accuracy ({step})\n");
-        let _ = writeln!(
-            s,
-            "(a) instance accuracy: share of semantic-semantic matches (keypoints within {} px of a {} mask) whose two \
-             instances have the same track id. (b) precision: share of matches with reprojection error < {} px (GT depth of \
-             frame A, GT poses); matches without depth are excluded from (b). n: matches (semantic-semantic), summed over pairs.\n",
-            self.settings.assign_radius,
-            self.settings.classes.join("/"),
-            self.settings.reprojection_threshold_px
-        );
+        let _ = writeln!(s, "## Matching accuracy ({title})\n");
+        if by_pose {
+            let _ = writeln!(s, "Pairs: {}.\n", self.settings.pair_rule);
+            let _ = writeln!(
+                s,
+                "(a) instance accuracy: share of semantic-semantic matches (both keypoints within {} px of a {} mask) whose two \
+                 instances have the same track id. (a') the same numerator over every match whose first keypoint is on an \
+                 instance (a match to background counts as wrong). (b) precision: share of matches with reprojection error < {} px \
+                 (GT depth of the first frame, GT poses); matches without depth are excluded from (b). n: matches (semantic-semantic \
+                 / first keypoint on an instance), summed over pairs.\n",
+                self.settings.assign_radius,
+                self.settings.classes.join("/"),
+                self.settings.reprojection_threshold_px
+            );
+        } else {
+            let _ = writeln!(
+                s,
+                "(a) instance accuracy: share of semantic-semantic matches (keypoints within {} px of a {} mask) whose two \
+                 instances have the same track id. (b) precision: share of matches with reprojection error < {} px (GT depth of \
+                 frame A, GT poses); matches without depth are excluded from (b). n: matches (semantic-semantic), summed over pairs.\n",
+                self.settings.assign_radius,
+                self.settings.classes.join("/"),
+                self.settings.reprojection_threshold_px
+            );
+        }
         let _ = write!(s, "| Descriptor | Matcher | KSI |");
         for m in &self.months {
-            let _ = write!(s, " {0} (a) | {0} (b) | {0} n (sem-sem) |", m.label);
+            if by_pose {
+                let _ = write!(s, " {0} (a) | {0} (a') | {0} (b) | {0} n (sem-sem / first on inst.) |", m.label);
+            } else {
+                let _ = write!(s, " {0} (a) | {0} (b) | {0} n (sem-sem) |", m.label);
+            }
         }
         let _ = write!(s, "\n|---|---|---|");
         for _ in &self.months {
-            let _ = write!(s, "---:|---:|---:|");
+            let _ = write!(s, "{}", if by_pose { "---:|---:|---:|---:|" } else { "---:|---:|---:|" });
         }
         s.push('\n');
         for (c, row) in self.configs.iter().enumerate() {
@@ -162,7 +196,20 @@ impl EvalReport {
             for (m, month) in self.months.iter().enumerate() {
                 let k = self.counts(c, m);
                 let b = if month.precision_available { pct(k.precision()) } else { "excluded".into() };
-                let _ = write!(s, " {} | {} | {} ({}) |", pct(k.instance_accuracy()), b, k.matches, k.sem_sem);
+                if by_pose {
+                    let _ = write!(
+                        s,
+                        " {} | {} | {} | {} ({} / {}) |",
+                        pct(k.instance_accuracy()),
+                        pct(k.instance_accuracy_first()),
+                        b,
+                        k.matches,
+                        k.sem_sem,
+                        k.first_tracked
+                    );
+                } else {
+                    let _ = write!(s, " {} | {} | {} ({}) |", pct(k.instance_accuracy()), b, k.matches, k.sem_sem);
+                }
             }
             s.push('\n');
         }
@@ -230,6 +277,7 @@ impl EvalReport {
                         serde_json::json!({
                             "config": self.configs[c].name,
                             "instance_accuracy": k.instance_accuracy(),
+                            "instance_accuracy_first": k.instance_accuracy_first(),
                             "precision": if m.precision_available { k.precision() } else { None },
                             "sem_sem_precision": if m.precision_available { k.sem_sem_precision() } else { None },
                             "domain_shares": {
@@ -255,6 +303,85 @@ impl EvalReport {
         json.push(b'\n');
         ksi_core::io::write_atomic(&dir.join("matching.json"), &json)
             .with_context(|| format!("writing {}", dir.join("matching.json").display()))?;
+        Ok(())
+    }
+}
+
+/// The matching experiment at several baselines (pairs by GT pose within each month): one
+/// [`EvalReport`] per baseline and the curve of instance accuracy over the baselines.
+#[derive(Debug, Clone, Serialize)]
+pub struct BaselineReport {
+    /// The pair rule.
+    pub rule: BaselineRule,
+    /// One report per baseline, in the rule's order.
+    pub reports: Vec<EvalReport>,
+}
+
+/// File name of the curve written next to `matching.md`.
+pub const CURVE_PNG: &str = "matching-baselines.png";
+
+impl BaselineReport {
+    /// Markdown: the curve as a table (rows: configuration and baseline; per month (a), (a') and
+    /// the pairs), the figure's caption, then each baseline's full tables.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "## Instance accuracy against the baseline\n");
+        let _ = writeln!(
+            s,
+            "Pairs: {}. (a): semantic-semantic matches on the same instance; (a'): the same over every match whose first \
+             keypoint is on an instance.\n",
+            PairRule::Baselines(self.rule.clone()).describe()
+        );
+        let Some(first) = self.reports.first() else {
+            return s;
+        };
+        let _ = write!(s, "| Descriptor | Matcher | KSI | baseline |");
+        for m in &first.months {
+            let _ = write!(s, " {0} (a) | {0} (a') | {0} pairs |", m.label);
+        }
+        let _ = write!(s, "\n|---|---|---|---:|");
+        for _ in &first.months {
+            let _ = write!(s, "---:|---:|---:|");
+        }
+        s.push('\n');
+        for (c, row) in first.configs.iter().enumerate() {
+            for (r, b) in self.reports.iter().zip(&self.rule.baselines_m) {
+                let _ = write!(s, "| {} | {} | {} | {b} m |", row.descriptor, row.matcher, row.ksi);
+                for (m, month) in r.months.iter().enumerate() {
+                    let k = r.counts(c, m);
+                    let _ = write!(s, " {} | {} | {} |", pct(k.instance_accuracy()), pct(k.instance_accuracy_first()), month.pairs);
+                }
+                s.push('\n');
+            }
+        }
+        let _ = writeln!(s, "\n{CURVE_PNG}: {}\n", crate::plot::BASELINE_CURVE_CAPTION);
+        for r in &self.reports {
+            s.push_str(&r.to_markdown());
+            s.push('\n');
+        }
+        s
+    }
+
+    /// JSON: the rule and every baseline's report (as [`EvalReport::to_json`]).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "rule": self.rule,
+            "baselines_m": self.rule.baselines_m,
+            "reports": self.reports.iter().map(EvalReport::to_json).collect::<Vec<_>>(),
+        })
+    }
+
+    /// Writes `matching.md`, `matching.json` and the curve PNG into `dir` atomically.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        ksi_core::io::write_atomic(&dir.join("matching.md"), self.to_markdown().as_bytes())
+            .with_context(|| format!("writing {}", dir.join("matching.md").display()))?;
+        let mut json = serde_json::to_vec_pretty(&self.to_json()).context("serialising the report")?;
+        json.push(b'\n');
+        ksi_core::io::write_atomic(&dir.join("matching.json"), &json)
+            .with_context(|| format!("writing {}", dir.join("matching.json").display()))?;
+        let png = crate::plot::baseline_curve_png(self)?;
+        crate::plot::save_png(&png, &dir.join(CURVE_PNG))?;
         Ok(())
     }
 }

@@ -1,21 +1,26 @@
-//! The experiment loop: per session, frames are decoded, described (once per descriptor type),
-//! their masks encoded (once per image) and enriched once per configuration, in windows of
-//! `EvalOptions::window` frames processed in parallel; then each pair of the window is matched
-//! and scored in parallel.
+//! The experiment loop. Takes sessions and the options (rows, pair rule); gives the reports.
+//!
+//! The pair rule ([`crate::pairing`]) gives the list of frame pairs; frames are then decoded,
+//! described (once per descriptor type), their masks encoded (once per image) and enriched once
+//! per configuration, at most `EvalOptions::window` new frames at a time in parallel, each frame
+//! once for all the pairs (and baselines) that use it and dropped after its last pair; the pairs
+//! whose frames are loaded are matched and scored in parallel.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::image_io::DepthImage;
-use ksi_core::{Pose, Session};
+use ksi_core::{Camera, Pose, Session};
 use ksi_features::{BinaryFeatures, Features};
 use ksi_match::{match_binary, match_binary_two_pass, match_float, match_float_two_pass};
 use ksi_semantic::{MaskEncoder, RandomProjectionEncoder, SemanticImage, SignCode, enrich_float, l2_normalize};
 use rayon::prelude::*;
 
 use crate::config::{Descriptor, EncoderKind, EvalOptions, Ksi};
-use crate::report::{EvalReport, MonthResult};
+use crate::pairing::{PairRule, baseline_pairs, cross_pairs};
+use crate::report::{BaselineReport, EvalReport, MonthResult};
 use crate::score::{MatchCounts, PairGeometry, Side, score_matches};
 
 /// Descriptors of one frame for one configuration.
@@ -148,12 +153,17 @@ impl Ctx<'_> {
     }
 }
 
-fn score_pair(ctx: &Ctx<'_>, s: &Session, a: &FrameData, b: &FrameData, pa: Option<&Pose>, pb: Option<&Pose>) -> Result<Vec<MatchCounts>> {
+fn score_pair(
+    ctx: &Ctx<'_>,
+    camera: &Camera,
+    a: &FrameData,
+    b: &FrameData,
+    pa: Option<&Pose>,
+    pb: Option<&Pose>,
+) -> Result<Vec<MatchCounts>> {
     let opts = ctx.opts;
     let geometry = match (a.depth.as_ref(), pa, pb) {
-        (Some(d), Some(pa), Some(pb)) => {
-            Some(PairGeometry { camera: s.camera(), depth_a: d, world_from_camera_a: pa, world_from_camera_b: pb })
-        }
+        (Some(d), Some(pa), Some(pb)) => Some(PairGeometry { camera, depth_a: d, world_from_camera_a: pa, world_from_camera_b: pb }),
         _ => None,
     };
     opts.configs
@@ -197,7 +207,7 @@ fn score_pair(ctx: &Ctx<'_>, s: &Session, a: &FrameData, b: &FrameData, pa: Opti
         .collect()
 }
 
-fn month_label(s: &Session) -> String {
+pub(crate) fn month_label(s: &Session) -> String {
     match &s.meta.month {
         Some(m) if !m.is_empty() => {
             let mut c = m.chars();
@@ -211,96 +221,154 @@ fn frames_used(s: &Session, opts: &EvalOptions) -> usize {
     if opts.frames_limit > 0 { s.len().min(opts.frames_limit) } else { s.len() }
 }
 
-fn pair_count(n: usize, step: usize) -> usize {
-    n.saturating_sub(step)
+/// A frame of one of the opened sessions: (session index, frame index).
+type FrameRef = (usize, usize);
+
+/// One pair to score: `a` is the first frame (its depth lifts the keypoints for (b), its
+/// keypoints define the denominators), counted in table `group`, column `column`.
+#[derive(Debug, Clone, Copy)]
+struct Job {
+    group: usize,
+    column: usize,
+    a: FrameRef,
+    b: FrameRef,
 }
 
-fn eval_session(ctx: &Ctx<'_>, s: &Session, pb: &ProgressBar) -> Result<MonthResult> {
-    let opts = ctx.opts;
-    let n = frames_used(s, opts);
-    let step = opts.pair_step;
-    if n <= step {
-        bail!("{}: {n} frame(s) used, at least {} are needed to form a pair (step {step})", s.root().display(), step + 1);
+/// One column of the tables: the session of the pairs' first frames and, across months, of
+/// their second frames.
+struct Column {
+    session: usize,
+    other: Option<usize>,
+}
+
+/// The sessions opened with their GT poses.
+struct Opened {
+    sessions: Vec<Session>,
+    poses: Vec<Option<Vec<ksi_core::StampedPose>>>,
+}
+
+impl Opened {
+    fn pose(&self, f: FrameRef) -> Option<&Pose> {
+        self.poses[f.0].as_ref().and_then(|p| p.get(f.1)).map(|p| &p.world_from_camera)
     }
-    let poses = s.read_poses().with_context(|| format!("{}: reading poses.tum", s.root().display()))?;
-    let has_depth = s.meta.frames[..n].iter().any(|f| f.depth.is_some());
-    let mut notes = Vec::new();
-    let geometry_note = match (&poses, has_depth) {
-        (Some(_), true) => None,
-        (None, true) => Some("no poses.tum".to_string()),
-        (Some(_), false) => Some("no depth images".to_string()),
-        (None, false) => Some("no poses.tum and no depth images".to_string()),
-    };
-    if let Some(why) = &geometry_note {
-        if opts.require_geometry {
-            bail!("{}: precision (b) needs GT depth and poses, but the session has {why}", s.root().display());
+    /// GT poses of the first `n` frames of session `s`, or a clear error.
+    fn require_poses(&self, s: usize, n: usize, why: &str) -> Result<Vec<Pose>> {
+        let root = self.sessions[s].root().display();
+        let p = self.poses[s].as_ref().with_context(|| format!("{root}: no poses.tum: {why} needs the GT poses"))?;
+        if p.len() < n {
+            bail!("{root}: poses.tum has {} poses for {n} frames", p.len());
         }
-        notes.push(format!("precision (b) excluded: {why}"));
+        Ok(p[..n].iter().map(|p| p.world_from_camera).collect())
     }
-    let wfc = |i: usize| poses.as_ref().map(|p| &p[i].world_from_camera);
-    let mut totals = vec![MatchCounts::default(); opts.configs.len()];
-    let mut unannotated = 0usize;
-    // Frames are processed in windows; frames from the previous window that later pairs still
-    // need (the last `step`) are carried over.
-    let window = opts.window.max(step + 1);
-    let mut carried: Vec<(usize, FrameData)> = Vec::new();
-    let mut start = 0;
-    while start < n {
-        let end = (start + window).min(n);
-        let fresh: Vec<(usize, FrameData)> =
-            (start..end).into_par_iter().map(|i| load_frame(ctx, s, i).map(|f| (i, f))).collect::<Result<_>>()?;
-        unannotated += fresh.iter().filter(|(_, f)| !f.annotated).count();
-        let all: Vec<&(usize, FrameData)> = carried.iter().chain(fresh.iter()).collect();
-        // Pairs (i, i + step) with i + step in this window.
-        let pairs: Vec<(usize, usize)> = (0..all.len()).filter(|&k| all[k].0 >= start.max(step)).map(|k| (k - step, k)).collect();
-        let scored: Vec<Vec<MatchCounts>> = pairs
+}
+
+/// Scores every job; frames are loaded once (in parallel, at most `window` new frames per
+/// round) and dropped after their last job. Returns `[group][column][config]` counts and the
+/// number of loaded frames without annotations per session.
+fn run_jobs(
+    ctx: &Ctx<'_>,
+    o: &Opened,
+    jobs: &[Job],
+    groups: usize,
+    columns: usize,
+    pb: &ProgressBar,
+) -> Result<(Vec<Vec<Vec<MatchCounts>>>, Vec<usize>)> {
+    let nc = ctx.opts.configs.len();
+    let mut totals = vec![vec![vec![MatchCounts::default(); nc]; columns]; groups];
+    let mut unannotated = vec![0usize; o.sessions.len()];
+    let mut last_use: HashMap<FrameRef, usize> = HashMap::new();
+    for (k, j) in jobs.iter().enumerate() {
+        last_use.insert(j.a, k);
+        last_use.insert(j.b, k);
+    }
+    let window = ctx.opts.window.max(2);
+    let mut cache: HashMap<FrameRef, FrameData> = HashMap::new();
+    let mut k = 0;
+    while k < jobs.len() {
+        pb.set_message(month_label(&o.sessions[jobs[k].a.0]));
+        // The next jobs whose missing frames fit in one window (at least one job).
+        let mut fresh: Vec<FrameRef> = Vec::new();
+        let mut end = k;
+        while end < jobs.len() {
+            let mut add: Vec<FrameRef> = Vec::new();
+            for f in [jobs[end].a, jobs[end].b] {
+                if !cache.contains_key(&f) && !fresh.contains(&f) && !add.contains(&f) {
+                    add.push(f);
+                }
+            }
+            if end > k && fresh.len() + add.len() > window {
+                break;
+            }
+            fresh.extend(add);
+            end += 1;
+        }
+        let loaded: Vec<(FrameRef, FrameData)> =
+            fresh.par_iter().map(|&(s, i)| load_frame(ctx, &o.sessions[s], i).map(|f| ((s, i), f))).collect::<Result<_>>()?;
+        for (f, d) in loaded {
+            unannotated[f.0] += usize::from(!d.annotated);
+            cache.insert(f, d);
+        }
+        let scored: Vec<Vec<MatchCounts>> = jobs[k..end]
             .par_iter()
-            .map(|&(ka, kb)| {
-                let ((ia, a), (ib, b)) = (all[ka], all[kb]);
-                let r = score_pair(ctx, s, a, b, wfc(*ia), wfc(*ib)).with_context(|| format!("{}: pair {ia}-{ib}", s.root().display()));
+            .map(|j| {
+                let (a, b) = (&cache[&j.a], &cache[&j.b]);
+                let (sa, sb) = (&o.sessions[j.a.0], &o.sessions[j.b.0]);
+                let r = score_pair(ctx, sa.camera(), a, b, o.pose(j.a), o.pose(j.b)).with_context(|| {
+                    if j.a.0 == j.b.0 {
+                        format!("{}: pair {}-{}", sa.root().display(), j.a.1, j.b.1)
+                    } else {
+                        format!("pair {} frame {} - {} frame {}", sa.root().display(), j.a.1, sb.root().display(), j.b.1)
+                    }
+                });
                 pb.inc(1);
                 r
             })
             .collect::<Result<_>>()?;
-        for per_config in scored {
-            for (t, c) in totals.iter_mut().zip(&per_config) {
+        for (j, per_config) in jobs[k..end].iter().zip(scored) {
+            for (t, c) in totals[j.group][j.column].iter_mut().zip(&per_config) {
                 t.add(c);
             }
         }
-        let keep = all.len().saturating_sub(step);
-        drop(all);
-        let mut merged: Vec<(usize, FrameData)> = carried.into_iter().chain(fresh).collect();
-        carried = merged.split_off(keep);
-        start = end;
+        cache.retain(|f, _| last_use.get(f).is_some_and(|&l| l >= end));
+        k = end;
     }
-    if unannotated > 0 {
-        notes.push(format!("{unannotated} of {n} frames have no annotation file (all their keypoints count as background)"));
-    }
-    let pairs = pair_count(n, step);
-    Ok(MonthResult {
-        label: month_label(s),
-        session: s.root().display().to_string(),
-        frames: n,
-        pairs,
-        precision_available: geometry_note.is_none(),
-        notes,
-        counts: totals,
-    })
+    Ok((totals, unannotated))
 }
 
-/// Runs the matching experiment on `sessions` (one column group per session/month).
-pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalReport> {
+/// Why (b) cannot be computed for a column, if it cannot.
+fn geometry_note(o: &Opened, col: &Column, n: &[usize]) -> Option<String> {
+    let s = &o.sessions[col.session];
+    let has_depth = s.meta.frames[..n[col.session]].iter().any(|f| f.depth.is_some());
+    let has_poses = o.poses[col.session].is_some() && col.other.is_none_or(|r| o.poses[r].is_some());
+    match (has_poses, has_depth) {
+        (true, true) => None,
+        (false, true) => Some("no poses.tum".to_string()),
+        (true, false) => Some("no depth images".to_string()),
+        (false, false) => Some("no poses.tum and no depth images".to_string()),
+    }
+}
+
+/// Shared setup of a run: checks, sessions, encoders.
+fn setup<'a>(sessions: &[PathBuf], opts: &'a EvalOptions) -> Result<(Ctx<'a>, Opened)> {
     if sessions.is_empty() {
         bail!("no sessions given");
     }
     if opts.configs.is_empty() {
         bail!("no configurations to evaluate");
     }
-    if opts.pair_step == 0 {
-        bail!("pair_step must be at least 1");
+    match &opts.pairing {
+        PairRule::Step(0) => bail!("pair_step must be at least 1"),
+        PairRule::Baselines(r) if r.baselines_m.is_empty() || r.baselines_m.iter().any(|b| !(b.is_finite() && *b > 0.0)) => {
+            bail!("baselines must be positive distances in metres, got {:?}", r.baselines_m)
+        }
+        _ => {}
     }
     let opened: Vec<Session> =
         sessions.iter().map(|p| Session::open(p).with_context(|| format!("opening session {}", p.display()))).collect::<Result<_>>()?;
+    let poses = opened
+        .iter()
+        .map(|s| s.read_poses().with_context(|| format!("{}: reading poses.tum", s.root().display())))
+        .collect::<Result<Vec<_>>>()?;
     let need_sift = opts.configs.iter().any(|c| c.descriptor == Descriptor::Sift);
     let need_orb = opts.configs.iter().any(|c| c.descriptor == Descriptor::Orb);
     let encoder = RandomProjectionEncoder::new(opts.encoder).context("building the mask encoder")?;
@@ -315,21 +383,158 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
     } else {
         None
     };
-    let ctx = Ctx { opts, encoder, code, trained, need_sift, need_orb };
-    let total: usize = opened.iter().map(|s| pair_count(frames_used(s, opts), opts.pair_step)).sum();
-    let pb = if opts.progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
-    pb.set_style(
-        ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} pairs {elapsed_precise} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    let mut months = Vec::with_capacity(opened.len());
-    for s in &opened {
-        pb.set_message(month_label(s));
-        months.push(eval_session(&ctx, s, &pb)?);
+    Ok((Ctx { opts, encoder, code, trained, need_sift, need_orb }, Opened { sessions: opened, poses }))
+}
+
+/// The pairs of the run's rule: jobs, table groups (one per baseline, else one) and columns.
+fn plan(o: &Opened, opts: &EvalOptions, n: &[usize]) -> Result<(Vec<Job>, usize, Vec<Column>)> {
+    let mut jobs = Vec::new();
+    match &opts.pairing {
+        PairRule::Step(step) => {
+            let step = *step;
+            for (s, sess) in o.sessions.iter().enumerate() {
+                if n[s] <= step {
+                    bail!(
+                        "{}: {} frame(s) used, at least {} are needed to form a pair (step {step})",
+                        sess.root().display(),
+                        n[s],
+                        step + 1
+                    );
+                }
+                jobs.extend((0..n[s] - step).map(|i| Job { group: 0, column: s, a: (s, i), b: (s, i + step) }));
+            }
+            Ok((jobs, 1, (0..o.sessions.len()).map(|s| Column { session: s, other: None }).collect()))
+        }
+        PairRule::Baselines(rule) => {
+            for s in 0..o.sessions.len() {
+                let poses = o.require_poses(s, n[s], "pairing by baseline")?;
+                // Sorted by first frame across baselines, so that frames are shared while loaded.
+                let mut per: Vec<Job> = Vec::new();
+                for (g, &b) in rule.baselines_m.iter().enumerate() {
+                    per.extend(baseline_pairs(&poses, b, rule.tolerance_m, rule.max_angle_deg).into_iter().map(|(i, j)| Job {
+                        group: g,
+                        column: s,
+                        a: (s, i),
+                        b: (s, j),
+                    }));
+                }
+                per.sort_by_key(|j| (j.a.1, j.b.1, j.group));
+                jobs.extend(per);
+            }
+            Ok((jobs, rule.baselines_m.len(), (0..o.sessions.len()).map(|s| Column { session: s, other: None }).collect()))
+        }
+        PairRule::CrossMonth(rule) => {
+            let reference = reference_session(o)?;
+            let ref_poses = o.require_poses(reference, n[reference], "pairing across months")?;
+            let mut columns = Vec::new();
+            for s in (0..o.sessions.len()).filter(|&s| s != reference) {
+                let poses = o.require_poses(s, n[s], "pairing across months")?;
+                let column = columns.len();
+                jobs.extend(cross_pairs(&poses, &ref_poses, rule).into_iter().map(|(q, r)| Job {
+                    group: 0,
+                    column,
+                    a: (s, q),
+                    b: (reference, r),
+                }));
+                columns.push(Column { session: s, other: Some(reference) });
+            }
+            if columns.is_empty() {
+                bail!("--cross-month needs at least one session besides the reference month (March)");
+            }
+            Ok((jobs, 1, columns))
+        }
     }
+}
+
+/// The reference session across months: the one whose month is March, else an error.
+fn reference_session(o: &Opened) -> Result<usize> {
+    o.sessions.iter().position(|s| s.meta.month.as_deref().is_some_and(|m| m.eq_ignore_ascii_case("march"))).with_context(|| {
+        let given: Vec<String> = o.sessions.iter().map(|s| format!("{} ({})", s.root().display(), month_label(s))).collect();
+        format!("pairing across months needs a March session (session.json `month`); given: {}", given.join(", "))
+    })
+}
+
+/// Runs the experiment's pairs and gives one report per group (baseline), in order.
+fn eval_groups(sessions: &[PathBuf], opts: &EvalOptions) -> Result<Vec<EvalReport>> {
+    let (ctx, o) = setup(sessions, opts)?;
+    let n: Vec<usize> = o.sessions.iter().map(|s| frames_used(s, opts)).collect();
+    let (jobs, groups, columns) = plan(&o, opts, &n)?;
+    let notes_geo: Vec<Option<String>> = columns.iter().map(|c| geometry_note(&o, c, &n)).collect();
+    for (c, why) in columns.iter().zip(&notes_geo) {
+        if let (Some(why), true) = (why, opts.require_geometry) {
+            bail!("{}: precision (b) needs GT depth and poses, but the session has {why}", o.sessions[c.session].root().display());
+        }
+    }
+    let pb = if opts.progress { ProgressBar::new(jobs.len() as u64) } else { ProgressBar::hidden() };
+    pb.set_style(ksi_core::progress::style("pairs"));
+    let (totals, unannotated) = run_jobs(&ctx, &o, &jobs, groups, columns.len(), &pb)?;
     pb.finish_and_clear();
-    Ok(EvalReport::new(opts, months))
+    let mut reports = Vec::with_capacity(groups);
+    for (g, per_column) in totals.into_iter().enumerate() {
+        let months = columns
+            .iter()
+            .zip(per_column)
+            .zip(&notes_geo)
+            .enumerate()
+            .map(|(ci, ((col, counts), geo))| {
+                let s = &o.sessions[col.session];
+                let mut notes = Vec::new();
+                if let Some(why) = geo {
+                    notes.push(format!("precision (b) excluded: {why}"));
+                }
+                let pairs = jobs.iter().filter(|j| j.group == g && j.column == ci).count();
+                if !matches!(opts.pairing, PairRule::Step(_)) {
+                    let firsts = n[col.session];
+                    notes.push(format!("{pairs} of {firsts} frames found a partner under the pair rule"));
+                }
+                if unannotated[col.session] > 0 {
+                    notes.push(format!(
+                        "{} of {} frames have no annotation file (all their keypoints count as background)",
+                        unannotated[col.session], n[col.session]
+                    ));
+                }
+                let label = match col.other {
+                    Some(r) => format!("{} vs {}", month_label(s), month_label(&o.sessions[r])),
+                    None => month_label(s),
+                };
+                MonthResult {
+                    label,
+                    session: s.root().display().to_string(),
+                    frames: n[col.session],
+                    pairs,
+                    precision_available: geo.is_none(),
+                    notes,
+                    counts,
+                }
+            })
+            .collect();
+        let baseline = match &opts.pairing {
+            PairRule::Baselines(r) => Some(r.baselines_m[g]),
+            _ => None,
+        };
+        reports.push(EvalReport::new(opts, months, baseline));
+    }
+    Ok(reports)
+}
+
+/// Runs the matching experiment on `sessions` (one column group per session/month) with the
+/// pair rule of `opts` (consecutive frames by default, or across months); for baselines, see
+/// [`eval_baselines`].
+pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalReport> {
+    if matches!(opts.pairing, PairRule::Baselines(_)) {
+        bail!("pairing by baselines gives one table per baseline: use eval_baselines");
+    }
+    eval_groups(sessions, opts)?.pop().context("internal: no report")
+}
+
+/// Runs the matching experiment once per baseline of `opts.pairing` (which must be
+/// [`PairRule::Baselines`]); every frame is described once for all baselines.
+pub fn eval_baselines(sessions: &[PathBuf], opts: &EvalOptions) -> Result<BaselineReport> {
+    let PairRule::Baselines(rule) = &opts.pairing else {
+        bail!("eval_baselines needs PairRule::Baselines");
+    };
+    let reports = eval_groups(sessions, opts)?;
+    Ok(BaselineReport { rule: rule.clone(), reports })
 }
 
 /// Runs [`eval_matching`] with the default configurations (the paper's four rows) on at most
@@ -340,8 +545,17 @@ pub fn eval_matching_cmd(sessions: &[PathBuf], out_dir: Option<&Path>, frames_li
     eval_matching_cmd_with(sessions, out_dir, &opts)
 }
 
-/// [`eval_matching_cmd`] with explicit options.
+/// [`eval_matching_cmd`] with explicit options. With baselines, writes `matching.md`,
+/// `matching.json` and the curve `matching-baselines.png`.
 pub fn eval_matching_cmd_with(sessions: &[PathBuf], out_dir: Option<&Path>, opts: &EvalOptions) -> Result<String> {
+    if matches!(opts.pairing, PairRule::Baselines(_)) {
+        let report = eval_baselines(sessions, opts)?;
+        let md = report.to_markdown();
+        if let Some(dir) = out_dir {
+            report.write(dir)?;
+        }
+        return Ok(md);
+    }
     let report = eval_matching(sessions, opts)?;
     let md = report.to_markdown();
     if let Some(dir) = out_dir {

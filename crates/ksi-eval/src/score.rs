@@ -60,8 +60,11 @@ pub struct MatchCounts {
     pub bg_bg: u64,
     /// Semantic-semantic matches where both instances have a track id (denominator of (a)).
     pub sem_sem_tracked: u64,
-    /// ... of which both track ids are equal (numerator of (a)).
+    /// ... of which both track ids are equal (numerator of (a) and of (a')).
     pub sem_sem_same_track: u64,
+    /// Matches whose first keypoint (frame A) lies on an instance with a track id, whatever the
+    /// second keypoint lies on (denominator of (a'): a match to background counts as wrong).
+    pub first_tracked: u64,
     /// Matches checked for (b): frame A has depth at the keypoint and the pair has GT geometry.
     pub with_depth: u64,
     /// Matches excluded from (b): no geometry for the pair, or no depth at the keypoint.
@@ -83,6 +86,11 @@ impl MatchCounts {
     /// (a) share of semantic-semantic matches landing on the same instance (by track id).
     pub fn instance_accuracy(&self) -> Option<f64> {
         share(self.sem_sem_same_track, self.sem_sem_tracked)
+    }
+    /// (a') share of the matches whose first keypoint lies on a (tracked) instance that land on
+    /// the same instance: (a) with matches to background counted as wrong.
+    pub fn instance_accuracy_first(&self) -> Option<f64> {
+        share(self.sem_sem_same_track, self.first_tracked)
     }
     /// (b) share of depth-checked matches with reprojection error below the threshold.
     pub fn precision(&self) -> Option<f64> {
@@ -106,6 +114,7 @@ impl MatchCounts {
         self.bg_bg += o.bg_bg;
         self.sem_sem_tracked += o.sem_sem_tracked;
         self.sem_sem_same_track += o.sem_sem_same_track;
+        self.first_tracked += o.first_tracked;
         self.with_depth += o.with_depth;
         self.without_depth += o.without_depth;
         self.precise += o.precise;
@@ -141,6 +150,7 @@ pub fn score_matches(
         let (i, j) = (i as usize, j as usize);
         c.matches += 1;
         let ((sa, ta), (sb, tb)) = (a.track(i), b.track(j));
+        c.first_tracked += u64::from(ta.is_some());
         match (sa, sb) {
             (true, true) => {
                 c.sem_sem += 1;

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use ksi_core::image_io::DepthImage;
-use ksi_core::{Camera, Pose};
+use ksi_core::{Camera, Pose, Session};
 use ksi_features::Keypoint;
 use ksi_semantic::RandomProjectionConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
@@ -49,6 +49,10 @@ fn scoring_on_a_hand_built_pair() {
     // (a): (4,4) has an untracked instance and is not scored; (0,0) same track, (1,1) not.
     assert_eq!((c.sem_sem_tracked, c.sem_sem_same_track), (2, 1));
     assert_eq!(c.instance_accuracy(), Some(0.5));
+    // (a'): every match whose A keypoint is on a tracked instance: (0,0), (1,1) and (3,3) (its
+    // B keypoint is on background, which counts as wrong); (4,4) is untracked in A.
+    assert_eq!(c.first_tracked, 3);
+    assert_eq!(c.instance_accuracy_first(), Some(1.0 / 3.0));
     // (b): (3,3) has no depth; (0,0), (1,1), (4,4) within 3 px; (2,2) 5 px off.
     assert_eq!((c.with_depth, c.without_depth, c.precise), (4, 1, 3));
     assert_eq!(c.precision(), Some(0.75));
@@ -173,7 +177,7 @@ fn windows_and_pair_steps_agree() {
     let wide = eval_matching(&one, &base).expect("eval");
     let narrow = eval_matching(&one, &EvalOptions { window: 2, ..base.clone() }).expect("eval");
     assert_eq!(wide.months[0].counts, narrow.months[0].counts, "window size must not change the result");
-    let step2 = eval_matching(&one, &EvalOptions { pair_step: 2, window: 2, ..base.clone() }).expect("eval");
+    let step2 = eval_matching(&one, &EvalOptions { pairing: PairRule::Step(2), window: 2, ..base.clone() }).expect("eval");
     assert_eq!(step2.months[0].pairs, 1);
     assert_eq!(step2.months[0].counts[0].pairs, 1);
     let err = eval_matching(&one, &EvalOptions { frames_limit: 1, ..base }).expect_err("one frame");
@@ -247,7 +251,7 @@ fn trained_encoder_and_two_pass_rows() {
     // ORB only (cheap in debug builds). The "trained" slot holds the same random projection as
     // RP, so its rows must reproduce the RP rows exactly: that checks the wiring.
     let one = vec![world().join("march")];
-    let rp = RandomProjectionConfig { smoothing: DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() };
+    let rp = RandomProjectionConfig { smoothing: ksi_semantic::DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() };
     let same = SharedEncoder(std::sync::Arc::new(ksi_semantic::RandomProjectionEncoder::new(rp).expect("encoder")));
     let configs = vec![
         ConfigSpec::orb(),
@@ -335,4 +339,146 @@ fn embedding_stability_separates_stable_from_useless_encoders() {
     assert!(cen.iter().all(|r| r.rank1 > 0.0 && r.same_l2_median > 0.0 && r.norm_median > 0.0 && r.norm_median < 7.5), "{cen:?}");
     let md = stability_markdown(&rows);
     assert_eq!(md.lines().filter(|l| l.starts_with("| centroid") || l.starts_with("| constant")).count(), 4, "{md}");
+}
+
+/// March and April, 7 frames each, 0.5 m apart (320 x 180, cheap in debug builds).
+fn pose_world() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let cfg = ksi_sim::SimConfig {
+            max_frames: 7,
+            frame_spacing: 0.5,
+            width: 320,
+            height: 180,
+            months: vec![ksi_sim::Month::March, ksi_sim::Month::April],
+            ..ksi_sim::SimConfig::quick()
+        };
+        ksi_sim::write_world(&cfg, dir.path(), false).expect("world");
+        dir
+    })
+    .path()
+}
+
+fn orb_rows() -> Vec<ConfigSpec> {
+    vec![ConfigSpec::orb(), ConfigSpec::orb_ksi(Default::default())]
+}
+
+#[test]
+fn baselines_pick_the_frames_at_that_distance() {
+    let s = vec![pose_world().join("march"), pose_world().join("april")];
+    let base = EvalOptions { configs: orb_rows(), ..EvalOptions::default() };
+    // Frames are 0.5 m (+-5 %) apart: the 0.5 m baseline must pair consecutive frames and the
+    // 1 m baseline frames two apart, so their counts equal the step rule's exactly.
+    let rule = BaselineRule { baselines_m: vec![0.5, 1.0], tolerance_m: 0.2, max_angle_deg: 30.0 };
+    let out = tempfile::tempdir().expect("out");
+    let opts = EvalOptions { pairing: PairRule::Baselines(rule), ..base.clone() };
+    let md = eval_matching_cmd_with(&s, Some(out.path()), &opts).expect("baselines");
+    let b = eval_baselines(&s, &opts).expect("baselines");
+    assert_eq!(b.reports.len(), 2);
+    for (r, step) in b.reports.iter().zip([1usize, 2]) {
+        let by_step = eval_matching(&s, &EvalOptions { pairing: PairRule::Step(step), ..base.clone() }).expect("step");
+        for (m, month) in r.months.iter().enumerate() {
+            assert_eq!(month.pairs, 7 - step, "{} at {:?} m", month.label, r.settings.baseline_m);
+            assert_eq!(month.counts, by_step.months[m].counts, "{} at {:?} m", month.label, r.settings.baseline_m);
+        }
+    }
+    // A tolerance too small for any frame: no pairs, said in the notes rather than a crash.
+    let none = BaselineRule { baselines_m: vec![0.75], tolerance_m: 0.05, max_angle_deg: 30.0 };
+    let r = eval_baselines(&s, &EvalOptions { pairing: PairRule::Baselines(none), ..base.clone() }).expect("empty");
+    assert_eq!(r.reports[0].months[0].pairs, 0);
+    assert!(r.reports[0].months[0].notes.iter().any(|n| n.contains("0 of 7 frames found a partner")), "{:?}", r.reports[0].months[0].notes);
+    // eval_matching refuses the baseline rule (it gives several tables).
+    assert!(eval_matching(&s, &opts).is_err());
+    // Output: the curve table, the rule sentence, both denominators, files.
+    assert!(md.contains("## Instance accuracy against the baseline") && md.contains("| 0.5 m |") && md.contains("| 1 m |"), "{md}");
+    assert!(md.contains("+-0.2 m of the baseline") && md.contains("30 deg"), "{md}");
+    assert!(md.contains("March (a')") && md.contains("## Matching accuracy (baseline 1 m)"), "{md}");
+    assert_eq!(std::fs::read_to_string(out.path().join("matching.md")).expect("md"), md);
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.path().join("matching.json")).expect("json")).expect("parse");
+    assert_eq!(json["baselines_m"], serde_json::json!([0.5, 1.0]));
+    assert_eq!(json["reports"][1]["settings"]["baseline_m"], 1.0);
+    let png = image::open(out.path().join(CURVE_PNG)).expect("png").to_rgb8();
+    // Two panels side by side; the March line is drawn in the first palette colour.
+    assert_eq!(png.dimensions(), (1120, 380));
+    assert!(png.pixels().filter(|p| p.0 == [31, 119, 180]).count() > 50, "no March line in the curve");
+    assert!(png.pixels().filter(|p| p.0 == [255, 127, 14]).count() > 50, "no April line in the curve");
+}
+
+/// Copies session `src` to `dst` as month `month` (same images, masks, depth and poses).
+fn copy_as_month(src: &Path, dst: &Path, month: &str) {
+    for sub in ["images", "annotations", "depth"] {
+        if !src.join(sub).exists() {
+            continue;
+        }
+        std::fs::create_dir_all(dst.join(sub)).expect("mkdir");
+        for e in std::fs::read_dir(src.join(sub)).expect("ls") {
+            let e = e.expect("entry");
+            std::fs::copy(e.path(), dst.join(sub).join(e.file_name())).expect("copy");
+        }
+    }
+    std::fs::copy(src.join("poses.tum"), dst.join("poses.tum")).expect("poses");
+    let mut meta: serde_json::Value = serde_json::from_slice(&std::fs::read(src.join("session.json")).expect("read")).expect("json");
+    meta["month"] = month.into();
+    meta["name"] = month.into();
+    std::fs::write(dst.join("session.json"), serde_json::to_vec_pretty(&meta).expect("ser")).expect("write");
+}
+
+#[test]
+fn cross_month_pairs_each_frame_with_the_nearest_march_pose() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let march = pose_world().join("march");
+    // A "June" that is March itself: every frame must be paired with its own twin (distance 0),
+    // so every match is exact: (a), (a') over tracked first keypoints and (b) are all 100 %.
+    let twin = tmp.path().join("june");
+    copy_as_month(&march, &twin, "june");
+    let opts = EvalOptions { configs: orb_rows(), pairing: PairRule::CrossMonth(CrossMonthRule::default()), ..EvalOptions::default() };
+    let r = eval_matching(&[twin.clone(), march.clone(), pose_world().join("april")], &opts).expect("cross");
+    assert_eq!(r.months.len(), 2, "March is the reference, not a column");
+    assert_eq!(r.months[0].label, "June vs March");
+    let k = &r.months[0].counts[0];
+    assert_eq!(r.months[0].pairs, 7);
+    assert!(k.matches > 50, "{k:?}");
+    assert_eq!(k.precision(), Some(1.0), "identical frames: every match reprojects exactly ({k:?})");
+    assert_eq!(k.instance_accuracy(), Some(1.0));
+    // The real April: pairs only where a March camera is within 0.5 m and 30 deg (checked here
+    // against the GT poses by brute force).
+    let april = Session::open(pose_world().join("april")).expect("april");
+    let (pa, pm) =
+        (april.read_poses().expect("p").expect("poses"), Session::open(&march).expect("march").read_poses().expect("p").expect("poses"));
+    let expected = pa
+        .iter()
+        .filter(|a| {
+            pm.iter().any(|m| {
+                (a.world_from_camera.translation.vector - m.world_from_camera.translation.vector).norm() <= 0.5
+                    && pairing::viewing_angle_deg(&a.world_from_camera, &m.world_from_camera) <= 30.0
+            })
+        })
+        .count();
+    assert_eq!(r.months[1].pairs, expected);
+    for m in &r.months {
+        for k in &m.counts {
+            // Denominators: (a) both keypoints on instances; (a') every match whose first
+            // keypoint is on an instance, i.e. sem-sem plus sem-bg (synthetic GT: all tracked).
+            assert_eq!(k.sem_sem_tracked, k.sem_sem);
+            assert_eq!(k.first_tracked, k.sem_sem + k.sem_bg, "{}: {k:?}", m.label);
+            assert!(k.instance_accuracy_first() <= k.instance_accuracy());
+        }
+    }
+    let md = r.to_markdown();
+    assert!(md.contains("## Matching accuracy (each month against March, by pose)"), "{md}");
+    assert!(md.contains("June vs March (a')") && md.contains("within 0.5 m"), "{md}");
+    // Without a March session: a clear error.
+    let e = eval_matching(&[pose_world().join("april")], &opts).expect_err("no march");
+    assert!(format!("{e:#}").contains("needs a March session"), "{e:#}");
+}
+
+#[test]
+fn default_pairing_keeps_the_consecutive_table_layout() {
+    let opts = EvalOptions { frames_limit: 2, configs: vec![ConfigSpec::orb()], ..EvalOptions::default() };
+    let r = eval_matching(&[world().join("march")], &opts).expect("eval");
+    let md = r.to_markdown();
+    assert!(md.starts_with("## Matching accuracy (consecutive frames)\n"), "{md}");
+    assert!(md.contains("| March (a) | March (b) | March n (sem-sem) |") && !md.contains("(a')"), "{md}");
+    assert_eq!(r.settings.pair_step, 1);
 }

@@ -15,7 +15,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::{Camera, Class, Pose, Session};
 use ksi_geom::{TriangulationOptions, View, triangulate_track};
 use ksi_mapdb::{Descriptors, ImageId, ImageRecord, MapDb, MapMeta, Observation, Point3dRecord};
@@ -178,14 +178,7 @@ struct ImageData {
 }
 
 pub(crate) fn bar(progress: bool, len: usize, what: &str) -> ProgressBar {
-    let b = if progress { ProgressBar::new(len as u64) } else { ProgressBar::hidden() };
-    b.set_style(
-        ProgressStyle::with_template("{prefix:>14} [{bar:40}] {pos}/{len} {elapsed} (eta {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    b.set_prefix(what.to_string());
-    b
+    ksi_core::progress::bar(progress, len, "", what)
 }
 
 fn colour_at(rgb: &image::RgbImage, x: f64, y: f64) -> [u8; 3] {

@@ -3,7 +3,7 @@
 //!
 //! Takes a grayscale image and its instance masks; gives [`ImageFeatures`]. The KSI descriptors
 //! are built exactly as `ksi eval matching` builds them (random-projection encoder with the
-//! blurred input, `ksi_eval::DEFAULT_SMOOTHING`; `d' = L2(L2(d) + e)`; ORB: XOR with the sign
+//! blurred input, `ksi_semantic::DEFAULT_SMOOTHING`; `d' = L2(L2(d) + e)`; ORB: XOR with the sign
 //! code), so the map and the matching experiment measure the same thing. Plain float
 //! descriptors are stored L2-normalised, like the experiment's baseline.
 
@@ -126,7 +126,7 @@ impl Default for KsiOptions {
         Self {
             enabled: true,
             classes: ClassSet::default(),
-            encoder: RandomProjectionConfig { smoothing: ksi_eval::DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() },
+            encoder: RandomProjectionConfig { smoothing: ksi_semantic::DEFAULT_SMOOTHING, ..RandomProjectionConfig::default() },
             enrich: EnrichOptions::default(),
             assign: AssignOptions { radius: 2 },
             sign_code_seed: 0x5349_474E,

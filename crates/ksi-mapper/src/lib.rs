@@ -12,26 +12,22 @@
 //! frame: retrieval of the top-k map images (by a pose prior via kiddo, or by the global
 //! descriptor), 2D-3D correspondences by matching against the retrieved images' keypoints that
 //! carry 3D points, `ksi_geom::pnp_ransac`, an explicit status (never a fallback pose), and the
-//! semantic answer (row and trunk next to the camera). [`eval`] scores them against GT in the
-//! layout of the paper's localisation table; [`report`] writes PNG plots and an HTML page.
+//! semantic answer (the trunk next to the camera). The results carry no GT: scoring them, the
+//! localisation table and the HTML report are `ksi-eval`'s (the evaluation layer on top).
 //!
-//! Written here: the pipeline glue, pairs, union-find tracks, the k-means vocabulary (a few
+//! Written here: the pipeline glue, pairs, union-find tracks and the k-means vocabulary (a few
 //! dozen lines; no maintained crate offers k-means over f32 rows without pulling in ndarray and
-//! BLAS) and the PNG plots (lines and dots; no plotting crate is needed for three figures).
+//! BLAS).
 //! Wrapped: SIFT/ORB (`ksi-features`), KSI (`ksi-semantic`), matching (`ksi-match`), the k-d
 //! tree (`kiddo`), triangulation and PnP (`ksi-geom`), SQLite (`ksi-mapdb`).
 
 mod build;
-pub mod eval;
 mod extract;
 mod masks;
 mod pairs;
-mod plot;
 mod query;
-pub mod report;
 mod tracks;
 mod vocab;
-pub mod world;
 
 pub use build::{BuildOptions, BuildStats, build_map};
 pub use extract::{Extractor, FeatureKind, ImageFeatures, KsiOptions, SiftSettings};

@@ -30,7 +30,6 @@ use serde::Serialize;
 
 use crate::extract::match_descriptors;
 use crate::vocab::global_descriptor;
-use crate::world::WorldInfo;
 use crate::{Extractor, FeatureKind, KsiOptions, MaskSource, Result, SiftSettings, input};
 
 /// Where retrieval starts from.
@@ -93,21 +92,14 @@ pub enum QueryStatus {
     Failed,
 }
 
-/// Which row and trunk a localised query is next to (from the map's labelled points).
+/// Which trunk a localised query is next to (from the map's labelled points; checked against
+/// GT by `ksi-eval`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SemanticAnswer {
-    /// Lane (`rows a-b`) of the estimated position, when the world is known.
-    pub lane: Option<String>,
     /// Track id of the nearest trunk instance in the map (centroid of its points).
     pub trunk_track: Option<u64>,
-    /// Row of that trunk (world.json).
-    pub trunk_row: Option<usize>,
     /// Horizontal distance from the estimated camera centre to that trunk, metres.
     pub distance_m: Option<f64>,
-    /// GT: the trunk nearest to the GT camera centre (world.json).
-    pub gt_trunk_track: Option<u64>,
-    /// Whether the answer names the GT trunk.
-    pub correct: Option<bool>,
 }
 
 /// One query's result (one line of the per-query log).
@@ -137,12 +129,6 @@ pub struct QueryResult {
     pub stages_ms: QueryStages,
     /// Estimated world_from_camera `[tx, ty, tz, qx, qy, qz, qw]` (only when localised).
     pub pose: Option<[f64; 7]>,
-    /// Lane of the GT position (`all` without world.json).
-    pub gt_lane: String,
-    /// Translation error vs GT, metres.
-    pub t_err_m: Option<f64>,
-    /// Rotation error vs GT, degrees.
-    pub r_err_deg: Option<f64>,
     /// Semantic answer.
     pub semantic: Option<SemanticAnswer>,
     /// Inlier correspondences: (query pixel, map image index, map pixel), for the match figure.
@@ -352,30 +338,18 @@ impl LocalisedMap {
     }
 }
 
-/// Localises frames `0..n` of `session_dir` against the map at `map_path`. `world` (optional)
-/// groups results by lane and checks semantic answers.
-pub fn localise_session(
-    session_dir: &Path,
-    map_path: &Path,
-    masks: &dyn MaskSource,
-    world: Option<&WorldInfo>,
-    opts: &QueryOptions,
-) -> Result<Vec<QueryResult>> {
+/// Localises frames `0..n` of `session_dir` against the map at `map_path` (scoring against GT
+/// is `ksi-eval`'s).
+pub fn localise_session(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, opts: &QueryOptions) -> Result<Vec<QueryResult>> {
     let session = Session::open(session_dir)?;
     let db = MapDb::open_read_only(map_path)?;
     let map = LocalisedMap::load(&db, opts.ksi)?;
     drop(db);
-    localise_with(&session, &map, masks, world, opts)
+    localise_with(&session, &map, masks, opts)
 }
 
 /// [`localise_session`] with an opened session and a loaded map.
-pub fn localise_with(
-    session: &Session,
-    map: &LocalisedMap,
-    masks: &dyn MaskSource,
-    world: Option<&WorldInfo>,
-    opts: &QueryOptions,
-) -> Result<Vec<QueryResult>> {
+pub fn localise_with(session: &Session, map: &LocalisedMap, masks: &dyn MaskSource, opts: &QueryOptions) -> Result<Vec<QueryResult>> {
     if opts.ksi != map.enriched {
         return Err(input("internal: map loaded with the other descriptor kind"));
     }
@@ -407,6 +381,7 @@ pub fn localise_with(
     let camera = session.camera().clone();
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
+        // GT only feeds the synthetic GPS prior; results carry no GT.
         let gt_pose = gt.as_ref().map(|g| g[i].world_from_camera);
         let prior = match (opts.prior, gt_pose) {
             (Prior::Gps { sigma_m, .. }, Some(p)) => {
@@ -463,10 +438,6 @@ pub fn localise_with(
         };
         stages.pnp = lap(&mut ts);
         let time_ms = t.elapsed().as_secs_f64() * 1000.0;
-        let gt_lane = match (world, gt_pose) {
-            (Some(w), Some(p)) => w.lane_of(p.translation.vector.x, p.translation.vector.y),
-            _ => "all".into(),
-        };
         let mut r = QueryResult {
             frame: i,
             image: frame.image.clone(),
@@ -480,9 +451,6 @@ pub fn localise_with(
             time_ms,
             stages_ms: stages,
             pose: None,
-            gt_lane,
-            t_err_m: None,
-            r_err_deg: None,
             semantic: None,
             inlier_pairs: Vec::new(),
             world_from_camera: None,
@@ -500,27 +468,8 @@ pub fn localise_with(
                     .filter(|(_, ok)| **ok)
                     .map(|(c, _)| (pixels_of(&f.keypoints, c.0), c.1.2, map.images[c.1.2].keypoints[c.1.3 as usize]))
                     .collect();
-                if let Some(g) = gt_pose {
-                    r.t_err_m = Some((p.world_from_camera.translation.vector - g.translation.vector).norm());
-                    r.r_err_deg = Some(p.world_from_camera.rotation.angle_to(&g.rotation).to_degrees());
-                }
-                let c = Point3::from(p.world_from_camera.translation.vector);
-                let near = map.nearest_trunk(&c);
-                let gt_trunk = match (world, gt_pose) {
-                    (Some(w), Some(g)) => w.nearest_trunk(g.translation.vector.x, g.translation.vector.y).map(|o| o.0.track_id),
-                    _ => None,
-                };
-                r.semantic = Some(SemanticAnswer {
-                    lane: world.map(|w| w.lane_of(c.x, c.y)),
-                    trunk_track: near.map(|n| n.0),
-                    trunk_row: near.and_then(|n| world.and_then(|w| w.row_of_track(n.0))),
-                    distance_m: near.map(|n| n.1),
-                    gt_trunk_track: gt_trunk,
-                    correct: match (near, gt_trunk) {
-                        (Some(n), Some(g)) => Some(n.0 == g),
-                        _ => None,
-                    },
-                });
+                let near = map.nearest_trunk(&Point3::from(p.world_from_camera.translation.vector));
+                r.semantic = Some(SemanticAnswer { trunk_track: near.map(|n| n.0), distance_m: near.map(|n| n.1) });
             }
         }
         out.push(r);

@@ -9,7 +9,6 @@ use std::process::{Command, Stdio};
 
 use ksi_core::{Class, Session};
 use ksi_mapdb::MapDb;
-use ksi_mapper::world::WorldInfo;
 use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus, SiftSettings};
 use ksi_sim::{Month, SimConfig};
 
@@ -73,12 +72,15 @@ fn map_points_match_the_world_geometry_and_their_trunks() {
 
     // Trunk-labelled points lie on their own trunk (world.json position, within its radius +
     // a margin), and `info` counts the instances.
-    let world = WorldInfo::find(&sessions[0]).expect("world.json").expect("present");
+    let world: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("world.json")).expect("world.json")).expect("world.json parses");
+    let objects = world["objects"].as_array().expect("objects");
     let mut offsets = Vec::new();
     for p in db.points3d().expect("points") {
         if let (Some(Class::Trunk), Some(t)) = (p.record.class, p.record.track_id) {
-            let o = world.objects.iter().find(|o| o.track_id == t).expect("trunk in world.json");
-            offsets.push(((p.record.xyz.x - o.position[0]).powi(2) + (p.record.xyz.y - o.position[1]).powi(2)).sqrt());
+            let o = objects.iter().find(|o| o["track_id"].as_u64() == Some(t)).expect("trunk in world.json");
+            let (ox, oy) = (o["position"][0].as_f64().expect("x"), o["position"][1].as_f64().expect("y"));
+            offsets.push(((p.record.xyz.x - ox).powi(2) + (p.record.xyz.y - oy).powi(2)).sqrt());
         }
     }
     assert!(offsets.len() >= 30, "{} trunk points", offsets.len());
@@ -102,7 +104,11 @@ fn september_localises_against_a_march_map_and_failures_are_explicit() {
     let sessions = world_sized(tmp.path(), vec![Month::March, Month::September], 12, (640, 360));
     let map = tmp.path().join("march.map.sqlite");
     ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &BuildOptions::default()).expect("build");
-    let world = WorldInfo::find(&sessions[1]).expect("world.json");
+    let gt = Session::open(&sessions[1]).expect("session").read_poses().expect("poses").expect("has poses");
+    // Translation error against GT (the localiser's results carry none; ksi-eval scores them).
+    let t_err = |r: &ksi_mapper::QueryResult| {
+        r.world_from_camera.map(|p| (p.translation.vector - gt[r.frame].world_from_camera.translation.vector).norm())
+    };
     for (ksi, prior, share) in [
         (false, Prior::Gps { sigma_m: 1.0, seed: 0 }, 6),
         (true, Prior::Gps { sigma_m: 1.0, seed: 0 }, 6),
@@ -112,16 +118,16 @@ fn september_localises_against_a_march_map_and_failures_are_explicit() {
         (true, Prior::None, 3),
     ] {
         let opts = QueryOptions { ksi, prior, ..QueryOptions::default() };
-        let results = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, world.as_ref(), &opts).expect("query");
+        let results = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, &opts).expect("query");
         assert_eq!(results.len(), 12);
-        let within = results.iter().filter(|r| r.t_err_m.is_some_and(|e| e < 1.0)).count();
+        let within = results.iter().filter(|r| t_err(r).is_some_and(|e| e < 1.0)).count();
         assert!(
             within * 10 >= results.len() * share,
             "KSI {ksi}, {prior:?}: {within}/12 within 1 m: {:#?}",
-            results.iter().map(|r| (r.t_err_m, &r.reason)).collect::<Vec<_>>()
+            results.iter().map(|r| (t_err(r), &r.reason)).collect::<Vec<_>>()
         );
         // Localised queries are accurate, not just within the recall radius.
-        let mut errs: Vec<f64> = results.iter().filter_map(|r| r.t_err_m).collect();
+        let mut errs: Vec<f64> = results.iter().filter_map(t_err).collect();
         errs.sort_by(f64::total_cmp);
         assert!(errs[errs.len() / 2] < 0.1, "median translation error {:.3} m", errs[errs.len() / 2]);
         for r in &results {
@@ -146,7 +152,7 @@ fn september_localises_against_a_march_map_and_failures_are_explicit() {
     let noise = image::RgbImage::from_fn(640, 360, |x, y| image::Rgb([((x * 7919 + y * 104729) % 251) as u8; 3]));
     noise.save(s.image_path(0)).expect("overwrite frame 0");
     let opts = QueryOptions { frames: 1, ..QueryOptions::default() };
-    let r = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, world.as_ref(), &opts).expect("query");
+    let r = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, &opts).expect("query");
     assert_eq!(r[0].status, QueryStatus::Failed, "{:?}", r[0]);
     assert!(r[0].pose.is_none() && r[0].reason.as_deref().is_some_and(|m| !m.is_empty()));
 }
@@ -206,7 +212,7 @@ fn a_killed_build_resumes_and_the_map_checks() {
         assert!(report.is_ok(), "{report}");
         assert_eq!(db.metadata("build_state").expect("state").as_deref(), Some("features"));
     }
-    let e = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, None, &QueryOptions::default()).expect_err("unfinished");
+    let e = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, &QueryOptions::default()).expect_err("unfinished");
     assert!(e.to_string().contains("--resume"), "{e}");
     // Without resume the existing file is refused.
     let e = ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect_err("exists");
@@ -233,7 +239,7 @@ fn corrupt_and_old_version_maps_give_clear_errors() {
     let map = tmp.path().join("m.sqlite");
     ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
     let loc = |m: &Path| {
-        ksi_mapper::localise_session(&sessions[0], m, &AnnotationMasks, None, &QueryOptions::default()).expect_err("bad map").to_string()
+        ksi_mapper::localise_session(&sessions[0], m, &AnnotationMasks, &QueryOptions::default()).expect_err("bad map").to_string()
     };
     // Not a database at all.
     let junk = tmp.path().join("junk.sqlite");
@@ -270,9 +276,8 @@ fn sift_settings_are_stored_in_the_map_and_used_by_queries() {
     assert_eq!(loaded.sift, sift, "queries must extract like the map");
     drop(db);
     // Same-session queries localise with the map's settings (fewer keypoints than the default).
-    let r =
-        ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, None, &QueryOptions { ksi: true, ..QueryOptions::default() })
-            .expect("query");
+    let r = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, &QueryOptions { ksi: true, ..QueryOptions::default() })
+        .expect("query");
     assert!(r.iter().filter(|q| q.status == QueryStatus::Localised).count() >= 3, "{:?}", r.iter().map(|q| &q.reason).collect::<Vec<_>>());
     assert!(r.iter().all(|q| q.stages_ms.features > 0.0 && q.stages_ms.features <= q.time_ms), "stage times inside the query time");
     // Resuming with other SIFT settings is refused, naming the map.

@@ -108,10 +108,7 @@ pub fn merge_predictions(
 pub fn segment_session(dir: &Path, model: &YoloSeg, mode: MergeMode, progress: bool) -> Result<SegmentReport, OnnxError> {
     let session = Session::open(dir)?;
     let bar = if progress { indicatif::ProgressBar::new(session.len() as u64) } else { indicatif::ProgressBar::hidden() };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("segment {bar:40} {pos}/{len} images, {msg} [{elapsed_precise} < {eta}]")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    bar.set_style(ksi_core::progress::style("images"));
     let mut total = SegmentReport::default();
     for i in 0..session.len() {
         let rgb = session.read_image(i)?;

@@ -27,7 +27,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::camera::{Distortion, DistortionModel};
 use ksi_core::image_io::DepthImage;
 use ksi_core::session::{Frame, SessionMeta, SessionSource};
@@ -961,9 +961,7 @@ pub fn ingest(path: &Path, out_session: &Path, opts: &IngestOptions) -> Result<I
     } else {
         ProgressBar::hidden()
     };
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {eta}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    bar.set_style(ksi_core::progress::style("frames"));
     bar.set_message("ingest");
     let mut has_depth = vec![false; frames.len()];
     let mut depth_size_mismatch = 0usize;

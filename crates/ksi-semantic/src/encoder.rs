@@ -183,6 +183,10 @@ impl Default for RandomProjectionConfig {
     }
 }
 
+/// Blur radius (grid cells) of the random-projection encoder used by the pipeline and the
+/// experiments (16 cells = 80 px at 640 wide; see [`RandomProjectionConfig::smoothing`]).
+pub const DEFAULT_SMOOTHING: usize = 16;
+
 /// Separable box blur of a square `side` x `side` grid with radius `r`, rescaled to keep the L2
 /// norm of the input: the definition the smoothing encoder computes in factored form (kept as the
 /// tests' reference).

@@ -186,9 +186,11 @@ enum DataCmd {
 
 #[derive(Subcommand)]
 enum EvalCmd {
-    /// Matching accuracy with and without KSI on consecutive frames of each session (month):
-    /// the paper's instance metric, keypoint precision (< 3 px with GT depth and poses), match
-    /// counts and the match-domain table. Writes matching.md and matching.json with --out.
+    /// Matching accuracy with and without KSI on pairs of frames of each session (month):
+    /// consecutive frames by default, or by GT pose with --baseline / --cross-month. The paper's
+    /// instance metric, keypoint precision (< 3 px with GT depth and poses), match counts and
+    /// the match-domain table. Writes matching.md and matching.json with --out (and the
+    /// baseline curve matching-baselines.png).
     Matching {
         /// Session folders (one column per month).
         #[arg(required = true)]
@@ -219,6 +221,9 @@ enum EvalCmd {
         /// A trained ONNX mask encoder (`ksi train-encoder`): adds the AE rows next to RP.
         #[arg(long)]
         encoder: Option<PathBuf>,
+        /// Pair rule and its limits (default: consecutive frames).
+        #[command(flatten)]
+        pairing: ksi_cli::eval_pairing::PairingArgs,
     },
     /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
     Pose(ksi_cli::pose_cmd::PoseArgs),
@@ -439,8 +444,9 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder } } => {
+        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder, pairing } } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
+            opts.pairing = pairing.rule()?;
             opts.trained_encoder = encoder.as_deref().map(ksi_cli::encoder_cmd::load_trained_encoder).transpose()?;
             opts.matching.ratio = ratio;
             opts.encoder.smoothing = smooth;

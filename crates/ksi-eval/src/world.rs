@@ -1,12 +1,12 @@
 //! The synthetic world's description (`world.json` next to the month folders), used for the
 //! per-row evaluation and to check semantic answers against GT. Optional everywhere: without it
-//! results are grouped as `all` and answers are not checked.
+//! results are grouped as `all` and answers are not checked. (The mapper's former private
+//! reader, moved as is; `ksi-sim` is to own the file's type.)
 
 use std::path::{Path, PathBuf};
 
+use anyhow::{Context, Result, bail};
 use serde::Deserialize;
-
-use crate::{Result, input};
 
 /// One object of `world.json`.
 #[derive(Debug, Clone, Deserialize)]
@@ -62,9 +62,9 @@ impl WorldInfo {
     /// Reads a `world.json`.
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = ksi_core::io::read(path)?;
-        let w: WorldFile = serde_json::from_slice(&bytes).map_err(|e| input(format!("{}: {e}", path.display())))?;
+        let w: WorldFile = serde_json::from_slice(&bytes).with_context(|| format!("{}", path.display()))?;
         if w.format != "ksi-sim-world" {
-            return Err(input(format!("{}: format `{}`, expected `ksi-sim-world`", path.display(), w.format)));
+            bail!("{}: format `{}`, expected `ksi-sim-world`", path.display(), w.format);
         }
         let row_length = w.config.get("row_length").and_then(|v| v.as_f64()).unwrap_or(60.0);
         Ok(Self { path: path.to_path_buf(), rows_x: w.rows_x, row_length, objects: w.objects })

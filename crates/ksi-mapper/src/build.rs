@@ -220,14 +220,7 @@ impl BuildStats {
 }
 
 pub(crate) fn bar(progress: bool, len: usize, what: &str) -> ProgressBar {
-    let b = if progress { ProgressBar::new(len as u64) } else { ProgressBar::hidden() };
-    b.set_style(
-        ProgressStyle::with_template("{prefix:>14} [{bar:40}] {pos}/{len} {elapsed} (eta {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    b.set_prefix(what.to_string());
-    b
+    ksi_core::progress::bar(progress, len, "", what)
 }
 
 /// Builds (or, with `opts.resume`, continues; with `opts.from`, re-runs from that stage) the map

@@ -31,7 +31,6 @@ use serde::Serialize;
 use ksi_extract::{ExtractOptions, MatchSide, Matcher, MatcherKind};
 
 use crate::vocab::global_descriptor;
-use crate::world::WorldInfo;
 use crate::{Extractor, FeatureKind, MaskSource, Result, SiftSettings, input};
 
 /// Where retrieval starts from.
@@ -103,21 +102,14 @@ pub enum QueryStatus {
     Failed,
 }
 
-/// Which row and trunk a localised query is next to (from the map's labelled points).
+/// Which trunk a localised query is next to (from the map's labelled points; checked against
+/// GT by `ksi-eval`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SemanticAnswer {
-    /// Lane (`rows a-b`) of the estimated position, when the world is known.
-    pub lane: Option<String>,
     /// Track id of the nearest trunk instance in the map (centroid of its points).
     pub trunk_track: Option<u64>,
-    /// Row of that trunk (world.json).
-    pub trunk_row: Option<usize>,
     /// Horizontal distance from the estimated camera centre to that trunk, metres.
     pub distance_m: Option<f64>,
-    /// GT: the trunk nearest to the GT camera centre (world.json).
-    pub gt_trunk_track: Option<u64>,
-    /// Whether the answer names the GT trunk.
-    pub correct: Option<bool>,
 }
 
 /// One query's result (one line of the per-query log).
@@ -147,12 +139,6 @@ pub struct QueryResult {
     pub stages_ms: QueryStages,
     /// Estimated world_from_camera `[tx, ty, tz, qx, qy, qz, qw]` (only when localised).
     pub pose: Option<[f64; 7]>,
-    /// Lane of the GT position (`all` without world.json).
-    pub gt_lane: String,
-    /// Translation error vs GT, metres.
-    pub t_err_m: Option<f64>,
-    /// Rotation error vs GT, degrees.
-    pub r_err_deg: Option<f64>,
     /// Semantic answer.
     pub semantic: Option<SemanticAnswer>,
     /// Inlier correspondences: (query pixel, map image index, map pixel), for the match figure.
@@ -360,20 +346,14 @@ impl LocalisedMap {
     }
 }
 
-/// Localises frames `0..n` of `session_dir` against the map at `map_path`. `world` (optional)
-/// groups results by lane and checks semantic answers.
-pub fn localise_session(
-    session_dir: &Path,
-    map_path: &Path,
-    masks: &dyn MaskSource,
-    world: Option<&WorldInfo>,
-    opts: &QueryOptions,
-) -> Result<Vec<QueryResult>> {
+/// Localises frames `0..n` of `session_dir` against the map at `map_path` (scoring against GT
+/// is `ksi-eval`'s).
+pub fn localise_session(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, opts: &QueryOptions) -> Result<Vec<QueryResult>> {
     let session = Session::open(session_dir)?;
     let db = MapDb::open_read_only(map_path)?;
     let map = LocalisedMap::load(&db, opts.ksi)?;
     drop(db);
-    localise_with(&session, &map, masks, world, opts)
+    localise_with(&session, &map, masks, opts)
 }
 
 /// [`localise_session`] with an opened session and a loaded map: per frame the stages read,
@@ -382,7 +362,6 @@ pub fn localise_with(
     session: &Session,
     map: &LocalisedMap,
     masks: &dyn MaskSource,
-    world: Option<&WorldInfo>,
     opts: &QueryOptions,
 ) -> Result<Vec<QueryResult>> {
     let gt = check_query_inputs(session, map, opts)?;
@@ -395,6 +374,7 @@ pub fn localise_with(
     let pb = crate::build::bar(opts.progress, n, "queries");
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
+        // GT only feeds the synthetic GPS prior; results carry no GT.
         let gt_pose = gt.as_ref().map(|g| g[i].world_from_camera);
         let prior = match (opts.prior, gt_pose) {
             (Prior::Gps { sigma_m, .. }, Some(p)) => {
@@ -404,7 +384,7 @@ pub fn localise_with(
             }
             _ => None,
         };
-        out.push(localiser.localise_frame(session, masks, i, prior, gt_pose, world)?);
+        out.push(localiser.localise_frame(session, masks, i, prior)?);
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -412,7 +392,7 @@ pub fn localise_with(
 }
 
 /// Localises one frame of `session` against `map`, with an optional position prior (world
-/// metres); GT errors are filled when the session has poses.
+/// metres). The result carries no GT (scoring is `ksi-eval`'s).
 pub fn localise_frame(
     session: &Session,
     map: &LocalisedMap,
@@ -424,9 +404,9 @@ pub fn localise_frame(
     if frame >= session.len() {
         return Err(input(format!("{}: frame {frame} of {} frames", session.root().display(), session.len())));
     }
-    let gt = check_query_inputs(session, map, opts)?;
+    check_query_inputs(session, map, opts)?;
     let localiser = Localiser::new(map, opts, session.camera().clone())?;
-    localiser.localise_frame(session, masks, frame, prior, gt.as_ref().map(|g| g[frame].world_from_camera), None)
+    localiser.localise_frame(session, masks, frame, prior)
 }
 
 /// Checks that the session can be localised against the map with `opts`; returns its GT poses.
@@ -489,8 +469,6 @@ impl<'a> Localiser<'a> {
         masks: &dyn MaskSource,
         i: usize,
         prior: Option<Point3<f64>>,
-        gt_pose: Option<Pose>,
-        world: Option<&WorldInfo>,
     ) -> Result<QueryResult> {
         let t = Instant::now();
         let mut stages = QueryStages::default();
@@ -527,12 +505,6 @@ impl<'a> Localiser<'a> {
             time_ms: t.elapsed().as_secs_f64() * 1000.0,
             stages_ms: stages,
             pose: None,
-            gt_lane: match (world, gt_pose) {
-                (Some(w), Some(p)) => w.lane_of(p.translation.vector.x, p.translation.vector.y),
-                _ => "all".into(),
-            },
-            t_err_m: None,
-            r_err_deg: None,
             semantic: None,
             inlier_pairs: Vec::new(),
             world_from_camera: None,
@@ -551,11 +523,8 @@ impl<'a> Localiser<'a> {
                     .filter(|(_, ok)| **ok)
                     .map(|((c, px), _)| (*px, c.image, self.map.images[c.image].keypoints[c.keypoint as usize]))
                     .collect();
-                if let Some(g) = gt_pose {
-                    r.t_err_m = Some((p.world_from_camera.translation.vector - g.translation.vector).norm());
-                    r.r_err_deg = Some(p.world_from_camera.rotation.angle_to(&g.rotation).to_degrees());
-                }
-                r.semantic = Some(semantic_answer(self.map, world, &p.world_from_camera, gt_pose));
+                let near = self.map.nearest_trunk(&Point3::from(p.world_from_camera.translation.vector));
+                r.semantic = Some(SemanticAnswer { trunk_track: near.map(|n| n.0), distance_m: near.map(|n| n.1) });
             }
         }
         Ok(r)
@@ -604,27 +573,6 @@ impl<'a> Localiser<'a> {
         }
         let world_pts: Vec<Point3<f64>> = corr.iter().map(|c| self.map.points[c.point]).collect();
         pnp_ransac(&self.camera, &world_pts, pixels, &self.opts.pnp).map_err(|e| format!("PnP: {e}"))
-    }
-}
-
-/// Which row and trunk the estimated pose is next to, and whether that is the GT trunk.
-fn semantic_answer(map: &LocalisedMap, world: Option<&WorldInfo>, world_from_camera: &Pose, gt_pose: Option<Pose>) -> SemanticAnswer {
-    let c = Point3::from(world_from_camera.translation.vector);
-    let near = map.nearest_trunk(&c);
-    let gt_trunk = match (world, gt_pose) {
-        (Some(w), Some(g)) => w.nearest_trunk(g.translation.vector.x, g.translation.vector.y).map(|o| o.0.track_id),
-        _ => None,
-    };
-    SemanticAnswer {
-        lane: world.map(|w| w.lane_of(c.x, c.y)),
-        trunk_track: near.map(|n| n.0),
-        trunk_row: near.and_then(|n| world.and_then(|w| w.row_of_track(n.0))),
-        distance_m: near.map(|n| n.1),
-        gt_trunk_track: gt_trunk,
-        correct: match (near, gt_trunk) {
-            (Some(n), Some(g)) => Some(n.0 == g),
-            _ => None,
-        },
     }
 }
 

@@ -28,13 +28,10 @@ pub use assign::{AssignOptions, assign_keypoints};
 pub use encoder::{
     ENCODER_SIDE, GridSupport, MaskEncoder, RandomProjectionConfig, RandomProjectionEncoder, downsample_area, downsample_area_cropped,
 };
+pub use encoder::DEFAULT_SMOOTHING;
 pub use enrich::{BinaryFusion, EnrichOptions, Fusion, SignCode, enrich_binary, enrich_float, l2_normalize};
 pub use raster::{ClassSet, InstanceRaster};
 pub use semantic_image::{Overlap, SemanticImage, SemanticInstance};
-
-/// Blur radius (grid cells) of the random-projection encoder used by default by the matching
-/// experiment, the mapper and the localiser (16 cells = 80 px at 640 wide).
-pub const DEFAULT_SMOOTHING: usize = 16;
 
 /// Errors of the semantic stage; each names the input at fault.
 #[derive(Debug, thiserror::Error)]

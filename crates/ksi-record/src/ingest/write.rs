@@ -172,9 +172,7 @@ pub(crate) fn write_frames(plan: &Plan<'_>, out: &Path, bad: &mut Vec<BadLine>, 
     } else {
         ProgressBar::hidden()
     };
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {eta}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    bar.set_style(ksi_core::progress::style("frames"));
     bar.set_message("ingest");
     let mut has_depth = vec![false; n];
     let mut damaged = vec![false; n];

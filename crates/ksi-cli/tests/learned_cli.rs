@@ -31,7 +31,9 @@ fn models(dir: &Path) -> (PathBuf, PathBuf) {
     let ex = dir.join("extractor.onnx");
     std::fs::write(&ex, common::superpoint_heads_model(16, 3)).expect("write extractor");
     let lg = dir.join("lightglue.onnx");
-    std::fs::write(&lg, common::glue_model(16, 0.0, 10.0, 0.05, common::GlueLayout::Pairs)).expect("write matcher");
+    // Mutual maxima of the dual softmax, no score threshold: over a few hundred keypoints the
+    // test model's probabilities stay below 0.05 (measured: 0 matches at 0.05).
+    std::fs::write(&lg, common::glue_model(16, 0.0, 10.0, 0.0, common::GlueLayout::Pairs)).expect("write matcher");
     (ex, lg)
 }
 

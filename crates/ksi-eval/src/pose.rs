@@ -25,10 +25,10 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ksi_core::pose::StampedPose;
 use ksi_core::{Pose, Session};
+use ksi_extract::{ExtractOptions, Extractor, FeatureKind, KsiFusion, enrich, plain_descriptors};
 use ksi_features::Keypoint;
 use ksi_geom::{ErrorStats, RelPoseOptions};
 use ksi_match::{match_binary, match_float};
-use ksi_extract::{ExtractOptions, Extractor, FeatureKind, KsiFusion, enrich, plain_descriptors};
 use ksi_semantic::{RandomProjectionEncoder, SemanticImage, SignCode};
 use nalgebra::Point2;
 use rayon::prelude::*;
@@ -313,8 +313,7 @@ pub fn eval_pose(sessions: &[PathBuf], out_dir: Option<&Path>, opts: &PoseOption
         Descriptor::Sift => FeatureKind::Sift,
         Descriptor::Orb => FeatureKind::Orb,
     };
-    let eo =
-        ExtractOptions { sift: opts.base.sift, orb: opts.base.orb, ..ExtractOptions::new(kind, opts.base.sift.max_keypoints) };
+    let eo = ExtractOptions { sift: opts.base.sift, orb: opts.base.orb, ..ExtractOptions::new(kind, opts.base.sift.max_keypoints) };
     let features = Extractor::new(eo.with_ksi(false))?;
     let ctx = Ctx { opts, configs, encoder, code, features };
     let used = |s: &Session| if opts.frames_limit > 0 { s.len().min(opts.frames_limit) } else { s.len() };

@@ -199,7 +199,7 @@ fn load_frame(ctx: &Ctx<'_>, s: &Session, i: usize) -> Result<FrameData> {
 
 impl Ctx<'_> {
     fn encoder_dim(&self) -> usize {
-        self.opts.encoder.dim
+        self.encoder.config().dim
     }
 }
 
@@ -379,9 +379,15 @@ pub fn eval_matching(sessions: &[PathBuf], opts: &EvalOptions) -> Result<EvalRep
         kind => Some(ksi_extract::Matcher::new(kind, opts.matching, opts.pipeline.matcher_model.as_deref())?),
     };
     let binary_features = if need_orb { Some(extractor(FeatureKind::Orb)?) } else { None };
-    let encoder = RandomProjectionEncoder::new(opts.encoder).context("building the mask encoder")?;
+    // Additive fusion needs embeddings as wide as the float descriptors (128 for SIFT, the
+    // model's width for learned features); the ORB sign code takes the same embeddings.
+    let mut enc_cfg = opts.encoder;
+    if let Some(f) = &float_features {
+        enc_cfg.dim = f.descriptor_dim();
+    }
+    let encoder = RandomProjectionEncoder::new(enc_cfg).context("building the mask encoder")?;
     let code_bits = opts.orb_code_bits();
-    let code = SignCode::new(opts.encoder.dim, code_bits, opts.sign_code_seed).context("building the sign code")?;
+    let code = SignCode::new(enc_cfg.dim, code_bits, opts.sign_code_seed).context("building the sign code")?;
     let trained = if opts.configs.iter().any(|c| c.uses_trained()) {
         let t =
             opts.trained_encoder.as_ref().context("rows with the trained encoder (AE) need EvalOptions::trained_encoder (--encoder)")?;

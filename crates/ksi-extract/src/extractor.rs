@@ -113,6 +113,21 @@ pub fn instance_labels(
         .collect())
 }
 
+/// The `max` keypoints of highest response (all when there are fewer; `max` = 0 keeps all),
+/// in their original order, with their descriptor rows.
+fn strongest(f: LocalFeatures, max: usize) -> std::result::Result<LocalFeatures, ksi_features::FeatureError> {
+    if max == 0 || f.keypoints.len() <= max {
+        return Ok(f);
+    }
+    let mut order: Vec<u32> = (0..f.keypoints.len() as u32).collect();
+    order.sort_by(|&a, &b| f.keypoints[b as usize].response.total_cmp(&f.keypoints[a as usize].response));
+    order.truncate(max);
+    order.sort_unstable();
+    let raw = f.raw.select_rows(&order)?;
+    let keypoints = order.iter().map(|&k| f.keypoints[k as usize]).collect();
+    Ok(LocalFeatures { keypoints, raw })
+}
+
 /// The extractor with its models built once (random projection, sign code, ONNX model).
 pub struct Extractor {
     opts: ExtractOptions,
@@ -132,6 +147,7 @@ impl Extractor {
     /// (~2 M Gaussian draws) and, for binary descriptors, the sign code.
     pub fn new(opts: ExtractOptions) -> Result<Self> {
         opts.validate()?;
+        let mut opts = opts;
         let sem = |e| ExtractError::Semantic { image: "(encoder)".into(), source: e };
         let learned = match (&opts.learned.model, opts.kind.is_learned()) {
             (Some(path), true) => {
@@ -141,6 +157,13 @@ impl Extractor {
             }
             _ => None,
         };
+        // Additive fusion needs the embedding as wide as the descriptor (128 for SIFT, the
+        // model's width for learned features).
+        if !opts.kind.is_binary() {
+            if let Some(dim) = learned.as_ref().map(|m| m.descriptor_dim()).or(opts.kind.fixed_dim()) {
+                opts.ksi.encoder.dim = dim;
+            }
+        }
         let (encoder, code) = if opts.ksi.enabled {
             let enc = RandomProjectionEncoder::new(opts.ksi.encoder).map_err(sem)?;
             let code = if opts.kind.is_binary() {
@@ -231,7 +254,9 @@ impl Extractor {
                 let gray: GrayImage = rgb.convert();
                 let f = ksi_features::sift(&gray, &self.opts.sift).map_err(feat)?;
                 let raw = Descriptors::float(f.dim.max(1), f.descriptors).map_err(feat)?;
-                Ok(LocalFeatures { keypoints: f.keypoints, raw })
+                // SIFT's budget is approximate (ties and second orientations); keep the
+                // strongest `max_keypoints` so every kind honours the budget.
+                strongest(LocalFeatures { keypoints: f.keypoints, raw }, self.opts.sift.max_keypoints).map_err(feat)
             }
             (FeatureKind::Orb, _) => {
                 let gray: GrayImage = rgb.convert();

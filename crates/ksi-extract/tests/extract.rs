@@ -70,7 +70,9 @@ fn lightglue_and_mnn_are_choices_of_the_one_matcher() {
     let ex_model = tmp.path().join("sp.onnx");
     std::fs::write(&ex_model, superpoint_heads_model(16, 3)).expect("write");
     let glue = tmp.path().join("glue.onnx");
-    std::fs::write(&glue, glue_model(16, 0.0, 10.0, 0.05, GlueLayout::Pairs)).expect("write");
+    // Mutual maxima of the dual softmax, no score threshold: over a few hundred keypoints the
+    // test model's probabilities stay below 0.05 (measured: 0 matches at 0.05).
+    std::fs::write(&glue, glue_model(16, 0.0, 10.0, 0.0, GlueLayout::Pairs)).expect("write");
     let ex = Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 300).with_model(Some(ex_model)).with_ksi(false)).expect("extractor");
     let f: Vec<_> = frames.iter().map(|(rgb, ann)| ex.extract(rgb, ann.as_ref(), "frame").expect("extract")).collect();
     let size = (s.camera().width, s.camera().height);

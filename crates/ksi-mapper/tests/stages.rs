@@ -104,7 +104,7 @@ fn match_stage_stores_only_epipolar_consistent_matches() {
     // A stricter threshold re-run replaces them with fewer.
     let strict = MatchStageOptions { max_epipolar_px: 0.5, ..MatchStageOptions::default() };
     let (_, fewer) = stages::match_pairs(&mut db, session.camera(), &strict).expect("rerun");
-    assert!(fewer < verified);
+    assert!(fewer < verified, "{fewer} (0.5 px) vs {verified} (2 px)");
     assert_eq!(db.matches().expect("read").iter().map(|m| m.matches.len()).sum::<usize>(), fewer);
 }
 
@@ -128,6 +128,7 @@ fn tracks_join_matches_across_images_with_one_observation_per_image() {
     let of: std::collections::HashMap<_, usize> =
         tracks.iter().enumerate().flat_map(|(k, t)| t.iter().map(move |o| ((o.image, o.keypoint), k))).collect();
     let m = db.matches().expect("matches");
+    let of = &of;
     let together = m
         .iter()
         .flat_map(|p| p.matches.iter().map(move |&(a, b)| (of.get(&(p.image1, a)), of.get(&(p.image2, b)))))
@@ -192,7 +193,7 @@ fn build_from_a_stage_reruns_it_and_the_later_ones_only() {
     let names: Vec<&str> = second.stages.iter().map(|s| s.0.as_str()).collect();
     assert_eq!(names, ["match", "tracks", "triangulate", "vocabulary"]);
     assert_eq!((second.images, second.keypoints, second.pairs), (first.images, first.keypoints, first.pairs));
-    assert!(second.verified_matches < first.verified_matches);
+    assert!(second.verified_matches < first.verified_matches, "{} vs {}", second.verified_matches, first.verified_matches);
     let db = MapDb::open_read_only(&map).expect("open");
     assert!(db.build_record().expect("record").expect("present").is_complete());
     assert!(db.check().expect("check").is_ok());

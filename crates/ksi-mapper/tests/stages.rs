@@ -101,10 +101,20 @@ fn match_stage_stores_only_epipolar_consistent_matches() {
             assert!(ksi_geom::sampson_px(&f, &p(&ka[a as usize]), &p(&kb[b as usize])) <= opts.max_epipolar_px);
         }
     }
-    // A stricter threshold re-run replaces them with fewer.
+    // A stricter threshold re-run replaces them: every stored match is inside the narrower band.
+    // (It does not give fewer: the band also removes ratio-test competitors, measured 323 at
+    // 0.5 px against 260 at 2 px.)
     let strict = MatchStageOptions { max_epipolar_px: 0.5, ..MatchStageOptions::default() };
     let (_, fewer) = stages::match_pairs(&mut db, session.camera(), &strict).expect("rerun");
-    assert!(fewer < verified, "{fewer} (0.5 px) vs {verified} (2 px)");
+    assert_ne!(fewer, verified, "the re-run replaced the matches");
+    for m in &db.matches().expect("read") {
+        let f = ksi_geom::fundamental_from_poses(session.camera(), &pose(m.image1), session.camera(), &pose(m.image2));
+        let (ka, kb) = (db.keypoints(m.image1).expect("kps"), db.keypoints(m.image2).expect("kps"));
+        for &(a, b) in &m.matches {
+            let p = |k: &ksi_features::Keypoint| nalgebra::Point2::new(k.x as f64, k.y as f64);
+            assert!(ksi_geom::sampson_px(&f, &p(&ka[a as usize]), &p(&kb[b as usize])) <= 0.5);
+        }
+    }
     assert_eq!(db.matches().expect("read").iter().map(|m| m.matches.len()).sum::<usize>(), fewer);
 }
 
@@ -187,13 +197,13 @@ fn build_from_a_stage_reruns_it_and_the_later_ones_only() {
     let first = ksi_mapper::build_map(&session, &map, &AnnotationMasks, &opts).expect("build");
     let names: Vec<&str> = first.stages.iter().map(|s| s.0.as_str()).collect();
     assert_eq!(names, ["extract", "pairs", "match", "tracks", "triangulate", "vocabulary"]);
-    // Re-run from match with a stricter epipolar threshold: fewer verified matches, same images.
+    // Re-run from match with a stricter epipolar threshold: other verified matches, same images.
     let strict = BuildOptions { from: Some(BuildStage::Match), max_epipolar_px: 0.5, ..opts.clone() };
     let second = ksi_mapper::build_map(&session, &map, &AnnotationMasks, &strict).expect("from match");
     let names: Vec<&str> = second.stages.iter().map(|s| s.0.as_str()).collect();
     assert_eq!(names, ["match", "tracks", "triangulate", "vocabulary"]);
     assert_eq!((second.images, second.keypoints, second.pairs), (first.images, first.keypoints, first.pairs));
-    assert!(second.verified_matches < first.verified_matches, "{} vs {}", second.verified_matches, first.verified_matches);
+    assert_ne!(second.verified_matches, first.verified_matches, "the match stage ran again with the new threshold");
     let db = MapDb::open_read_only(&map).expect("open");
     assert!(db.build_record().expect("record").expect("present").is_complete());
     assert!(db.check().expect("check").is_ok());

@@ -242,7 +242,7 @@ fn score_pair(
                         _ if spec.two_pass => match_float_two_pass(qa, tb, da, &flags(a), &flags(b), &opts.matching)?,
                         (Some(lg), Some(fa), Some(fb)) => {
                             let (xa, xb) = (Descriptors::float(da, qa.to_vec())?, Descriptors::float(db, tb.to_vec())?);
-                            let size = (s.camera().width, s.camera().height);
+                            let size = (camera.width, camera.height);
                             lg.match_pair(
                                 ksi_extract::MatchSide { keypoints: &fa.keypoints, descriptors: &xa, size },
                                 ksi_extract::MatchSide { keypoints: &fb.keypoints, descriptors: &xb, size },
@@ -465,7 +465,7 @@ fn setup<'a>(sessions: &[PathBuf], opts: &'a EvalOptions) -> Result<(Ctx<'a>, Op
     } else {
         None
     };
-    Ok((Ctx { opts, encoder, code, trained, need_sift, need_orb, float_features, binary_features, lightglue }, Opened { sessions: opened, poses }))
+    Ok((Ctx { opts, encoder, code, trained, float_features, binary_features, lightglue }, Opened { sessions: opened, poses }))
 }
 
 /// The pairs of the run's rule: jobs, table groups (one per baseline, else one) and columns.

@@ -14,7 +14,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::Session;
 use ksi_extract::{ExtractOptions, Matcher, MatcherKind};
 use ksi_geom::TriangulationOptions;

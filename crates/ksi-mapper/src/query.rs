@@ -358,12 +358,7 @@ pub fn localise_session(session_dir: &Path, map_path: &Path, masks: &dyn MaskSou
 
 /// [`localise_session`] with an opened session and a loaded map: per frame the stages read,
 /// features, retrieval, 2D-3D matching, PnP and the semantic answer.
-pub fn localise_with(
-    session: &Session,
-    map: &LocalisedMap,
-    masks: &dyn MaskSource,
-    opts: &QueryOptions,
-) -> Result<Vec<QueryResult>> {
+pub fn localise_with(session: &Session, map: &LocalisedMap, masks: &dyn MaskSource, opts: &QueryOptions) -> Result<Vec<QueryResult>> {
     let gt = check_query_inputs(session, map, opts)?;
     let localiser = Localiser::new(map, opts, session.camera().clone())?;
     let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
@@ -463,13 +458,7 @@ impl<'a> Localiser<'a> {
     }
 
     /// Localises frame `i` (read, features, retrieval, matching, PnP, semantic answer).
-    fn localise_frame(
-        &self,
-        session: &Session,
-        masks: &dyn MaskSource,
-        i: usize,
-        prior: Option<Point3<f64>>,
-    ) -> Result<QueryResult> {
+    fn localise_frame(&self, session: &Session, masks: &dyn MaskSource, i: usize, prior: Option<Point3<f64>>) -> Result<QueryResult> {
         let t = Instant::now();
         let mut stages = QueryStages::default();
         let mut ts = Instant::now();

@@ -25,10 +25,10 @@ mod semantic_image;
 pub mod bench;
 
 pub use assign::{AssignOptions, assign_keypoints};
+pub use encoder::DEFAULT_SMOOTHING;
 pub use encoder::{
     ENCODER_SIDE, GridSupport, MaskEncoder, RandomProjectionConfig, RandomProjectionEncoder, downsample_area, downsample_area_cropped,
 };
-pub use encoder::DEFAULT_SMOOTHING;
 pub use enrich::{BinaryFusion, EnrichOptions, Fusion, SignCode, enrich_binary, enrich_float, l2_normalize};
 pub use raster::{ClassSet, InstanceRaster};
 pub use semantic_image::{Overlap, SemanticImage, SemanticInstance};

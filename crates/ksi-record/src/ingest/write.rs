@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::image_io::DepthImage;
 use ksi_core::session::{Frame, SessionMeta, SessionSource};
 use ksi_core::{Camera, Session, StampedPose};

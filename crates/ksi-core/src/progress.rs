@@ -1,6 +1,6 @@
 //! The one progress-bar look of the suite: `{message} [bar] pos/len UNIT elapsed eta`.
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// The suite's bar style, counting `unit` (e.g. `frames`, `pairs`); the message (set with
 /// `ProgressBar::set_message`) names the stage or month.
@@ -11,7 +11,9 @@ pub fn style(unit: &str) -> ProgressStyle {
 
 /// A bar of `len` steps with the suite's style and `message`, hidden when `show` is false.
 pub fn bar(show: bool, len: usize, unit: &str, message: &str) -> ProgressBar {
-    let pb = if show { ProgressBar::new(len as u64) } else { ProgressBar::hidden() };
+    // A hidden bar keeps its length, so callers can still read progress from it.
+    let pb =
+        if show { ProgressBar::new(len as u64) } else { ProgressBar::with_draw_target(Some(len as u64), ProgressDrawTarget::hidden()) };
     pb.set_style(style(unit));
     pb.set_message(message.to_string());
     pb

@@ -13,24 +13,42 @@ pub fn stats(ms: &mut [f64]) -> (f64, f64) {
     (med, ms.iter().sum::<f64>() / n as f64)
 }
 
-/// Times rendering (RGB + instance raster + depth) and annotation building per frame.
-pub fn sim(frames: usize, months: &[ksi_sim::Month]) -> Result<()> {
-    let config = SimConfig::default();
+/// CPU time of the whole process (all threads), seconds.
+pub fn process_cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec into the valid pointer we pass.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Times rendering (RGB + instance raster + depth) and annotation building per frame, wall and
+/// CPU time (all threads), median over the frames; `world_version` 1 or 2, `supersample` 1 or 2.
+pub fn sim(frames: usize, months: &[ksi_sim::Month], world_version: u32, supersample: u32) -> Result<()> {
+    let config = SimConfig { world_version, supersample, ..SimConfig::default() };
+    config.validate().map_err(|e| anyhow::anyhow!(e))?;
     let t = Instant::now();
     let world = World::build(&config);
-    println!("world build: {:.1} ms ({} objects)", t.elapsed().as_secs_f64() * 1e3, world.objects.len());
-    println!("threads: {}", rayon::current_num_threads());
-    println!("| month | frames | render ms (median) | render ms (mean) | + masks ms (median) | + PNG encode ms (median) |");
-    println!("|---|---|---|---|---|---|");
+    println!("world v{world_version} build: {:.1} ms ({} objects)", t.elapsed().as_secs_f64() * 1e3, world.objects.len());
+    println!("threads: {}, {}x{}, supersample {}", rayon::current_num_threads(), config.width, config.height, config.supersample);
+    println!(
+        "| month | frames | month setup ms | render ms (median) | render CPU ms (median) | render ms (mean) | + masks ms (median) | + PNG encode ms (median) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
     for &m in months {
+        let t = Instant::now();
         let scene = MonthScene::new(&world, m);
+        let setup = t.elapsed().as_secs_f64() * 1e3;
         let path = ksi_sim::path::month_path(&config, m);
         let step = (path.len() / frames.max(1)).max(1);
-        let (mut r, mut a, mut e) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut r, mut cpu, mut a, mut e) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (i, f) in path.iter().step_by(step).take(frames).enumerate() {
-            let t0 = Instant::now();
-            let out = scene.render(&f.world_from_camera, i as u64);
-            let t1 = Instant::now();
+            let (t0, c0) = (Instant::now(), process_cpu_s());
+            let out = scene.render_at(&f.world_from_camera, i as u64, i as f32 * 0.5);
+            let (t1, c1) = (Instant::now(), process_cpu_s());
+            cpu.push((c1 - c0) * 1e3);
             let ann = scene.annotations(&out, "images/x.png");
             let t2 = Instant::now();
             let mut buf = Vec::new();
@@ -43,9 +61,10 @@ pub fn sim(frames: usize, months: &[ksi_sim::Month]) -> Result<()> {
             e.push((t3 - t0).as_secs_f64() * 1e3);
         }
         let (rm, rmean) = stats(&mut r);
+        let (cm, _) = stats(&mut cpu);
         let (am, _) = stats(&mut a);
         let (em, _) = stats(&mut e);
-        println!("| {} | {} | {rm:.1} | {rmean:.1} | {am:.1} | {em:.1} |", m.name(), r.len());
+        println!("| {} | {} | {setup:.0} | {rm:.1} | {cm:.1} | {rmean:.1} | {am:.1} | {em:.1} |", m.name(), r.len());
     }
     Ok(())
 }

@@ -11,6 +11,9 @@ use crate::month::Month;
 pub struct SimConfig {
     /// Random seed: same seed and parameters give identical bytes.
     pub seed: u64,
+    /// Look of the world: 2 (default; shared low-contrast bark, per-month ground, cast shadows,
+    /// camera effects) or 1 (the original look, so results made before v2 reproduce).
+    pub world_version: u32,
     /// Months to record, in order.
     pub months: Vec<Month>,
     /// Image width in pixels (intrinsics are the BLT ZED2 ones scaled to it).
@@ -49,12 +52,20 @@ pub struct SimConfig {
     pub robot_months: Vec<Month>,
     /// Standard deviation of the per-pixel sensor noise, in 8-bit levels.
     pub sensor_noise: f32,
+    /// Samples per pixel along each axis (world v2 only): 2 = 2x2 supersampled anti-aliasing, 1 = off.
+    pub supersample: u32,
+    /// Write human-polygon-quality masks instead of the exact ones: each instance's outline is
+    /// simplified and its vertices moved by up to `label_error_px` pixels.
+    pub realistic_labels: bool,
+    /// Largest vertex displacement of the realistic labels, pixels.
+    pub label_error_px: f32,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
             seed: 7,
+            world_version: 2,
             months: vec![Month::March, Month::April, Month::May, Month::June, Month::September],
             width: 640,
             height: 360,
@@ -74,6 +85,9 @@ impl Default for SimConfig {
             tractor_months: vec![Month::April, Month::September],
             robot_months: vec![Month::June],
             sensor_noise: 1.5,
+            supersample: 2,
+            realistic_labels: false,
+            label_error_px: 2.0,
         }
     }
 }
@@ -127,7 +141,21 @@ impl SimConfig {
         if !(0.0..=50.0).contains(&self.sensor_noise) {
             return err("sensor_noise", "must be within 0..=50");
         }
+        if !(1..=2).contains(&self.world_version) {
+            return err("world_version", "must be 1 (the original look) or 2");
+        }
+        if !(1..=2).contains(&self.supersample) {
+            return err("supersample", "must be 1 or 2");
+        }
+        if !(0.0..=20.0).contains(&self.label_error_px) {
+            return err("label_error_px", "must be within 0..=20");
+        }
         Ok(())
+    }
+
+    /// Whether this config renders the v2 look.
+    pub fn v2(&self) -> bool {
+        self.world_version >= 2
     }
 
     /// A small, fast world for tests and the demo: a 24 m loop segment at 1 m spacing.

@@ -8,13 +8,20 @@
 //! Stages: [`scene`] builds the geometry, [`path`] the robot's loop, [`render`] rasterises a view,
 //! [`shade`] colours it, and [`write_world`] writes sessions.
 
+pub mod camera;
 pub mod config;
+pub mod hnoise;
+pub mod labels;
 pub mod mesh;
 pub mod month;
 pub mod path;
 pub mod render;
 pub mod scene;
+pub mod scene2;
 pub mod shade;
+pub mod shade2;
+pub mod shadow;
+pub mod world_file;
 
 use std::path::{Path, PathBuf};
 
@@ -28,6 +35,7 @@ pub use config::SimConfig;
 pub use month::Month;
 pub use render::RenderOutput;
 pub use scene::World;
+pub use world_file::WorldDescription;
 
 /// Smallest visible area (pixels) for an instance to be annotated.
 pub const MIN_INSTANCE_AREA: u64 = 4;
@@ -69,12 +77,13 @@ pub struct MonthScene<'w> {
 }
 
 impl<'w> MonthScene<'w> {
-    /// Prepares a month: foliage, vehicles and lighting.
+    /// Prepares a month: foliage, vehicles and lighting (and in v2 the month's cast shadows).
     pub fn new(world: &'w World, month: Month) -> Self {
         let c = &world.config;
         let rows: Vec<f32> = (0..c.rows).map(|r| (r as f64 * c.row_spacing) as f32).collect();
-        let shader = shade::Shader::new(
-            month.look(),
+        let look = if c.v2() { month.look_v2() } else { month.look() };
+        let mut shader = shade::Shader::new(
+            look,
             c.seed,
             c.seed.wrapping_mul(31).wrapping_add(month.number() as u64),
             rows,
@@ -82,18 +91,54 @@ impl<'w> MonthScene<'w> {
             c.row_spacing as f32,
             c.sensor_noise,
         );
-        Self { world, month, extra: world.month_objects(month), shader, camera: Camera::zed2_blt(c.width, c.height) }
+        let extra = world.month_objects(month);
+        if c.v2() {
+            shader.canopy = (shader.look.leaves_per_vine as f32 / 1000.0).clamp(0.0, 1.0);
+            let width = ((c.rows - 1) as f64 * c.row_spacing) as f32;
+            let casters: Vec<&scene::Object> =
+                world.objects.iter().chain(extra.iter()).filter(|o| o.class != Some(Class::Building)).collect();
+            let map = shadow::ShadowMap::new(-1.6, width + 1.6, -3.0, c.row_length as f32 + 3.0).build(&casters, &world.wires, shader.sun);
+            shader.v2 = Some(shade2::V2State::new(c.seed, month, map));
+        }
+        Self { world, month, extra, shader, camera: Camera::zed2_blt(c.width, c.height) }
     }
 
     /// Renders the view from `world_from_camera`; `frame_seed` drives sensor noise only.
     pub fn render(&self, world_from_camera: &Pose, frame_seed: u64) -> RenderOutput {
-        let objects: Vec<&scene::Object> = self.world.objects.iter().chain(self.extra.iter()).collect();
-        render::render(&self.camera, world_from_camera, &objects, &self.world.wires, &self.shader, frame_seed)
+        self.render_at(world_from_camera, frame_seed, 0.0)
     }
 
-    /// Instances of a rendered view as session annotations (exact masks, `source: synthetic`).
+    /// Renders the view from `world_from_camera` at `time` seconds (the wind pose of the foliage
+    /// in v2); `frame_seed` drives sensor noise and camera shake.
+    pub fn render_at(&self, world_from_camera: &Pose, frame_seed: u64, time: f32) -> RenderOutput {
+        let objects: Vec<&scene::Object> = self.world.objects.iter().chain(self.extra.iter()).collect();
+        let c = &self.world.config;
+        if !c.v2() {
+            return render::render(&self.camera, world_from_camera, &objects, &self.world.wires, &self.shader, frame_seed);
+        }
+        let fx = camera::CameraFx { travel: 0.012, exposure: self.shader.look.exposure, noise_sigma: c.sensor_noise };
+        render::render_v2(
+            &self.camera,
+            world_from_camera,
+            &objects,
+            &self.world.wires,
+            &self.shader,
+            &fx,
+            frame_seed,
+            time,
+            c.supersample as usize,
+        )
+    }
+
+    /// Instances of a rendered view as session annotations (exact masks, `source: synthetic`;
+    /// with `realistic_labels` the human-polygon-quality masks of [`labels`]).
     pub fn annotations(&self, out: &RenderOutput, image: &str) -> ImageAnnotations {
-        instances_from_raster(&out.track, out.width, out.height, image, |id| self.world.class_of(id))
+        let exact = instances_from_raster(&out.track, out.width, out.height, image, |id| self.world.class_of(id));
+        if self.world.config.realistic_labels {
+            labels::humanise(exact, self.world.config.label_error_px, self.world.config.seed ^ hash_str(image))
+        } else {
+            exact
+        }
     }
 }
 
@@ -182,6 +227,10 @@ fn hotcoco_string(counts: &[u32], h: u32, w: u32) -> String {
     ksi_core::mask::rle_counts_to_string(counts, h, w)
 }
 
+fn hash_str(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
 /// What [`write_world`] produced.
 #[derive(Debug, Clone)]
 pub struct WorldSummary {
@@ -196,15 +245,7 @@ pub fn write_world(config: &SimConfig, out: &Path, progress: bool) -> Result<Wor
     config.validate().map_err(SimError::Config)?;
     std::fs::create_dir_all(out).map_err(|e| SimError::Output { path: out.to_path_buf(), message: e.to_string() })?;
     let world = World::build(config);
-    let world_json = serde_json::json!({
-        "format": "ksi-sim-world",
-        "version": 1,
-        "generator": concat!("ksi-sim ", env!("CARGO_PKG_VERSION")),
-        "config": config,
-        "rows_x": (0..config.rows).map(|r| r as f64 * config.row_spacing).collect::<Vec<_>>(),
-        "objects": world.infos,
-    });
-    ksi_core::io::write_json_atomic(&out.join("world.json"), &world_json)?;
+    WorldDescription::of(&world).write(&out.join("world.json"))?;
     let toml_text = toml::to_string(config).map_err(|e| SimError::Config(e.to_string()))?;
     ksi_core::io::write_atomic(&out.join("sim.toml"), toml_text.as_bytes())?;
     let mut summary = WorldSummary { sessions: Vec::new(), instances: Class::ALL.iter().map(|c| (*c, 0)).collect() };
@@ -262,7 +303,8 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
                 let stem = format!("{i:06}");
                 let image = format!("images/{stem}.{ext}");
                 let seed = config.seed ^ ((month.number() as u64) << 40) ^ i as u64;
-                let out = scene.render(&f.world_from_camera, seed);
+                // Seconds within the hour: enough precision in f32 for the wind phase.
+                let out = scene.render_at(&f.world_from_camera, seed, f.timestamp.rem_euclid(3600.0) as f32);
                 image_io::write_rgb(&dir.join(&image), out.width, out.height, &out.rgb, config.jpeg_quality)?;
                 let mm = out.depth_mm();
                 if config.depth {

@@ -40,6 +40,10 @@ pub enum Material {
     Bud,
     /// Headland hedges and tree crowns (background vegetation).
     Shrub,
+    /// Galvanised steel post (world v2).
+    Galvanised,
+    /// Concrete post (world v2).
+    Concrete,
 }
 
 impl Material {

@@ -147,6 +147,41 @@ impl Month {
         }
     }
 
+    /// Appearance of this month in world v2: smaller, darker and denser leaves whose canopy hangs
+    /// to 0.4-0.5 m above the ground in June and September (v1 keeps [`Month::look`]).
+    pub fn look_v2(self) -> Look {
+        use Month::*;
+        let mut l = self.look();
+        match self {
+            April => {
+                l.leaf_tint = [0.2, 0.34, 0.07];
+            }
+            May => {
+                l.leaves_per_vine = 240;
+                l.leaf_size = 0.06;
+                l.canopy_bottom = -0.05;
+                l.canopy_top = 0.5;
+                l.leaf_tint = [0.13, 0.28, 0.05];
+            }
+            June | July => {
+                l.leaves_per_vine = 850;
+                l.leaf_size = 0.075;
+                l.canopy_bottom = -0.41;
+                l.canopy_top = 1.0;
+                l.leaf_tint = [0.075, 0.19, 0.035];
+            }
+            August | September | October | November => {
+                l.leaves_per_vine = 1000;
+                l.leaf_size = 0.08;
+                l.canopy_bottom = -0.44;
+                l.canopy_top = 1.05;
+                l.leaf_tint = [0.085, 0.17, 0.035];
+            }
+            _ => {}
+        }
+        l
+    }
+
     /// A representative date of the month in the recording year (used for stamps and session.json).
     pub fn date(self) -> (i32, u32, u32) {
         (2026, self.number(), 15)

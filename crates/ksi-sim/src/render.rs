@@ -189,6 +189,129 @@ pub fn render(
     RenderOutput { width: w as u32, height: h as u32, rgb, depth: g.z, track }
 }
 
+/// Renders one view in the world v2 look: `ss x ss` samples per pixel, the wind pose of the
+/// foliage at `time` seconds, and the camera of [`crate::camera`]. Depth and track ids come from
+/// the sample on each pixel centre, so masks and depth stay exact.
+#[allow(clippy::too_many_arguments)]
+pub fn render_v2(
+    cam: &Camera,
+    world_from_camera: &Pose,
+    objects: &[&Object],
+    wires: &[Wire],
+    shader: &Shader,
+    fx: &crate::camera::CameraFx,
+    frame_seed: u64,
+    time: f32,
+    ss: usize,
+) -> RenderOutput {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let ssf = ss as f32;
+    let mut xf = CamXf::new(cam, world_from_camera);
+    let principal = (xf.cx, xf.cy);
+    xf.fx *= ssf;
+    xf.fy *= ssf;
+    xf.cx *= ssf;
+    xf.cy *= ssf;
+    let (ws, hs) = (w * ss, h * ss);
+    let mut g = Gbuf { w: ws, h: hs, z: vec![f32::INFINITY; ws * hs], frag: vec![Frag::Sky; ws * hs], bary: vec![[0.0; 2]; ws * hs] };
+    ground_pass(&xf, &mut g);
+    let mut scratch = Vec::new();
+    for (oi, obj) in objects.iter().enumerate() {
+        if !visible(obj, &xf, ws as f32, hs as f32) {
+            continue;
+        }
+        if obj.sway > 0.0 {
+            raster_object_swaying(oi as u32, obj, &xf, &mut g, &mut scratch, time);
+        } else {
+            raster_object(oi as u32, obj, &xf, &mut g, &mut scratch);
+        }
+    }
+    for wire in wires {
+        raster_wire(wire, &xf, &mut g);
+    }
+    let mut lin = vec![[0f32; 3]; ws * hs];
+    lin.par_chunks_mut(ws).enumerate().for_each(|(row, out)| {
+        for (col, o) in out.iter_mut().enumerate() {
+            let i = row * ws + col;
+            let surf = surface(&g, i, col, row, &xf, objects);
+            *o = shader.shade_linear_v2(&surf, g.z[i]);
+        }
+    });
+    let img = crate::camera::resolve(&lin, ss, w, h);
+    let mut depth = vec![f32::INFINITY; w * h];
+    let mut track = vec![0u32; w * h];
+    for r in 0..h {
+        for c in 0..w {
+            let i = (r * ss) * ws + c * ss;
+            depth[r * w + c] = g.z[i];
+            if let Frag::Tri { obj, .. } = g.frag[i] {
+                let o = objects[obj as usize];
+                if o.class.is_some() {
+                    track[r * w + c] = o.track_id as u32;
+                }
+            }
+        }
+    }
+    let rgb = crate::camera::develop(&img, &depth, w, h, principal, fx, frame_seed);
+    RenderOutput { width: w as u32, height: h as u32, rgb, depth, track }
+}
+
+/// The surface seen by G-buffer entry `i` (at sample column `col`, row `row`).
+fn surface(g: &Gbuf, i: usize, col: usize, row: usize, xf: &CamXf, objects: &[&Object]) -> Surface {
+    match g.frag[i] {
+        Frag::Sky => Surface::Sky { dir: xf.ray_world(col as f32, row as f32).normalize() },
+        Frag::Ground => Surface::Ground { p: xf.centre + xf.ray_world(col as f32, row as f32) * g.z[i] },
+        Frag::Wire => Surface::Wire,
+        Frag::Tri { obj, tri } => {
+            let o = objects[obj as usize];
+            let t = o.mesh.tris[tri as usize];
+            let [b1, b2] = g.bary[i];
+            let b0 = 1.0 - b1 - b2;
+            let (a, b, c) = (t[0] as usize, t[1] as usize, t[2] as usize);
+            let m = &o.mesh;
+            let p = m.pos[a] * b0 + m.pos[b] * b1 + m.pos[c] * b2;
+            let mut n = m.normal[a] * b0 + m.normal[b] * b1 + m.normal[c] * b2;
+            let view = (p - xf.centre).normalize();
+            if n.dot(&view) > 0.0 {
+                n = -n;
+            }
+            let local = m.local[a] * b0 + m.local[b] * b1 + m.local[c] * b2;
+            Surface::Mesh { mat: m.mat[tri as usize], p, n: n.normalize(), local, view }
+        }
+    }
+}
+
+/// Wind offset of a foliage vertex at `time`: a few slow sines whose phase varies in space.
+#[inline]
+pub fn wind_offset(p: &V3, time: f32, amp: f32) -> V3 {
+    V3::new(
+        (1.7 * time + 3.1 * p.x + 2.3 * p.y + 1.3 * p.z).sin(),
+        (2.3 * time + 1.9 * p.y + 2.9 * p.z + 0.7).sin(),
+        0.5 * (1.3 * time + 2.1 * p.x + 3.7 * p.z + 1.9).sin(),
+    ) * amp
+}
+
+fn raster_object_swaying(oi: u32, obj: &Object, xf: &CamXf, g: &mut Gbuf, scratch: &mut Vec<V3>, time: f32) {
+    scratch.clear();
+    scratch.extend(obj.mesh.pos.iter().map(|p| xf.to_cam(&(p + wind_offset(p, time, obj.sway)))));
+    for (ti, t) in obj.mesh.tris.iter().enumerate() {
+        let (a, b, c) = (scratch[t[0] as usize], scratch[t[1] as usize], scratch[t[2] as usize]);
+        if a.z < NEAR && b.z < NEAR && c.z < NEAR {
+            continue;
+        }
+        let verts = [RVert { p: a, b: [1.0, 0.0, 0.0] }, RVert { p: b, b: [0.0, 1.0, 0.0] }, RVert { p: c, b: [0.0, 0.0, 1.0] }];
+        let frag = Frag::Tri { obj: oi, tri: ti as u32 };
+        if a.z >= NEAR && b.z >= NEAR && c.z >= NEAR {
+            raster_tri(&verts, xf, g, frag);
+        } else {
+            let poly = clip_near(&verts);
+            for k in 1..poly.len().saturating_sub(1) {
+                raster_tri(&[poly[0], poly[k], poly[k + 1]], xf, g, frag);
+            }
+        }
+    }
+}
+
 fn ground_pass(xf: &CamXf, g: &mut Gbuf) {
     let cz = xf.centre.z;
     let w = g.w;

@@ -9,7 +9,7 @@
 use ksi_core::Class;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::SimConfig;
 use crate::mesh::{Material, Mesh, V3};
@@ -43,35 +43,54 @@ pub struct Object {
     pub lod: Lod,
     /// Point the LOD distance is measured to.
     pub anchor: V3,
+    /// Amplitude of the wind motion of its vertices between frames, metres (0 = rigid).
+    pub sway: f32,
 }
 
 impl Object {
-    fn new(class: Option<Class>, track_id: u64, mesh: Mesh, lod: Lod) -> Self {
+    /// An object with bounds and anchor from its mesh, rigid.
+    pub fn new(class: Option<Class>, track_id: u64, mesh: Mesh, lod: Lod) -> Self {
         let (lo, hi) = mesh.bounds();
-        Self { class, track_id, mesh, lo, hi, lod, anchor: (lo + hi) * 0.5 }
+        Self { class, track_id, mesh, lo, hi, lod, anchor: (lo + hi) * 0.5, sway: 0.0 }
     }
 }
 
 /// Description of one classed object, written to `world.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ObjectInfo {
     /// Track id (also the instance's `track_id` in annotations).
     pub track_id: u64,
     /// Class.
     pub class: Class,
     /// Row index (0-based, x = row * row_spacing), if it belongs to a row.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub row: Option<usize>,
     /// Index along the row (vines and posts), from y = 0.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub index: Option<usize>,
     /// Ground position (x, y), metres.
     pub position: [f64; 2],
     /// Height, metres.
     pub height: f64,
+    /// Post material (world v2 posts only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<PostKind>,
     /// Months the object is present (`None` = always).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub months: Option<Vec<Month>>,
+}
+
+/// What a trellis post is made of (world v2 has all three; v1 only wood).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PostKind {
+    /// Square wooden post.
+    Wood,
+    /// Galvanised steel profile.
+    Metal,
+    /// Pre-stressed concrete post.
+    Concrete,
 }
 
 /// A vine: where its trunk is and how its cordon arms run (foliage grows from these).
@@ -113,13 +132,13 @@ pub struct World {
     pub vines: Vec<Vine>,
     /// Description of every classed object, including month-dependent vehicles.
     pub infos: Vec<ObjectInfo>,
-    next_id: u64,
+    pub(crate) next_id: u64,
 }
 
 /// Height of the cordon (fruiting) wire, metres.
 pub const CORDON_WIRE_Z: f32 = 0.85;
 
-fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
+pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
     r.set_stream(stream);
     r
@@ -134,7 +153,11 @@ impl World {
         w.add_buildings();
         w.add_headland(&mut rng_for(config.seed, 2));
         for row in 0..config.rows {
-            w.add_row(row, &mut rng);
+            if config.v2() {
+                w.add_row_v2(row, &mut rng);
+            } else {
+                w.add_row(row, &mut rng);
+            }
         }
         // Vehicles are described here (ids stable across months); their meshes are per month.
         let (tractor_pos, robot_pos) = (w.tractor_spots(), w.robot_spot());
@@ -150,23 +173,24 @@ impl World {
                 index: None,
                 position: [pos.0 as f64, pos.1 as f64],
                 height: h,
+                kind: None,
                 months: Some(m_list),
             });
         }
         w
     }
 
-    fn take_id(&mut self) -> u64 {
+    pub(crate) fn take_id(&mut self) -> u64 {
         let id = self.next_id;
         self.next_id += 1;
         id
     }
 
-    fn row_x(&self, row: usize) -> f32 {
+    pub(crate) fn row_x(&self, row: usize) -> f32 {
         (row as f64 * self.config.row_spacing) as f32
     }
 
-    fn push(&mut self, class: Class, mesh: Mesh, row: Option<usize>, index: Option<usize>, pos: (f32, f32), height: f32) -> u64 {
+    pub(crate) fn push(&mut self, class: Class, mesh: Mesh, row: Option<usize>, index: Option<usize>, pos: (f32, f32), height: f32) -> u64 {
         let id = self.take_id();
         self.objects.push(Object::new(Some(class), id, mesh, Lod::Always));
         self.infos.push(ObjectInfo {
@@ -176,6 +200,7 @@ impl World {
             index,
             position: [pos.0 as f64, pos.1 as f64],
             height: height as f64,
+            kind: None,
             months: None,
         });
         id
@@ -316,6 +341,9 @@ impl World {
 
     /// Month-dependent objects: foliage (detailed near, hedge far), buds, grapes, vehicles.
     pub fn month_objects(&self, month: Month) -> Vec<Object> {
+        if self.config.v2() {
+            return self.month_objects_v2(month);
+        }
         let look = month.look();
         let mut out = Vec::new();
         let mut rng = rng_for(self.config.seed ^ 0x9e37_79b9_7f4a_7c15, 100 + month.number() as u64);
@@ -381,6 +409,12 @@ impl World {
                 out.push(o);
             }
         }
+        self.vehicles(month, &mut out);
+        out
+    }
+
+    /// The month's tractor and robot meshes.
+    pub(crate) fn vehicles(&self, month: Month, out: &mut Vec<Object>) {
         for info in &self.infos {
             let Some(months) = &info.months else { continue };
             if !months.contains(&month) {
@@ -399,11 +433,10 @@ impl World {
             };
             out.push(Object::new(Some(info.class), info.track_id, mesh, Lod::Always));
         }
-        out
     }
 }
 
-fn leaf(c: V3, size: f32, rng: &mut ChaCha8Rng) -> Mesh {
+pub(crate) fn leaf(c: V3, size: f32, rng: &mut ChaCha8Rng) -> Mesh {
     // Leaves face mostly sideways (towards the alleys), tilted at random.
     let yaw: f32 = rng.random_range(-1.2..1.2) + if rng.random::<bool>() { 0.0 } else { std::f32::consts::PI };
     let pitch: f32 = rng.random_range(-0.7..0.7);
@@ -567,7 +600,7 @@ mod tests {
         assert_eq!(w.infos.iter().filter(|i| i.class == Class::Pipe).count(), 4);
         assert!(w.infos.iter().filter(|i| i.class == Class::Building).count() >= 2);
         for t in &trunks {
-            assert!((0.6..=1.0).contains(&t.height));
+            assert!((0.55..=1.0).contains(&t.height), "trunk height {}", t.height);
         }
         // Spacing within 1.0..1.3 m along each row.
         for row in 0..4 {

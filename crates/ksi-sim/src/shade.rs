@@ -42,13 +42,13 @@ pub enum Surface {
 
 /// Shading parameters of one month in one world.
 pub struct Shader {
-    look: Look,
-    sun: V3,
-    rows: Vec<f32>,
-    row_len: f32,
-    row_spacing: f32,
-    canopy: f32,
-    noise_sigma: f32,
+    pub(crate) look: Look,
+    pub(crate) sun: V3,
+    pub(crate) rows: Vec<f32>,
+    pub(crate) row_len: f32,
+    pub(crate) row_spacing: f32,
+    pub(crate) canopy: f32,
+    pub(crate) noise_sigma: f32,
     // Static textures: seeded by the world only.
     p0: Perlin,
     p1: Perlin,
@@ -56,23 +56,25 @@ pub struct Shader {
     // Month-dependent textures (grass, dapples, clouds).
     m0: Perlin,
     m1: Perlin,
+    /// World v2 state (None in v1).
+    pub(crate) v2: Option<crate::shade2::V2State>,
 }
 
 #[inline]
-fn lerp3(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
+pub(crate) fn lerp3(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 #[inline]
-fn scale(a: [f32; 3], s: f32) -> [f32; 3] {
+pub(crate) fn scale(a: [f32; 3], s: f32) -> [f32; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 #[inline]
-fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
+pub(crate) fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
     let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
     t * t * (3.0 - 2.0 * t)
 }
 #[inline]
-fn hash(mut x: u64) -> u64 {
+pub(crate) fn hash(mut x: u64) -> u64 {
     x ^= x >> 33;
     x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
     x ^= x >> 33;
@@ -80,11 +82,11 @@ fn hash(mut x: u64) -> u64 {
     x ^ (x >> 33)
 }
 #[inline]
-fn hash01(x: u64) -> f32 {
+pub(crate) fn hash01(x: u64) -> f32 {
     (hash(x) >> 40) as f32 / (1u64 << 24) as f32
 }
 #[inline]
-fn cell_hash(ix: i64, iy: i64, salt: u64) -> u64 {
+pub(crate) fn cell_hash(ix: i64, iy: i64, salt: u64) -> u64 {
     hash((ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ salt)
 }
 
@@ -110,6 +112,7 @@ impl Shader {
             p2: Perlin::new(s.wrapping_add(2)),
             m0: Perlin::new(m.wrapping_add(11)),
             m1: Perlin::new(m.wrapping_add(12)),
+            v2: None,
         }
     }
 
@@ -128,7 +131,7 @@ impl Shader {
         s
     }
 
-    fn nearest_row(&self, x: f32) -> f32 {
+    pub(crate) fn nearest_row(&self, x: f32) -> f32 {
         self.rows.iter().copied().min_by(|a, b| (a - x).abs().total_cmp(&(b - x).abs())).unwrap_or(0.0)
     }
 
@@ -162,7 +165,7 @@ impl Shader {
         [albedo[0] * (k[0] + amb[0]), albedo[1] * (k[1] + amb[1]), albedo[2] * (k[2] + amb[2])]
     }
 
-    fn sky(&self, d: &V3) -> [f32; 3] {
+    pub(crate) fn sky(&self, d: &V3) -> [f32; 3] {
         let el = d.z.max(0.0);
         let horizon = [0.78, 0.8, 0.82];
         let mut c = lerp3(horizon, self.look.sky, el.powf(0.45));
@@ -246,7 +249,7 @@ impl Shader {
         scale(base, v.max(0.05) * 1.2)
     }
 
-    fn brick(&self, l: &V3) -> [f32; 3] {
+    pub(crate) fn brick(&self, l: &V3) -> [f32; 3] {
         let (u, v, wid) = (l.x, l.y, l.z);
         let wall = (wid.round() as i64).rem_euclid(10);
         // Door on the front wall, windows on the sides.
@@ -273,7 +276,7 @@ impl Shader {
         scale([0.42, 0.15, 0.08], (0.7 + 0.5 * hash01(hsh)) * (0.85 + 0.3 * dirt))
     }
 
-    fn metal(&self, l: &V3, roof: bool) -> [f32; 3] {
+    pub(crate) fn metal(&self, l: &V3, roof: bool) -> [f32; 3] {
         let (u, v) = (l.x, l.y);
         let rib = (std::f32::consts::TAU * if roof { v } else { u } / 0.076).cos();
         let seam = ((u / 0.9).fract() < 0.015) as u8 as f32;
@@ -311,6 +314,12 @@ impl Shader {
             c = lerp3(c, [0.45, 0.32, 0.08], 0.7);
         }
         c
+    }
+
+    /// Albedo of the ground at world point `p` (no light, no shadows), v1 or v2 as configured;
+    /// the repeat test scans it along a row.
+    pub fn ground_albedo(&self, p: &V3) -> [f32; 3] {
+        if self.v2.is_some() { self.ground_v2(p) } else { self.ground(p) }
     }
 
     /// Colour of one pixel in sRGB8. `dist` is the z-depth, `pixel` the pixel index (noise seed),
@@ -358,6 +367,8 @@ impl Shader {
                     Material::Grape => ([0.07, 0.02, 0.09], 0.6),
                     Material::Bud => ([0.3, 0.45, 0.1], 0.0),
                     Material::Shrub => (self.shrub(local, p), 0.0),
+                    Material::Galvanised => ([0.5, 0.52, 0.55], 0.3),
+                    Material::Concrete => ([0.5, 0.49, 0.46], 0.0),
                 };
                 let mut c = self.light(albedo, n, p, 1.0);
                 if spec > 0.0 {

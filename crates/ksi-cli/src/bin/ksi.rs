@@ -242,6 +242,12 @@ enum BenchCmd {
         /// Months to time.
         #[arg(long, value_delimiter = ',', default_value = "march,september")]
         months: Vec<String>,
+        /// World look: v2 (default) or v1.
+        #[arg(long, default_value = "v2")]
+        world: String,
+        /// Samples per pixel along each axis (v2): 2 or 1.
+        #[arg(long, default_value_t = 2)]
+        supersample: u32,
     },
     /// SIFT keypoints per frame of sessions and their share on trunk/building masks.
     Keypoints {
@@ -319,6 +325,22 @@ struct SimArgs {
     /// Image format: png or jpg.
     #[arg(long)]
     format: Option<String>,
+    /// World look: v2 (default) or v1 (the original look, to reproduce older results).
+    #[arg(long)]
+    world: Option<String>,
+    /// Write human-polygon-quality masks (simplified outlines, vertices moved by up to 2 px)
+    /// instead of the exact ones.
+    #[arg(long)]
+    realistic_labels: bool,
+}
+
+/// Parses `--world v1|v2` (also `1`, `2`).
+fn parse_world(s: &str) -> Result<u32> {
+    match s.trim().trim_start_matches(['v', 'V']) {
+        "1" => Ok(1),
+        "2" => Ok(2),
+        _ => anyhow::bail!("--world `{s}`: expected v1 or v2"),
+    }
 }
 
 fn parse_months(list: &[String]) -> Result<Vec<Month>> {
@@ -359,6 +381,12 @@ fn sim_config(a: &SimArgs) -> Result<SimConfig> {
     }
     if let Some(f) = &a.format {
         c.image_format = f.clone();
+    }
+    if let Some(w) = &a.world {
+        c.world_version = parse_world(w)?;
+    }
+    if a.realistic_labels {
+        c.realistic_labels = true;
     }
     c.validate().map_err(|e| anyhow::anyhow!(e))?;
     Ok(c)
@@ -475,7 +503,9 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Bench { what: BenchCmd::Features(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::features(&a.session, a.frames, a.json)),
         Cmd::Bench { what: BenchCmd::Match(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::matching(a.n, a.reps)),
         Cmd::Bench { what: BenchCmd::Ksi(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::ksi(a.encoder.as_deref(), a.reps)),
-        Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
+        Cmd::Bench { what: BenchCmd::Sim { frames, months, world, supersample } } => {
+            bench::sim(frames, &parse_months(&months)?, parse_world(&world)?, supersample)
+        }
         Cmd::Bench { what: BenchCmd::Ingest { frames, size, quality } } => {
             let (w, h) = parse_size(&size)?;
             ksi_cli::bench_data::ingest(frames, w, h, quality)

@@ -116,7 +116,14 @@ impl<'w> MonthScene<'w> {
         if !c.v2() {
             return render::render(&self.camera, world_from_camera, &objects, &self.world.wires, &self.shader, frame_seed);
         }
-        let fx = camera::CameraFx { travel: 0.012, exposure: self.shader.look.exposure, noise_sigma: c.sensor_noise };
+        let fx = camera::CameraFx {
+            travel: 0.012,
+            exposure: self.shader.look.exposure,
+            noise_sigma: c.sensor_noise,
+            optics_sigma_px: camera::OPTICS_SIGMA_PX,
+            exposure_key: camera::EXPOSURE_KEY,
+            saturation: camera::SATURATION,
+        };
         render::render_v2(
             &self.camera,
             world_from_camera,

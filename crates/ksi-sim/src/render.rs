@@ -237,7 +237,7 @@ pub fn render_v2(
             *o = shader.shade_linear_v2(&surf, g.z[i]);
         }
     });
-    let img = crate::camera::resolve(&lin, ss, w, h);
+    let img = crate::camera::resolve(&lin, ss, w, h, fx.optics_sigma_px);
     let mut depth = vec![f32::INFINITY; w * h];
     let mut track = vec![0u32; w * h];
     for r in 0..h {

@@ -23,6 +23,8 @@ pub struct V2State {
     pub shadow: ShadowMap,
     /// Bark wetness (darker), 0..1.
     wet: f32,
+    /// Soil relief (clods and crumbs lit by the sun): 1 = freshly tilled.
+    rough: f32,
 }
 
 impl V2State {
@@ -38,6 +40,12 @@ impl V2State {
                 Month::March | Month::April => 0.6,
                 Month::May => 0.3,
                 _ => 0.0,
+            },
+            rough: match month {
+                Month::March => 1.0,
+                Month::April => 0.8,
+                Month::May => 0.6,
+                _ => 0.5,
             },
         }
     }
@@ -77,6 +85,18 @@ impl Shader {
         let k = scale(self.look.sun, diffuse * 1.15);
         let amb = scale(self.look.sky, sky_amb * ao * 1.2);
         [albedo[0] * (k[0] + amb[0]), albedo[1] * (k[1] + amb[1]), albedo[2] * (k[2] + amb[2])]
+    }
+
+    /// Normal of the soil surface at `p`: a height field of clods (about 11 cm across, 1.2 cm
+    /// high) and crumbs (3 cm, 2.5 mm), scaled by the month's roughness. Lit by a low sun, its
+    /// relief gives the tilled ground the texture real soil has at the camera's scale.
+    fn soil_normal(&self, p: &V3) -> V3 {
+        let st = self.st();
+        let hgt = |x: f32, y: f32| 0.012 * st.m[0].get2(x * 9.0 + 3.3, y * 9.0 - 1.7) + 0.0025 * st.m[2].get2(x * 30.0 + 0.7, y * 30.0);
+        const E: f32 = 0.004;
+        let h0 = hgt(p.x, p.y);
+        let (hx, hy) = (hgt(p.x + E, p.y), hgt(p.x, p.y + E));
+        V3::new(-(hx - h0) / E * st.rough, -(hy - h0) / E * st.rough, 1.0).normalize()
     }
 
     pub(crate) fn ground_v2(&self, p: &V3) -> [f32; 3] {
@@ -177,7 +197,7 @@ impl Shader {
             Surface::Sky { dir } => self.sky(dir),
             Surface::Ground { p } => {
                 let st = self.st();
-                let n = V3::z();
+                let n = self.soil_normal(p);
                 let near_row = smoothstep(0.7, 0.0, (p.x - self.nearest_row(p.x)).abs());
                 let ao = 1.0 - 0.45 * self.canopy * near_row;
                 let vis = 1.0 - st.shadow.blocked(p.x, p.y);
@@ -247,5 +267,38 @@ impl Shader {
         };
         let haze = if dist.is_finite() { 1.0 - (-dist / 220.0).exp() } else { 0.0 };
         lerp3(lin, [0.7, 0.74, 0.8], haze * 0.6)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{MonthScene, SimConfig, World};
+
+    #[test]
+    fn tilled_soil_relief_is_lit_by_the_sun() {
+        let cfg = SimConfig { seed: 11, row_length: 20.0, ..SimConfig::default() };
+        let w = World::build(&cfg);
+        let sc = MonthScene::new(&w, Month::March);
+        let sh = &sc.shader;
+        // Along the middle of alley 1 (no casters near), one point per 7 mm over 1.4 m.
+        let (mut dots, mut lums) = (Vec::new(), Vec::new());
+        for k in 0..200 {
+            let p = V3::new(1.25, 5.0 + k as f32 * 0.007, 0.0);
+            assert!(sh.st().shadow.blocked(p.x, p.y) < 1e-3, "cast shadow at {p:?}");
+            let c = sh.shade_linear_v2(&Surface::Ground { p }, 3.0);
+            let albedo = sh.ground_v2(&p);
+            dots.push(sh.soil_normal(&p).dot(&sh.sun));
+            // Light over albedo: what the relief changes.
+            lums.push(c[1] / albedo[1]);
+        }
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        let (md, ml) = (mean(&dots), mean(&lums));
+        let sd = (dots.iter().map(|d| (d - md).powi(2)).sum::<f32>() / dots.len() as f32).sqrt();
+        let cov: f32 = dots.iter().zip(&lums).map(|(d, l)| (d - md) * (l - ml)).sum::<f32>();
+        let sl = lums.iter().map(|l| (l - ml).powi(2)).sum::<f32>().sqrt();
+        let r = cov / (sd * (dots.len() as f32).sqrt() * sl).max(1e-9);
+        assert!(sd > 0.05, "the March soil is flat: sd of n.sun {sd}");
+        assert!(r > 0.95, "shading does not follow the relief: r = {r}");
     }
 }

@@ -11,8 +11,11 @@ use crate::month::Month;
 pub struct SimConfig {
     /// Random seed: same seed and parameters give identical bytes.
     pub seed: u64,
-    /// Look of the world: 2 (default; shared low-contrast bark, per-month ground, cast shadows,
-    /// camera effects) or 1 (the original look, so results made before v2 reproduce).
+    /// Look of the world: 1 (default for now: the original look, so results made before v2
+    /// reproduce) or 2 (shared low-contrast bark, per-month ground, cast shadows, camera
+    /// effects). v2 is not the default yet: with it the mapper and demo tests of the workspace
+    /// fail (March frames give 210-258 SIFT keypoints against their bar of 500, see the issue 13
+    /// report); select it with `world_version = 2` or `ksi sim --world v2`.
     pub world_version: u32,
     /// Months to record, in order.
     pub months: Vec<Month>,
@@ -65,7 +68,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             seed: 7,
-            world_version: 2,
+            world_version: 1,
             months: vec![Month::March, Month::April, Month::May, Month::June, Month::September],
             width: 640,
             height: 360,

@@ -277,7 +277,7 @@ mod tests {
 
     #[test]
     fn tilled_soil_relief_is_lit_by_the_sun() {
-        let cfg = SimConfig { seed: 11, row_length: 20.0, ..SimConfig::default() };
+        let cfg = SimConfig { seed: 11, world_version: 2, row_length: 20.0, ..SimConfig::default() };
         let w = World::build(&cfg);
         let sc = MonthScene::new(&w, Month::March);
         let sh = &sc.shader;

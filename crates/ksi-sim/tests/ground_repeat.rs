@@ -50,7 +50,7 @@ fn best_self_match(v: &[f32], nx: usize, ny: usize, min_shift: f32) -> (f32, f32
 #[test]
 fn the_v2_ground_does_not_repeat_along_a_row_and_the_scan_finds_the_v1_period() {
     // March: bare tilled soil, where the clods dominate (and v1's period was found).
-    let base = SimConfig { seed: 11, row_length: 40.0, ..SimConfig::default() };
+    let base = SimConfig { seed: 11, world_version: 2, row_length: 40.0, ..SimConfig::default() };
     let v1 = SimConfig { world_version: 1, ..base.clone() };
     let (a, ny) = strip(&v1, Month::March, 4);
     let (s1, r1) = best_self_match(&a, 4, ny, 0.5);

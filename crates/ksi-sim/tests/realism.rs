@@ -25,8 +25,15 @@ fn september_frames_look_like_the_real_photos() {
     }
     let dir = tempfile::tempdir().expect("tmp");
     // Seed 11, frames spread over alley 1 and the turn (not the default seed 7).
-    let cfg =
-        SimConfig { seed: 11, months: vec![Month::September], frame_spacing: 2.5, max_frames: 10, depth: false, ..SimConfig::default() };
+    let cfg = SimConfig {
+        seed: 11,
+        world_version: 2,
+        months: vec![Month::September],
+        frame_spacing: 2.5,
+        max_frames: 10,
+        depth: false,
+        ..SimConfig::default()
+    };
     ksi_sim::write_world(&cfg, dir.path(), false).expect("sim");
     let out = Command::new(&python)
         .arg(root.join("tools/realism.py"))

@@ -4,7 +4,7 @@ use ksi_core::Session;
 use ksi_sim::{Month, SimConfig, WorldDescription};
 
 fn quick(months: Vec<Month>, frames: usize) -> SimConfig {
-    SimConfig { months, max_frames: frames, ..SimConfig::quick() }
+    SimConfig { months, max_frames: frames, world_version: 2, ..SimConfig::quick() }
 }
 
 #[test]

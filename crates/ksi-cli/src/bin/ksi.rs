@@ -419,7 +419,7 @@ struct SimArgs {
     /// Image format: png or jpg.
     #[arg(long)]
     format: Option<String>,
-    /// World look: v2 (default) or v1 (the original look, to reproduce older results).
+    /// World look: v1 (default for now, the original look) or v2 (harder: see issue 13).
     #[arg(long)]
     world: Option<String>,
     /// Write human-polygon-quality masks (simplified outlines, vertices moved by up to 2 px)

@@ -80,7 +80,21 @@ fn ksi_map_build_and_ksi_loc_query_with_learned_features() {
     // Queries extract with the map's model; without the model file the error names it.
     let (ok, out, err) = run(
         env!("CARGO_BIN_EXE_ksi-loc"),
-        &args(&[&"query", &march, &"--map", &map, &"--prior", &"gps", &"--frames", &"3", &"--max-keypoints", &"500", &"--quiet"]),
+        &args(&[
+            &"query",
+            &march,
+            &"--map",
+            &map,
+            &"--prior",
+            &"gps",
+            &"--frames",
+            &"3",
+            &"--max-keypoints",
+            &"500",
+            &"--out",
+            &tmp.path().join("q.tum"),
+            &"--quiet",
+        ]),
     );
     assert!(ok, "{err}");
     assert!(out.contains("localised") || out.contains("FAILED"), "{out}");

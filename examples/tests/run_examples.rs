@@ -51,7 +51,7 @@ fn build_map_triangulates_points() {
     let tmp = tempfile::tempdir().expect("tmp");
     let s = run(env!("CARGO_BIN_EXE_build_map"), tmp.path());
     assert!(s.contains("images          8"), "{s}");
-    assert!(number_after(&s, "points") >= 100.0, "{s}");
+    assert!(number_after(&s, "\npoints") >= 100.0, "{s}"); // the line, not "keypoints"
     assert!(tmp.path().join("march.map.sqlite").is_file());
 }
 

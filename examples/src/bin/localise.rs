@@ -17,8 +17,7 @@ fn main() -> anyhow::Result<()> {
     ksi_mapper::build_map(&mapped[0], &map, &AnnotationMasks, &BuildOptions { max_keypoints: 1000, ..BuildOptions::default() })?;
 
     // Bag-of-words retrieval, 2D-3D matching, PnP RANSAC; `frames: 2` stops after frame 1.
-    let results =
-        ksi_mapper::localise_session(&query[0], &map, &AnnotationMasks, None, &QueryOptions { frames: 2, ..QueryOptions::default() })?;
+    let results = ksi_mapper::localise_session(&query[0], &map, &AnnotationMasks, &QueryOptions { frames: 2, ..QueryOptions::default() })?;
     let r = results.last().ok_or_else(|| anyhow::anyhow!("no query result"))?;
     println!("query {}: {:?}, {} matches, {} PnP inliers, retrieved {:?}", r.image, r.status, r.matches, r.inliers, r.retrieved);
     match (r.status, r.world_from_camera) {

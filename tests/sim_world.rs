@@ -1,6 +1,7 @@
 //! End-to-end checks of the synthetic vineyard: the tests generate small worlds and read them
 //! back through the session format, so they fail if the sim's geometry, poses, masks or depth
 //! disagree with each other.
+#![allow(clippy::needless_range_loop)] // indices address several parallel arrays
 
 use std::collections::HashMap;
 use std::path::Path;

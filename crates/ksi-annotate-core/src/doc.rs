@@ -675,11 +675,9 @@ impl Doc {
     /// number assigned.
     pub fn assign_missing_track_ids(&mut self, first: u64) -> Result<usize> {
         self.transact(|ann| {
-            let mut next = first;
             let mut n = 0;
-            for inst in ann.instances.iter_mut().filter(|i| i.track_id.is_none()) {
-                inst.track_id = Some(next);
-                next += 1;
+            for (id, inst) in (first..).zip(ann.instances.iter_mut().filter(|i| i.track_id.is_none())) {
+                inst.track_id = Some(id);
                 n += 1;
             }
             Ok(n)

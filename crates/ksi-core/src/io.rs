@@ -47,22 +47,6 @@ pub fn read(path: &Path) -> Result<Vec<u8>> {
     fs::read(path).map_err(|e| CoreError::io(path, e))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn atomic_write_replaces_and_leaves_no_temp() {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let p = dir.path().join("sub/a.json");
-        write_atomic(&p, b"old").expect("write");
-        write_atomic(&p, b"new").expect("write");
-        assert_eq!(fs::read(&p).expect("read"), b"new");
-        let names: Vec<_> = fs::read_dir(p.parent().expect("parent")).expect("ls").collect();
-        assert_eq!(names.len(), 1, "temp file left behind");
-    }
-}
-
 /// Puts the finished folder `staged` in place of `target` (written beside it, then renamed): an
 /// existing `target` is first renamed to `old` (a stale `old` is removed), restored if the swap
 /// fails, and removed after it. Shared by the dataset export and the recording ingest. On failure
@@ -85,4 +69,20 @@ pub fn replace_dir(staged: &Path, target: &Path, old: &Path) -> std::result::Res
         fs::remove_dir_all(old).map_err(|e| (old.to_path_buf(), e))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temp() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("sub/a.json");
+        write_atomic(&p, b"old").expect("write");
+        write_atomic(&p, b"new").expect("write");
+        assert_eq!(fs::read(&p).expect("read"), b"new");
+        let names: Vec<_> = fs::read_dir(p.parent().expect("parent")).expect("ls").collect();
+        assert_eq!(names.len(), 1, "temp file left behind");
+    }
 }

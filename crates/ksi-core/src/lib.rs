@@ -13,6 +13,9 @@
 //!
 //! This crate takes nothing from the other stages; every other crate builds on it.
 
+// Range checks are written `!(a < b)` on purpose: a NaN takes the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod camera;
 pub mod error;
 pub mod io;

@@ -227,7 +227,7 @@ fn run(name: &str, f: fn(&[u8]), seeds: &[Vec<u8>], iters: u64, secs: u64, seed:
     if std::env::var("FUZZ_SMOKE_ONLY").is_ok_and(|o| o != name) {
         return true;
     }
-    let mut rng = Rng(seed ^ name.len() as u64 * 0x1234_5678);
+    let mut rng = Rng(seed ^ (name.len() as u64 * 0x1234_5678));
     let start = Instant::now();
     let budget = Duration::from_secs(secs);
     let (mut execs, mut panics) = (0u64, 0u64);

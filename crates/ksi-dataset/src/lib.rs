@@ -7,6 +7,8 @@
 //! month, [`stats_png`] plots it. [`split`] makes leak-free scene-level train/val/test plans,
 //! [`near_duplicates`] finds near-duplicate frames (poses or image hashes). The `*_cmd` functions in [`cli`] return printable text for `ksi data ...`.
 
+// Range checks are written `!(a < b)` on purpose: a NaN takes the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![warn(missing_docs)]
 
 pub mod cli;

@@ -105,7 +105,7 @@ fn same_seed_same_plan_and_json_round_trip() {
     a.write(&p).expect("write");
     assert_eq!(SplitPlan::read(&p).expect("read"), a);
     let cmd_opts = SplitOptions { seed: 42, ratios: [0.6, 0.2, 0.2], ..SplitOptions::default() };
-    let text = split_cmd(&[w.march.clone()], &tmp.path().join("cmd.json"), &cmd_opts).expect("cmd");
+    let text = split_cmd(std::slice::from_ref(&w.march), &tmp.path().join("cmd.json"), &cmd_opts).expect("cmd");
     assert!(text.contains("march: train"), "{text}");
     // Different seeds give some different assignment (over a few seeds).
     let differs = (0..8u64).any(|s| split(&sessions(w), &SplitOptions { seed: s, ..opts.clone() }).expect("s").scenes != a.scenes);
@@ -167,7 +167,7 @@ fn near_duplicates_by_hash_and_pose() {
     let n = s.len();
     let p = near_duplicates(&[&w.march], &loose).expect("loose");
     assert_eq!(p.len(), n * (n - 1) / 2);
-    assert!(dups_cmd(&[w.no_poses.clone()]).expect("cmd").contains("image hash: 0 of 64"));
+    assert!(dups_cmd(std::slice::from_ref(&w.no_poses)).expect("cmd").contains("image hash: 0 of 64"));
 }
 
 #[test]

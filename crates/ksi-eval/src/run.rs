@@ -469,6 +469,7 @@ fn setup<'a>(sessions: &[PathBuf], opts: &'a EvalOptions) -> Result<(Ctx<'a>, Op
 }
 
 /// The pairs of the run's rule: jobs, table groups (one per baseline, else one) and columns.
+#[allow(clippy::needless_range_loop)] // `s` indexes the sessions, their frame counts and poses
 fn plan(o: &Opened, opts: &EvalOptions, n: &[usize]) -> Result<(Vec<Job>, usize, Vec<Column>)> {
     let mut jobs = Vec::new();
     match &opts.pairing {

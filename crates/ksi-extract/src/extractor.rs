@@ -159,10 +159,10 @@ impl Extractor {
         };
         // Additive fusion needs the embedding as wide as the descriptor (128 for SIFT, the
         // model's width for learned features).
-        if !opts.kind.is_binary() {
-            if let Some(dim) = learned.as_ref().map(|m| m.descriptor_dim()).or(opts.kind.fixed_dim()) {
-                opts.ksi.encoder.dim = dim;
-            }
+        if !opts.kind.is_binary()
+            && let Some(dim) = learned.as_ref().map(|m| m.descriptor_dim()).or(opts.kind.fixed_dim())
+        {
+            opts.ksi.encoder.dim = dim;
         }
         let (encoder, code) = if opts.ksi.enabled {
             let enc = RandomProjectionEncoder::new(opts.ksi.encoder).map_err(sem)?;

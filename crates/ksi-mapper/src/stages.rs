@@ -328,8 +328,8 @@ pub fn triangulate(db: &mut MapDb, camera: &Camera, opts: &TriangulationOptions,
             let mut votes: HashMap<Option<(Class, Option<u64>)>, usize> = HashMap::new();
             for o in &obs {
                 let k = info.get(&o.image)?.get(o.keypoint as usize)?;
-                for c in 0..3 {
-                    rgb[c] += k.rgb[c] as u32;
+                for (acc, v) in rgb.iter_mut().zip(k.rgb) {
+                    *acc += v as u32;
                 }
                 *votes.entry(k.class.map(|c| (c, k.track_id))).or_default() += 1;
             }

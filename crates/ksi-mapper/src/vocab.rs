@@ -95,7 +95,7 @@ pub fn learn_vocabulary(images: &[&Descriptors], opts: &VocabOptions) -> Result<
     let per_image: Vec<(Vec<f32>, usize)> = images.par_iter().map(|d| as_float_rows(d)).collect();
     let dim = per_image.first().map(|p| p.1).unwrap_or(0);
     let all: Vec<f32> = per_image.iter().flat_map(|p| p.0.iter().copied()).collect();
-    let n = if dim > 0 { all.len() / dim } else { 0 };
+    let n = all.len().checked_div(dim).unwrap_or(0);
     if n == 0 {
         return Err(input("cannot learn a vocabulary: the map has no descriptors"));
     }

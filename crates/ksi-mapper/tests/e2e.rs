@@ -174,6 +174,7 @@ fn child_build() {
 }
 
 #[test]
+#[allow(clippy::zombie_processes)] // the child is killed and waited for below; a failed assert ends the test process
 fn a_killed_build_resumes_and_the_map_checks() {
     let tmp = tempfile::tempdir().expect("tmp");
     let sessions = world(tmp.path(), vec![Month::March], 16);

@@ -27,6 +27,9 @@
 //! (ultralytics YOLO-seg post-processing), [`segment`] (writing predictions into a session),
 //! [`lightglue`] (LightGlue-style matchers), [`graph`] (writing small ONNX models from Rust).
 
+// Range checks are written `!(a < b)` on purpose: a NaN takes the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 #[cfg(not(any(feature = "tract", feature = "onnxruntime")))]
 compile_error!("ksi-onnx needs a backend: enable the `tract` (default) or the `onnxruntime` feature");
 

@@ -198,10 +198,10 @@ fn to_f32(value: &DynValue) -> Result<(Vec<usize>, Vec<f32>), String> {
     let ty = value.dtype().tensor_type().ok_or_else(|| format!("not a tensor ({})", value.dtype()))?;
     // An empty tensor may have a null data pointer, which `try_extract_tensor` would turn into
     // a slice (undefined behaviour): answer it from the shape alone.
-    if let ort::value::ValueType::Tensor { shape, .. } = value.dtype() {
-        if shape.iter().any(|&d| d == 0) {
-            return Ok((shape.iter().map(|&d| d.max(0) as usize).collect(), Vec::new()));
-        }
+    if let ort::value::ValueType::Tensor { shape, .. } = value.dtype()
+        && shape.contains(&0)
+    {
+        return Ok((shape.iter().map(|&d| d.max(0) as usize).collect(), Vec::new()));
     }
     macro_rules! conv {
         ($t:ty) => {{

@@ -1,6 +1,7 @@
 //! OnnxModel, the learned extractor and the LightGlue-style matcher on small models written from
 //! Rust. These run on whichever backend the build has (`tract` by default; `--features
 //! onnxruntime` with ORT_DYLIB_PATH set runs the same tests on ONNX Runtime).
+#![allow(clippy::needless_range_loop)] // indices address several parallel arrays
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Unit tests of assignment, encoding and enrichment, plus one run on a synthetic session.
+#![allow(clippy::needless_range_loop)] // indices address several parallel arrays
 
 use super::*;
 use ksi_core::Mask;

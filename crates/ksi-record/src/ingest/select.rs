@@ -181,7 +181,7 @@ pub(crate) fn select_frames(
         let wc = wb * base_from_camera;
         posed += 1;
         let pos = wc.translation.vector;
-        let stride_ok = (posed - 1) % opts.stride == 0;
+        let stride_ok = (posed - 1).is_multiple_of(opts.stride);
         let dist_ok = opts.min_distance <= 0.0 || last_pos.is_none_or(|l| (pos - l).norm() >= opts.min_distance);
         if !(stride_ok && dist_ok) {
             s.skipped += 1;

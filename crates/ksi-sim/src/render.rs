@@ -154,33 +154,13 @@ pub fn render(
     rgb.par_chunks_mut(w * 3).zip(track.par_chunks_mut(w)).enumerate().for_each(|(row, (out, tr))| {
         for col in 0..w {
             let i = row * w + col;
-            let surf = match g.frag[i] {
-                Frag::Sky => Surface::Sky { dir: xf.ray_world(col as f32, row as f32).normalize() },
-                Frag::Ground => {
-                    let p = xf.centre + xf.ray_world(col as f32, row as f32) * g.z[i];
-                    Surface::Ground { p }
+            if let Frag::Tri { obj, .. } = g.frag[i] {
+                let o = objects[obj as usize];
+                if o.class.is_some() {
+                    tr[col] = o.track_id as u32;
                 }
-                Frag::Wire => Surface::Wire,
-                Frag::Tri { obj, tri } => {
-                    let o = objects[obj as usize];
-                    if o.class.is_some() {
-                        tr[col] = o.track_id as u32;
-                    }
-                    let t = o.mesh.tris[tri as usize];
-                    let [b1, b2] = g.bary[i];
-                    let b0 = 1.0 - b1 - b2;
-                    let (a, b, c) = (t[0] as usize, t[1] as usize, t[2] as usize);
-                    let m = &o.mesh;
-                    let p = m.pos[a] * b0 + m.pos[b] * b1 + m.pos[c] * b2;
-                    let mut n = m.normal[a] * b0 + m.normal[b] * b1 + m.normal[c] * b2;
-                    let view = (p - xf.centre).normalize();
-                    if n.dot(&view) > 0.0 {
-                        n = -n; // two-sided surfaces seen from behind
-                    }
-                    let local = m.local[a] * b0 + m.local[b] * b1 + m.local[c] * b2;
-                    Surface::Mesh { mat: m.mat[tri as usize], p, n: n.normalize(), local, view }
-                }
-            };
+            }
+            let surf = surface(&g, i, col, row, &xf, objects);
             let dist = if g.z[i].is_finite() { g.z[i] } else { f32::INFINITY };
             let c = shader.shade(&surf, dist, frame_seed, i as u64, (col as f32 / w as f32, row as f32 / h as f32));
             out[col * 3..col * 3 + 3].copy_from_slice(&c);
@@ -273,7 +253,7 @@ fn surface(g: &Gbuf, i: usize, col: usize, row: usize, xf: &CamXf, objects: &[&O
             let mut n = m.normal[a] * b0 + m.normal[b] * b1 + m.normal[c] * b2;
             let view = (p - xf.centre).normalize();
             if n.dot(&view) > 0.0 {
-                n = -n;
+                n = -n; // two-sided surfaces seen from behind
             }
             let local = m.local[a] * b0 + m.local[b] * b1 + m.local[c] * b2;
             Surface::Mesh { mat: m.mat[tri as usize], p, n: n.normalize(), local, view }

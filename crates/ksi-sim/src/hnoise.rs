@@ -30,6 +30,27 @@ fn lerp(a: f32, b: f32, t: f32) -> f32 {
     a + (b - a) * t
 }
 
+// cos and sin of k * 22.5 degrees, k = 0..16: the 2D gradient directions.
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+const G2: [[f32; 2]; 16] = [
+    [1.000000000, 0.000000000],
+    [0.923879533, 0.382683432],
+    [0.707106781, 0.707106781],
+    [0.382683432, 0.923879533],
+    [0.000000000, 1.000000000],
+    [-0.382683432, 0.923879533],
+    [-0.707106781, 0.707106781],
+    [-0.923879533, 0.382683432],
+    [-1.000000000, 0.000000000],
+    [-0.923879533, -0.382683432],
+    [-0.707106781, -0.707106781],
+    [-0.382683432, -0.923879533],
+    [-0.000000000, -1.000000000],
+    [0.382683432, -0.923879533],
+    [0.707106781, -0.707106781],
+    [0.923879533, -0.382683432],
+];
+
 // The 12 edge directions of a cube (Perlin's improved noise) and 4 more to make 16.
 const G3: [[f32; 3]; 16] = [
     [1.0, 1.0, 0.0],
@@ -77,9 +98,8 @@ impl HNoise {
         let (dx, dy) = (x - fx, y - fy);
         let g = |cx: i64, cy: i64, ox: f32, oy: f32| {
             let h = self.h2(ix + cx, iy + cy);
-            // 16 unit gradient directions.
-            let a = (h & 15) as f32 * (std::f32::consts::TAU / 16.0);
-            let (s, c) = a.sin_cos();
+            // 16 unit gradient directions (a table: `sin_cos` was a third of the v2 render time).
+            let [c, s] = G2[(h & 15) as usize];
             c * ox + s * oy
         };
         let n00 = g(0, 0, dx, dy);

@@ -164,15 +164,15 @@ impl Month {
                 l.leaf_tint = [0.13, 0.28, 0.05];
             }
             June | July => {
-                l.leaves_per_vine = 850;
-                l.leaf_size = 0.075;
+                l.leaves_per_vine = 1500;
+                l.leaf_size = 0.06;
                 l.canopy_bottom = -0.41;
                 l.canopy_top = 1.0;
                 l.leaf_tint = [0.075, 0.19, 0.035];
             }
             August | September | October | November => {
-                l.leaves_per_vine = 1000;
-                l.leaf_size = 0.08;
+                l.leaves_per_vine = 1800;
+                l.leaf_size = 0.062;
                 l.canopy_bottom = -0.44;
                 l.canopy_top = 1.05;
                 l.leaf_tint = [0.085, 0.17, 0.035];

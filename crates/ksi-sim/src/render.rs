@@ -209,12 +209,33 @@ pub fn render_v2(
     for wire in wires {
         raster_wire(wire, &xf, &mut g);
     }
+    // Adaptive supersampling: a pixel whose samples all see the same object (or all the ground,
+    // or all the sky) is shaded once, at its centre sample, and that colour stands for all its
+    // samples; only pixels on an edge between surfaces are shaded `ss x ss` times. Measured with
+    // `examples/bench_render.rs`: see the README's world v2 section.
     let mut lin = vec![[0f32; 3]; ws * hs];
-    lin.par_chunks_mut(ws).enumerate().for_each(|(row, out)| {
-        for (col, o) in out.iter_mut().enumerate() {
-            let i = row * ws + col;
-            let surf = surface(&g, i, col, row, &xf, objects);
-            *o = shader.shade_linear_v2(&surf, g.z[i]);
+    lin.par_chunks_mut(ws * ss).enumerate().for_each(|(r, block)| {
+        for c in 0..w {
+            let i0 = (r * ss) * ws + c * ss;
+            let same = |a: Frag, b: Frag| match (a, b) {
+                (Frag::Tri { obj: x, .. }, Frag::Tri { obj: y, .. }) => x == y,
+                _ => a == b,
+            };
+            let uniform = (0..ss).all(|dy| (0..ss).all(|dx| same(g.frag[i0 + dy * ws + dx], g.frag[i0])));
+            if uniform {
+                let col = shader.shade_linear_v2(&surface(&g, i0, c * ss, r * ss, &xf, objects), g.z[i0]);
+                for dy in 0..ss {
+                    block[dy * ws + c * ss..dy * ws + c * ss + ss].fill(col);
+                }
+            } else {
+                for dy in 0..ss {
+                    for dx in 0..ss {
+                        let (col, row) = (c * ss + dx, r * ss + dy);
+                        let i = row * ws + col;
+                        block[dy * ws + col] = shader.shade_linear_v2(&surface(&g, i, col, row, &xf, objects), g.z[i]);
+                    }
+                }
+            }
         }
     });
     let img = crate::camera::resolve(&lin, ss, w, h, fx.optics_sigma_px);

@@ -14,7 +14,7 @@ use crate::month::Month;
 use crate::scene::{CORDON_WIRE_Z, Lod, Object, PostKind, Vine, Wire, World, leaf, rng_for};
 
 /// Wind amplitude of the foliage, metres.
-pub const LEAF_SWAY: f32 = 0.012;
+pub const LEAF_SWAY: f32 = 0.03;
 
 impl World {
     /// One vine row in the v2 look: pipe, posts of mixed kinds, wires, trunks.
@@ -102,25 +102,35 @@ impl World {
                 let z1 = CORDON_WIRE_Z.max(cz) + look.canopy_top;
                 let zc = CORDON_WIRE_Z.min(cz);
                 let n = (look.leaves_per_vine as f32 * rng.random_range(0.8..1.2)) as usize;
+                // Hanging shoots: a few per vine and face, each a narrow column of leaves; the
+                // gaps between them show the trunks and the ground behind, as in a real row.
+                let shoots: Vec<(f32, f32)> = (0..rng.random_range(3..7usize))
+                    .map(|_| {
+                        let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                        (side * rng.random_range(0.06..0.2), rng.random_range(-vine.half_gap - 0.1..vine.half_gap + 0.1))
+                    })
+                    .collect();
                 for _ in 0..n {
                     let zf: f32 = rng.random::<f32>();
                     let z = z0 + (z1 - z0) * zf;
                     // Upright shoots above the cordon; below it a curtain of hanging shoots on
                     // both faces of the row, thinner towards its bottom edge.
-                    let (xo, spread) = if z < zc {
-                        let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
-                        (side * rng.random_range(0.06..0.2), 0.05)
-                    } else {
-                        (0.0, 0.1 + 0.2 * ((z - zc) / (z1 - zc).max(0.1)).min(1.0))
-                    };
-                    if z < zc && rng.random::<f32>() < 0.35 * (zc - z) / (zc - z0).max(0.05) {
+                    let hanging = z < zc && !shoots.is_empty();
+                    if hanging && rng.random::<f32>() < 0.2 + 0.5 * (zc - z) / (zc - z0).max(0.05) {
                         continue;
                     }
-                    let c = V3::new(
-                        vine.base.x + xo + rng.random_range(-spread..spread),
-                        vine.base.y + rng.random_range(-vine.half_gap - 0.12..vine.half_gap + 0.12),
-                        z,
-                    );
+                    let c = if hanging {
+                        let (xo, yo) = shoots[rng.random_range(0..shoots.len())];
+                        // Shoots hang to different depths: the deeper the leaf, the fewer shoots reach it.
+                        V3::new(vine.base.x + xo + rng.random_range(-0.04..0.04), vine.base.y + yo + rng.random_range(-0.07..0.07), z)
+                    } else {
+                        let spread = 0.1 + 0.2 * ((z - zc) / (z1 - zc).max(0.1)).min(1.0);
+                        V3::new(
+                            vine.base.x + rng.random_range(-spread..spread),
+                            vine.base.y + rng.random_range(-vine.half_gap - 0.12..vine.half_gap + 0.12),
+                            z,
+                        )
+                    };
                     let size = look.leaf_size * rng.random_range(0.6..1.4);
                     leaves.append(&leaf(c, size, &mut rng));
                 }

@@ -181,7 +181,7 @@ impl Shader {
         let (u, v, tint) = (l.x, l.y, l.z);
         let vein = ((v - 0.5).abs() < 0.04 || ((u * 4.0).fract() < 0.08 && (v - 0.5).abs() < 0.35)) as u8 as f32;
         let spot = st.m[2].get3(p.x * 40.0, p.y * 40.0, p.z * 40.0);
-        let mut c = scale(self.look.leaf_tint, (0.6 + 0.8 * tint) * (1.0 + 0.2 * vein) * (0.9 + 0.2 * spot));
+        let mut c = scale(self.look.leaf_tint, (0.75 + 0.5 * tint) * (1.0 + 0.2 * vein) * (0.9 + 0.2 * spot));
         if self.look.grapes && tint > 0.88 {
             c = lerp3(c, [0.35, 0.27, 0.07], 0.6);
         }
@@ -254,8 +254,8 @@ impl Shader {
                 // Under the canopy the trunks, posts and the low leaves get little sky and sun.
                 let near_row = (p.x - self.nearest_row(p.x)).abs() < 0.4 && p.y > -0.5 && p.y < self.row_len + 0.5;
                 let under = if near_row { smoothstep(1.3, 0.6, p.z) * self.canopy } else { 0.0 };
-                let ao = 1.0 - 0.6 * under;
-                let vis = self.canopy_vis(p) * (1.0 - 0.5 * under);
+                let ao = 1.0 - 0.8 * under;
+                let vis = self.canopy_vis(p) * (1.0 - 0.8 * under);
                 let mut c = self.light_v2(albedo, n, vis, ao);
                 if spec > 0.0 {
                     let r = view - n * (2.0 * view.dot(n));

@@ -25,6 +25,8 @@ pub struct V2State {
     wet: f32,
     /// Soil relief (clods and crumbs lit by the sun): 1 = freshly tilled.
     rough: f32,
+    /// Pruned canes lying in the alleys after the winter pruning: expected canes per 0.4 m cell.
+    canes: f32,
 }
 
 impl V2State {
@@ -39,6 +41,11 @@ impl V2State {
             wet: match month {
                 Month::March | Month::April => 0.6,
                 Month::May => 0.3,
+                _ => 0.0,
+            },
+            canes: match month {
+                Month::March => 0.9,
+                Month::April => 0.4,
                 _ => 0.0,
             },
             rough: match month {
@@ -109,7 +116,7 @@ impl Shader {
         let clods = st.m[0].fbm2(x * 7.0, y * 7.0, 3);
         let fine = st.m[1].get2(x * 31.0, y * 31.0);
         let crumbs = st.m[2].get2(x * 83.0, y * 83.0);
-        let lum = 0.78 + 0.3 * big + 0.42 * clods + 0.16 * fine + 0.1 * crumbs;
+        let lum = 0.78 + 0.3 * big + 0.5 * clods + 0.22 * fine + 0.16 * crumbs;
         let mut c = scale(lerp3([0.2, 0.15, 0.105], [0.25, 0.2, 0.15], smoothstep(-0.3, 0.3, big)), lum.max(0.1));
         // Stones: sparse, placed by a hash of the full cell index and the month (tillage moves them).
         let (gx, gy) = ((x / 0.25).floor() as i64, (y / 0.25).floor() as i64);
@@ -124,6 +131,13 @@ impl Shader {
             } else if d < rr {
                 let shade = 0.8 + 0.3 * (1.0 - d / rr);
                 c = scale([0.36, 0.34, 0.31], shade * (0.75 + 0.4 * hash01(hsh ^ 4)));
+            }
+        }
+        if st.canes > 0.0 && in_rows {
+            match self.cane_at(x, y) {
+                Some(Some(k)) => c = k,
+                Some(None) => c = scale(c, 0.55),
+                None => {}
             }
         }
         let alley_c = r + if x > r { self.row_spacing * 0.5 } else { -self.row_spacing * 0.5 };
@@ -147,6 +161,44 @@ impl Shader {
             }
         }
         c
+    }
+
+    /// Colour of a pruned cane lying on the ground at (x, y), if one is there: thin straight
+    /// segments (25-75 cm, 5-12 mm thick) placed by a hash of their 0.4 m cell and the month, so
+    /// no two stretches of alley look alike and the pattern changes once the canes are mulched.
+    /// `Some(None)` is the cane's shadow on the soil.
+    fn cane_at(&self, x: f32, y: f32) -> Option<Option<[f32; 3]>> {
+        const CELL: f32 = 0.4;
+        let st = self.st();
+        let (gx, gy) = ((x / CELL).floor() as i64, (y / CELL).floor() as i64);
+        for cy in gy - 1..=gy + 1 {
+            for cx in gx - 1..=gx + 1 {
+                let h = cell_hash(cx, cy, st.stone_salt ^ 0xca4e);
+                let n = (st.canes * 2.0 * hash01(h)).round() as u64;
+                for k in 0..n {
+                    let hk = h.wrapping_add(k.wrapping_mul(0x9E37_79B9));
+                    let (ox, oy) = ((cx as f32 + hash01(hk ^ 1)) * CELL, (cy as f32 + hash01(hk ^ 2)) * CELL);
+                    let a = hash01(hk ^ 3) * std::f32::consts::PI;
+                    let half_len = 0.125 + 0.25 * hash01(hk ^ 4);
+                    let half_w = 0.003 + 0.004 * hash01(hk ^ 5);
+                    let (dx, dy) = (x - ox, y - oy);
+                    let along = dx * a.cos() + dy * a.sin();
+                    let across = -dx * a.sin() + dy * a.cos();
+                    if along.abs() < half_len && across.abs() < half_w * 1.8 {
+                        // The cane, then its own shadow on the far side from the sun.
+                        if across.abs() < half_w {
+                            let shade = 0.85 + 0.3 * (1.0 - (across / half_w).powi(2)).sqrt();
+                            let bark = 0.8 + 0.4 * hash01(hk ^ 6);
+                            return Some(Some(scale([0.46, 0.4, 0.32], shade * bark)));
+                        }
+                        if across * self.sun.x.signum() < 0.0 {
+                            return Some(None);
+                        }
+                    }
+                }
+            }
+        }
+        None
     }
 
     fn bark_v2(&self, l: &V3, p: &V3) -> [f32; 3] {

@@ -99,7 +99,11 @@ impl Shader {
     /// relief gives the tilled ground the texture real soil has at the camera's scale.
     fn soil_normal(&self, p: &V3) -> V3 {
         let st = self.st();
-        let hgt = |x: f32, y: f32| 0.012 * st.m[0].get2(x * 9.0 + 3.3, y * 9.0 - 1.7) + 0.0025 * st.m[2].get2(x * 30.0 + 0.7, y * 30.0);
+        let hgt = |x: f32, y: f32| {
+            0.012 * st.m[0].get2(x * 9.0 + 3.3, y * 9.0 - 1.7)
+                + 0.004 * st.m[2].get2(x * 30.0 + 0.7, y * 30.0)
+                + 0.0012 * st.m[3].get2(x * 90.0, y * 90.0 + 5.1)
+        };
         const E: f32 = 0.004;
         let h0 = hgt(p.x, p.y);
         let (hx, hy) = (hgt(p.x + E, p.y), hgt(p.x, p.y + E));
@@ -116,7 +120,10 @@ impl Shader {
         let clods = st.m[0].fbm2(x * 7.0, y * 7.0, 3);
         let fine = st.m[1].get2(x * 31.0, y * 31.0);
         let crumbs = st.m[2].get2(x * 83.0, y * 83.0);
-        let lum = 0.78 + 0.3 * big + 0.5 * clods + 0.22 * fine + 0.16 * crumbs;
+        // Freshly tilled soil (March) shows wet dark clods beside dry crusts: its fine contrast is
+        // higher than that of the settled summer ground.
+        let tilled = 1.0 + 0.8 * st.rough;
+        let lum = 0.78 + 0.3 * big + (0.5 * clods + 0.22 * fine + 0.16 * crumbs) * tilled;
         let mut c = scale(lerp3([0.2, 0.15, 0.105], [0.25, 0.2, 0.15], smoothstep(-0.3, 0.3, big)), lum.max(0.1));
         // Stones: sparse, placed by a hash of the full cell index and the month (tillage moves them).
         let (gx, gy) = ((x / 0.25).floor() as i64, (y / 0.25).floor() as i64);
@@ -138,6 +145,19 @@ impl Shader {
                 Some(Some(k)) => c = k,
                 Some(None) => c = scale(c, 0.55),
                 None => {}
+            }
+        }
+        // Pebbles: many small light stones (vineyard soils are stony), in 6 cm cells.
+        let (px, py) = ((x / 0.06).floor() as i64, (y / 0.06).floor() as i64);
+        let hp = cell_hash(px, py, st.stone_salt ^ 0x9ebb);
+        if hash01(hp) < 0.3 {
+            let sx = (px as f32 + 0.25 + 0.5 * hash01(hp ^ 1)) * 0.06;
+            let sy = (py as f32 + 0.25 + 0.5 * hash01(hp ^ 2)) * 0.06;
+            let rr = 0.004 + 0.008 * hash01(hp ^ 3);
+            let d2 = (x - sx).powi(2) + (y - sy).powi(2);
+            if d2 < rr * rr {
+                let tone = 0.3 + 0.25 * hash01(hp ^ 4);
+                c = scale([tone, tone * 0.96, tone * 0.9], 0.85 + 0.3 * (1.0 - d2 / (rr * rr)));
             }
         }
         let alley_c = r + if x > r { self.row_spacing * 0.5 } else { -self.row_spacing * 0.5 };

@@ -173,6 +173,7 @@ impl Month {
             August | September | October | November => {
                 l.leaves_per_vine = 1800;
                 l.leaf_size = 0.062;
+                l.grass_cover = 0.97;
                 l.canopy_bottom = -0.44;
                 l.canopy_top = 1.05;
                 l.leaf_tint = [0.085, 0.17, 0.035];

@@ -282,13 +282,15 @@ fn surface(g: &Gbuf, i: usize, col: usize, row: usize, xf: &CamXf, objects: &[&O
     }
 }
 
-/// Wind offset of a foliage vertex at `time`: a few slow sines whose phase varies in space.
+/// Wind offset of a foliage vertex at `time`: sines of 1-2 Hz whose phase varies over a few
+/// decimetres, so neighbouring shoots swing out of step (a breeze through a canopy) and the gaps
+/// between leaves change from one frame to the next, as they do on a real row.
 #[inline]
 pub fn wind_offset(p: &V3, time: f32, amp: f32) -> V3 {
     V3::new(
-        (1.7 * time + 3.1 * p.x + 2.3 * p.y + 1.3 * p.z).sin(),
-        (2.3 * time + 1.9 * p.y + 2.9 * p.z + 0.7).sin(),
-        0.5 * (1.3 * time + 2.1 * p.x + 3.7 * p.z + 1.9).sin(),
+        (9.0 * time + 13.0 * p.x + 17.0 * p.y + 7.0 * p.z).sin(),
+        (11.0 * time + 15.0 * p.y + 12.0 * p.z + 0.7).sin(),
+        0.5 * (7.0 * time + 11.0 * p.x + 14.0 * p.z + 1.9).sin(),
     ) * amp
 }
 

@@ -253,7 +253,7 @@ impl Shader {
         let (u, v, tint) = (l.x, l.y, l.z);
         let vein = ((v - 0.5).abs() < 0.04 || ((u * 4.0).fract() < 0.08 && (v - 0.5).abs() < 0.35)) as u8 as f32;
         let spot = st.m[2].get3(p.x * 40.0, p.y * 40.0, p.z * 40.0);
-        let mut c = scale(self.look.leaf_tint, (0.75 + 0.5 * tint) * (1.0 + 0.2 * vein) * (0.9 + 0.2 * spot));
+        let mut c = scale(self.look.leaf_tint, (0.9 + 0.2 * tint) * (1.0 + 0.2 * vein) * (0.9 + 0.2 * spot));
         if self.look.grapes && tint > 0.88 {
             c = lerp3(c, [0.35, 0.27, 0.07], 0.6);
         }

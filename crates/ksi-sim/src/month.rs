@@ -153,6 +153,10 @@ impl Month {
         use Month::*;
         let mut l = self.look();
         match self {
+            // A cover crop of last autumn's sowing in the alleys (common in vineyards).
+            March => {
+                l.grass_cover = 0.3;
+            }
             April => {
                 l.leaf_tint = [0.2, 0.34, 0.07];
             }

@@ -44,8 +44,8 @@ impl V2State {
                 _ => 0.0,
             },
             canes: match month {
-                Month::March => 0.9,
-                Month::April => 0.4,
+                Month::March => 1.4,
+                Month::April => 0.6,
                 _ => 0.0,
             },
             rough: match month {
@@ -107,7 +107,9 @@ impl Shader {
         const E: f32 = 0.004;
         let h0 = hgt(p.x, p.y);
         let (hx, hy) = (hgt(p.x + E, p.y), hgt(p.x, p.y + E));
-        V3::new(-(hx - h0) / E * st.rough, -(hy - h0) / E * st.rough, 1.0).normalize()
+        // Fresh tillage leaves clods several centimetres high: relief grows faster than `rough`.
+        let k = st.rough * (1.0 + 1.5 * st.rough * st.rough);
+        V3::new(-(hx - h0) / E * k, -(hy - h0) / E * k, 1.0).normalize()
     }
 
     pub(crate) fn ground_v2(&self, p: &V3) -> [f32; 3] {

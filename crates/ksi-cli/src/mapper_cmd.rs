@@ -260,9 +260,76 @@ pub struct QueryArgs {
     /// Write the evaluation table (Markdown) here, and JSON beside it (needs GT poses).
     #[arg(long)]
     pub table: Option<PathBuf>,
+    /// Continue an interrupted run: the queries already in the per-query log are kept and not
+    /// run again (the log is appended and flushed after every query, the poses file rewritten
+    /// every 10 queries, so a killed run loses at most the query it was on).
+    #[arg(long)]
+    pub resume: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// How often the poses file is rewritten while queries run.
+const POSES_EVERY: usize = 10;
+
+/// Checks before any work that an output file can be written: not a folder, and its folder
+/// exists or can be created (the flag is named in the error).
+pub fn check_output_path(path: &Path, flag: &str) -> Result<()> {
+    if path.is_dir() {
+        bail!("{flag} {}: is a folder, expected a file path", path.display());
+    }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{flag} {}: cannot create its folder {}", path.display(), parent.display()))?;
+    }
+    Ok(())
+}
+
+/// The results of an interrupted run, read back from its per-query log: every complete line must
+/// be a result of a frame of `session` (by index and image); a last line cut off by the kill is
+/// dropped. Returns the results by frame and the number of lines dropped.
+pub fn read_resumed_log(log: &Path, session: &ksi_core::Session) -> Result<(std::collections::BTreeMap<usize, QueryResult>, usize)> {
+    let mut done = std::collections::BTreeMap::new();
+    let text = match std::fs::read_to_string(log) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((done, 0)),
+        Err(e) => return Err(e).with_context(|| format!("--resume: reading {}", log.display())),
+    };
+    let complete = text.ends_with('\n');
+    let lines: Vec<&str> = text.lines().collect();
+    let mut dropped = 0;
+    for (k, line) in lines.iter().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let r = match QueryResult::from_log_line(line) {
+            Ok(r) => r,
+            Err(_) if k + 1 == lines.len() && !complete => {
+                dropped += 1;
+                continue;
+            }
+            Err(e) => bail!("--resume: {} line {}: {e}", log.display(), k + 1),
+        };
+        let expected = session.meta.frames.get(r.frame).map(|f| f.image.as_str());
+        if expected != Some(r.image.as_str()) {
+            bail!(
+                "--resume: {} line {}: frame {} `{}` is not a frame of {} (the log belongs to another session)",
+                log.display(),
+                k + 1,
+                r.frame,
+                r.image,
+                session.root().display()
+            );
+        }
+        done.insert(r.frame, r);
+    }
+    Ok((done, dropped))
+}
+
+/// Whether any frame of the session has an annotation file (the masks KSI needs).
+fn has_annotations(session: &ksi_core::Session) -> bool {
+    (0..session.len()).any(|i| session.annotation_path(i).exists())
 }
 
 /// Label of a configuration in the tables.
@@ -356,18 +423,74 @@ impl QueryArgs {
         };
         let ctx = || format!("ksi-loc query {} --map {}", self.session.display(), self.map.display());
         let main_ksi = !self.no_ksi;
-        let results = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, &opts(main_ksi)).with_context(ctx)?;
-        let gt = ksi_core::Session::open(&self.session).and_then(|s| s.read_poses()).with_context(ctx)?;
-        let scores = score_queries(&results, gt.as_deref(), world.as_ref());
         let log = self
             .log
             .clone()
             .unwrap_or_else(|| self.out.as_ref().map_or_else(|| PathBuf::from("ksi-loc.jsonl"), |o| o.with_extension("jsonl")));
+        // Every output path is checked before the first query runs.
+        if let Some(o) = &self.out {
+            check_output_path(o, "--out")?;
+        }
+        check_output_path(&log, "--log")?;
+        if let Some(t) = &self.table {
+            check_output_path(t, "--table")?;
+        }
+        let session = ksi_core::Session::open(&self.session).with_context(ctx)?;
+        if main_ksi && !has_annotations(&session) {
+            bail!(
+                "{}: KSI needs instance masks, but the session has no annotations: pre-label it first (`ksi segment {} --model <seg.onnx>`) or localise with the plain descriptors (--no-ksi)",
+                self.session.display(),
+                self.session.display()
+            );
+        }
+        let map = {
+            let db = MapDb::open_read_only(&self.map).with_context(ctx)?;
+            ksi_mapper::LocalisedMap::load(&db, main_ksi).with_context(ctx)?
+        };
+        let (done, dropped) = if self.resume { read_resumed_log(&log, &session)? } else { Default::default() };
+        let resumed = done.len();
+        // The log is rewritten with the kept lines (a cut-off last line removed), then appended.
+        let mut results: Vec<QueryResult> = done.values().cloned().collect();
+        ksi_core::io::write_atomic(&log, ksi_mapper::query_log(&results).as_bytes())?;
+        let mut file = std::fs::OpenOptions::new().append(true).open(&log).with_context(|| format!("--log {}", log.display()))?;
+        let mut since_poses = 0usize;
+        let out_err = |path: &Path, e: &dyn std::fmt::Display| ksi_mapper::MapperError::Output {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
+        ksi_mapper::localise_each(&session, &map, &AnnotationMasks, &opts(main_ksi), &|i| done.contains_key(&i), &mut |r| {
+            use std::io::Write;
+            let line = serde_json::to_string(&r).map_err(|e| out_err(&log, &e))?;
+            file.write_all(format!("{line}\n").as_bytes()).and_then(|_| file.sync_data()).map_err(|e| out_err(&log, &e))?;
+            results.push(r);
+            since_poses += 1;
+            if let Some(o) = &self.out
+                && since_poses >= POSES_EVERY
+            {
+                results.sort_by_key(|r| r.frame);
+                ksi_core::pose::write_tum(o, &ksi_mapper::localised_poses(&results)).map_err(|e| out_err(o, &e))?;
+                since_poses = 0;
+            }
+            Ok(())
+        })
+        .with_context(ctx)?;
+        drop(file);
+        results.sort_by_key(|r| r.frame);
+        let gt = session.read_poses().with_context(ctx)?;
+        let scores = score_queries(&results, gt.as_deref(), world.as_ref());
+        // The finished log carries the GT scores where the session has GT.
         ksi_core::io::write_atomic(&log, scored_query_log(&results, &scores).as_bytes())?;
         if let Some(o) = &self.out {
             ksi_core::pose::write_tum(o, &ksi_mapper::localised_poses(&results))?;
         }
         let mut s = String::new();
+        if self.resume {
+            s.push_str(&format!(
+                "resumed: {resumed} queries kept from {}{}\n",
+                log.display(),
+                if dropped > 0 { format!(" ({dropped} cut-off line dropped)") } else { String::new() }
+            ));
+        }
         for (r, sc) in results.iter().zip(&scores) {
             s.push_str(&query_line(r, Some(sc)));
             s.push('\n');

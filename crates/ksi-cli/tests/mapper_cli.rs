@@ -140,3 +140,116 @@ fn the_demo_writes_its_tables_and_report() {
     assert!(tmp.path().join("pose").join("pose.md").exists());
     assert_eq!(s.report_files.len(), 4);
 }
+
+/// `ksi-loc query` never loses finished queries: the log is streamed, a killed run resumes with
+/// `--resume` to the same poses as an uninterrupted one, bad output paths and KSI without masks
+/// are refused before any query runs.
+#[test]
+fn ksi_loc_streams_resumes_and_checks_its_inputs_first() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (march, september) = world(tmp.path(), 10);
+    let map = tmp.path().join("m.sqlite");
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let (ok, _, err) = run(
+        env!("CARGO_BIN_EXE_ksi-map"),
+        &[&os("build"), march.as_os_str(), &os("--map"), map.as_os_str(), &os("--max-keypoints"), &os("800"), &os("--quiet")],
+    );
+    assert!(ok, "{err}");
+    let query = |out: &Path, extra: &[&str]| {
+        let mut args = vec![os("query"), september.clone().into_os_string(), os("--map"), map.clone().into_os_string()];
+        args.extend([os("--out"), out.as_os_str().to_owned(), os("--prior"), os("gps"), os("--max-keypoints"), os("800"), os("--quiet")]);
+        args.extend(extra.iter().map(|s| os(s)));
+        args
+    };
+    let refs = |v: &[std::ffi::OsString]| v.iter().map(|s| s.as_os_str().to_owned()).collect::<Vec<_>>();
+
+    // An --out below a regular file fails at once, naming the flag, and writes no log.
+    let blocker = tmp.path().join("file");
+    std::fs::write(&blocker, b"x").expect("write");
+    let bad = blocker.join("p.tum");
+    let args = refs(&query(&bad, &[]));
+    let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(!ok && err.contains("--out") && !err.contains("panicked"), "{err}");
+
+    // KSI on a session without masks is an error that says what to do.
+    let bare = tmp.path().join("bare");
+    std::fs::create_dir_all(&bare).expect("mkdir");
+    for entry in std::fs::read_dir(&september).expect("ls") {
+        let p = entry.expect("entry").path();
+        if p.is_file() {
+            std::fs::copy(&p, bare.join(p.file_name().expect("name"))).expect("copy");
+        }
+    }
+    let (ok, _, err) = run(
+        env!("CARGO_BIN_EXE_ksi-loc"),
+        &[
+            &os("query"),
+            bare.as_os_str(),
+            &os("--map"),
+            map.as_os_str(),
+            &os("--out"),
+            tmp.path().join("bare.tum").as_os_str(),
+            &os("--quiet"),
+        ],
+    );
+    assert!(!ok && err.contains("--no-ksi") && err.contains("ksi segment"), "{err}");
+
+    // The uninterrupted run.
+    let full = tmp.path().join("full.tum");
+    let args = refs(&query(&full, &[]));
+    let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    let full_log = std::fs::read_to_string(tmp.path().join("full.jsonl")).expect("log");
+    assert_eq!(full_log.lines().count(), 10);
+    let want = ksi_core::pose::read_tum(&full).expect("tum");
+    let same = |got: &[ksi_core::StampedPose]| {
+        assert_eq!(got.len(), want.len(), "localised queries differ");
+        for (a, b) in got.iter().zip(&want) {
+            let d = (a.world_from_camera.translation.vector - b.world_from_camera.translation.vector).norm();
+            let r = a.world_from_camera.rotation.angle_to(&b.world_from_camera.rotation);
+            assert!((a.timestamp - b.timestamp).abs() < 1e-9 && d < 1e-9 && r < 1e-9, "{} vs {}: {d} m {r} rad", a.timestamp, b.timestamp);
+        }
+    };
+
+    // A run cut short: four complete lines and half of the fifth, as a kill -9 leaves them.
+    let cut = tmp.path().join("cut.tum");
+    let lines: Vec<&str> = full_log.lines().collect();
+    let mut partial = lines[..4].join("\n");
+    partial.push('\n');
+    partial.push_str(&lines[4][..lines[4].len() / 2]);
+    std::fs::write(tmp.path().join("cut.jsonl"), partial).expect("write");
+    let args = refs(&query(&cut, &["--resume"]));
+    let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    assert!(out.contains("resumed: 4 queries kept") && out.contains("1 cut-off line dropped"), "{out}");
+    same(&ksi_core::pose::read_tum(&cut).expect("tum"));
+    assert_eq!(std::fs::read_to_string(tmp.path().join("cut.jsonl")).expect("log").lines().count(), 10);
+
+    // A real kill -9 once the log has two lines, then --resume.
+    let killed = tmp.path().join("killed.tum");
+    let args = refs(&query(&killed, &[]));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ksi-loc")).args(&args).spawn().expect("spawn");
+    let klog = tmp.path().join("killed.jsonl");
+    let t0 = std::time::Instant::now();
+    loop {
+        let n = std::fs::read_to_string(&klog).map(|s| s.lines().count()).unwrap_or(0);
+        if n >= 2 || child.try_wait().expect("wait").is_some() || t0.elapsed().as_secs() > 120 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill(); // SIGKILL; harmless if it already finished
+    let _ = child.wait();
+    let args = refs(&query(&killed, &["--resume"]));
+    let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    assert!(out.contains("resumed: "), "{out}");
+    same(&ksi_core::pose::read_tum(&killed).expect("tum"));
+    // A log of another session is refused by --resume.
+    let other = tmp.path().join("other.jsonl");
+    std::fs::write(&other, full_log.replace("images/", "imgs/")).expect("write");
+    let mut args = refs(&query(&tmp.path().join("other.tum"), &["--resume"]));
+    args.extend([os("--log"), other.into_os_string()]);
+    let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(!ok && err.contains("another session"), "{err}");
+}

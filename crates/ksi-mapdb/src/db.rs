@@ -72,19 +72,52 @@ impl MapDb {
         if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| MapError::Io { path: dir.to_path_buf(), source: e })?;
         }
-        let flags = OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_CREATE | OpenFlags::SQLITE_OPEN_NO_MUTEX;
-        let mut conn = Connection::open_with_flags(&path, flags).map_err(|e| MapError::sqlite(&path, "create", e))?;
-        configure(&conn, &path)?;
-        let tx = conn.transaction().map_err(|e| MapError::sqlite(&path, "begin", e))?;
-        tx.execute_batch(SCHEMA_SQL).map_err(|e| MapError::sqlite(&path, "create the schema", e))?;
-        {
-            let mut st =
-                tx.prepare("INSERT INTO metadata(key, value) VALUES (?1, ?2)").map_err(|e| MapError::sqlite(&path, "metadata", e))?;
-            for (k, v) in meta_pairs(meta) {
-                st.execute(params![k, v]).map_err(|e| MapError::sqlite(&path, "write metadata", e))?;
+        // The schema and metadata are written to a temporary file beside the map, which gets the
+        // map's name only once they are committed: a build killed while creating its map leaves
+        // either no map or a complete empty one that `--resume` opens (never an empty file).
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let tmp = path.with_file_name(format!(".{name}.creating"));
+        let remove_tmp = || {
+            for suffix in ["", "-wal", "-shm", "-journal"] {
+                let _ = std::fs::remove_file(format!("{}{suffix}", tmp.display()));
             }
+        };
+        remove_tmp();
+        {
+            let flags = OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_CREATE | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+            let mut conn = Connection::open_with_flags(&tmp, flags).map_err(|e| MapError::sqlite(&path, "create", e))?;
+            configure(&conn, &path)?;
+            let tx = conn.transaction().map_err(|e| MapError::sqlite(&path, "begin", e))?;
+            tx.execute_batch(SCHEMA_SQL).map_err(|e| MapError::sqlite(&path, "create the schema", e))?;
+            {
+                let mut st =
+                    tx.prepare("INSERT INTO metadata(key, value) VALUES (?1, ?2)").map_err(|e| MapError::sqlite(&path, "metadata", e))?;
+                for (k, v) in meta_pairs(meta) {
+                    st.execute(params![k, v]).map_err(|e| MapError::sqlite(&path, "write metadata", e))?;
+                }
+            }
+            tx.commit().map_err(|e| MapError::sqlite(&path, "commit the schema", e))?;
+            // Closing the only connection checkpoints the WAL into the file and removes it.
+            conn.close().map_err(|(_, e)| MapError::sqlite(&path, "close the new map", e))?;
         }
-        tx.commit().map_err(|e| MapError::sqlite(&path, "commit the schema", e))?;
+        let io = |e| MapError::Io { path: path.clone(), source: e };
+        std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(io)?;
+        // A hard link never replaces a map another process created meanwhile; rename where the
+        // file system has no hard links.
+        match std::fs::hard_link(&tmp, &path) {
+            Ok(()) => std::fs::remove_file(&tmp).map_err(io)?,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                remove_tmp();
+                return Err(MapError::invalid(&path, "already exists; remove it or open it to resume"));
+            }
+            Err(_) => std::fs::rename(&tmp, &path).map_err(io)?,
+        }
+        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
+        }
+        let conn = Connection::open_with_flags(&path, OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+            .map_err(|e| MapError::sqlite(&path, "open the new map", e))?;
+        configure(&conn, &path)?;
         Ok(Self { conn, path, meta: meta.clone() })
     }
 

@@ -166,3 +166,60 @@ fn db_integrity(path: &std::path::Path) -> String {
     let c = rusqlite::Connection::open(path).expect("raw");
     c.query_row("PRAGMA integrity_check", [], |r| r.get(0)).expect("integrity")
 }
+
+const CREATE_ENV: &str = "KSI_MAPDB_CRASH_CREATE_DB";
+
+/// Not a test on its own: with `CREATE_ENV` set, creates that map and waits to be killed.
+#[test]
+fn crash_child_creator() {
+    let Ok(path) = std::env::var(CREATE_ENV) else {
+        return;
+    };
+    let db = MapDb::create(&path, &meta(DIM)).expect("child create");
+    db.add_camera(&camera()).expect("camera");
+    println!("created");
+    std::thread::sleep(Duration::from_secs(30));
+}
+
+/// A build killed while it creates its map leaves either no map or a complete empty one that
+/// opens for `--resume` (never the empty or schema-less file a kill used to leave behind), and
+/// the next `create` is not confused by the temporary file left by the kill.
+#[test]
+fn killed_while_creating_leaves_no_map_or_a_sound_one() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let exe = std::env::current_exe().expect("exe");
+    let (mut absent, mut sound) = (0, 0);
+    for round in 0..24u64 {
+        let path = dir.path().join(format!("m{round}.map.db"));
+        let mut child = Command::new(&exe)
+            .args(["--exact", "crash_child_creator", "--nocapture", "--test-threads=1"])
+            .env(CREATE_ENV, &path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn");
+        // From before the process has started to after the map exists.
+        std::thread::sleep(Duration::from_millis(round * round / 2));
+        child.kill().expect("kill");
+        child.wait().expect("wait");
+        if path.exists() {
+            let db = MapDb::open(&path).unwrap_or_else(|e| panic!("round {round}: the map a killed create left does not open: {e}"));
+            assert_eq!(db.meta().descriptor_dim, DIM, "round {round}");
+            sound += 1;
+        } else {
+            absent += 1;
+            // The next build creates the map over the leftover temporary file.
+            MapDb::create(&path, &meta(DIM)).unwrap_or_else(|e| panic!("round {round}: create after a killed create: {e}"));
+            assert!(MapDb::open(&path).is_ok(), "round {round}");
+        }
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .expect("dir")
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".creating"))
+        .collect();
+    assert!(absent + sound == 24);
+    // Every absent map was re-created, which removes its temporary file.
+    assert!(leftovers.is_empty(), "temporary files left behind: {leftovers:?}");
+}

@@ -34,8 +34,8 @@ pub use ksi_extract::{ExtractOptions, Extractor, FeatureKind, ImageFeatures, Ksi
 pub use masks::{AnnotationMasks, MaskSource, NoMasks};
 pub use pairs::{PairOptions, pairs_from_poses};
 pub use query::{
-    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_frame, localise_session,
-    localise_with, localised_poses, query_log,
+    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_each, localise_frame,
+    localise_session, localise_with, localised_poses, query_log,
 };
 pub use tracks::UnionFind;
 pub use vocab::{VocabOptions, global_descriptor, learn_vocabulary};

@@ -26,7 +26,7 @@ use nalgebra::{Point2, Point3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use ksi_extract::{ExtractOptions, MatchSide, Matcher, MatcherKind};
 
@@ -93,7 +93,7 @@ impl Default for QueryOptions {
 }
 
 /// Outcome of one query.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum QueryStatus {
     /// A pose was estimated.
@@ -104,7 +104,7 @@ pub enum QueryStatus {
 
 /// Which trunk a localised query is next to (from the map's labelled points; checked against
 /// GT by `ksi-eval`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SemanticAnswer {
     /// Track id of the nearest trunk instance in the map (centroid of its points).
     pub trunk_track: Option<u64>,
@@ -113,7 +113,7 @@ pub struct SemanticAnswer {
 }
 
 /// One query's result (one line of the per-query log).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct QueryResult {
     /// Frame index in the session.
     pub frame: usize,
@@ -150,7 +150,7 @@ pub struct QueryResult {
 }
 
 /// Where a query's time went, milliseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct QueryStages {
     /// Reading and decoding the image and its masks.
     pub read: f64,
@@ -162,6 +162,29 @@ pub struct QueryStages {
     pub matching: f64,
     /// PnP RANSAC and refinement.
     pub pnp: f64,
+}
+
+impl QueryResult {
+    /// A result read back from one line of the per-query log (`ksi-loc query --resume`): the
+    /// line's extra fields (GT scores) are ignored, and the pose is rebuilt from `pose`. The
+    /// inlier correspondences of the match figure are not in the log and stay empty.
+    pub fn from_log_line(line: &str) -> std::result::Result<Self, String> {
+        let mut r: QueryResult = serde_json::from_str(line).map_err(|e| e.to_string())?;
+        r.world_from_camera = match r.pose {
+            Some([tx, ty, tz, qx, qy, qz, qw]) => {
+                let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
+                if !(q.norm() > 0.5 && [tx, ty, tz].iter().all(|v| v.is_finite())) {
+                    return Err(format!("frame {}: pose {:?} is not a pose", r.frame, r.pose));
+                }
+                Some(Pose::from_parts(nalgebra::Translation3::new(tx, ty, tz), nalgebra::UnitQuaternion::from_quaternion(q)))
+            }
+            None => None,
+        };
+        if (r.status == QueryStatus::Localised) != r.world_from_camera.is_some() {
+            return Err(format!("frame {}: status {:?} does not agree with the pose", r.frame, r.status));
+        }
+        Ok(r)
+    }
 }
 
 /// Pose as `[tx, ty, tz, qx, qy, qz, qw]`.
@@ -359,6 +382,26 @@ pub fn localise_session(session_dir: &Path, map_path: &Path, masks: &dyn MaskSou
 /// [`localise_session`] with an opened session and a loaded map: per frame the stages read,
 /// features, retrieval, 2D-3D matching, PnP and the semantic answer.
 pub fn localise_with(session: &Session, map: &LocalisedMap, masks: &dyn MaskSource, opts: &QueryOptions) -> Result<Vec<QueryResult>> {
+    let mut out = Vec::new();
+    localise_each(session, map, masks, opts, &|_| false, &mut |r| {
+        out.push(r);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// [`localise_with`] as a stream: each result is handed to `sink` as soon as it is computed (so a
+/// caller can write it before the next query runs), and frames for which `done` is true are
+/// skipped (a resumed run). The synthetic GPS prior draws its noise for skipped frames too, so a
+/// resumed run gives every remaining frame the same prior as an uninterrupted one.
+pub fn localise_each(
+    session: &Session,
+    map: &LocalisedMap,
+    masks: &dyn MaskSource,
+    opts: &QueryOptions,
+    done: &dyn Fn(usize) -> bool,
+    sink: &mut dyn FnMut(QueryResult) -> Result<()>,
+) -> Result<()> {
     let gt = check_query_inputs(session, map, opts)?;
     let localiser = Localiser::new(map, opts, session.camera().clone())?;
     let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
@@ -367,7 +410,6 @@ pub fn localise_with(session: &Session, map: &LocalisedMap, masks: &dyn MaskSour
         Prior::None => ChaCha8Rng::seed_from_u64(0),
     };
     let pb = crate::build::bar(opts.progress, n, "queries");
-    let mut out = Vec::with_capacity(n);
     for i in 0..n {
         // GT only feeds the synthetic GPS prior; results carry no GT.
         let gt_pose = gt.as_ref().map(|g| g[i].world_from_camera);
@@ -379,11 +421,13 @@ pub fn localise_with(session: &Session, map: &LocalisedMap, masks: &dyn MaskSour
             }
             _ => None,
         };
-        out.push(localiser.localise_frame(session, masks, i, prior)?);
+        if !done(i) {
+            sink(localiser.localise_frame(session, masks, i, prior)?)?;
+        }
         pb.inc(1);
     }
     pb.finish_and_clear();
-    Ok(out)
+    Ok(())
 }
 
 /// Localises one frame of `session` against `map`, with an optional position prior (world

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod bench_data;
 pub mod bench_map;
+pub mod bench_onnx;
 pub mod demo;
 pub mod encoder_cmd;
 pub mod ksi_bench;

@@ -8,7 +8,10 @@
 //! eval "$(tools/fetch_onnxruntime.sh | tail -n 1)"
 //! cargo run --release -p ksi-onnx --features onnxruntime --example bench_onnx # both
 //! ```
-//! Options: `--runs N` (default 10), `--image path.png` (default the fixture image, 640x360).
+//! Options: `--runs N` (default 10), `--image path.png` (default the fixture image, 640x360),
+//! `--models DIR --image2 next.png` adds the ALIKED / DISK / LightGlue exports of
+//! `tools/export_features_onnx.py` (extraction of `--image`, LightGlue on 2000 x 2000 keypoints of
+//! the pair, wall and CPU ms; `ksi bench onnx` prints the same with match quality).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -71,6 +74,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rgb.width(),
         rgb.height()
     );
+
+    if let Some(models) = get("--models") {
+        let next = get("--image2").map(PathBuf::from).unwrap_or_else(|| image.clone());
+        let rgb2 = image::open(&next)?.to_rgb8();
+        let (rows, _) = ksi_onnx::bench::bench_learned(Path::new(&models), [&rgb, &rgb2], runs, 2000)?;
+        if std::env::var("KSI_BENCH_CHILD").is_err() {
+            println!("\n| backend | stage | model | wall ms | CPU ms | output |\n|---|---|---|---|---|---|");
+        }
+        print!("{}", ksi_onnx::bench::markdown_rows(&rows));
+    }
 
     if cfg!(all(feature = "tract", feature = "onnxruntime")) && std::env::var("KSI_BENCH_CHILD").is_err() {
         let status = std::process::Command::new(std::env::current_exe()?)

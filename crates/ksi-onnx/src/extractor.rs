@@ -14,19 +14,31 @@
 //!   cell logits with a dustbin and `desc` `[1, D, H/8, W/8]`: softmax, depth-to-space, NMS,
 //!   threshold, borders, top-k, then descriptors sampled bilinearly as SuperPoint does
 //!   (`grid_sample(align_corners=True)` on `(p - s/2 + 0.5) / (W s - s/2 - 0.5)`);
-//! - [`Layout::DenseMaps`] (raw ALIKED / DISK heads): a score map `[1, 1, H, W]` (probabilities)
-//!   and a descriptor map `[1, D, H / s, W / s]`, handled like the SuperPoint heads after the
-//!   softmax step.
+//! - [`Layout::DenseMaps`] (raw ALIKED / DISK networks, as `tools/export_features_onnx.py`
+//!   writes them): a score map `[1, 1, H, W]` (probabilities or logits) and a descriptor map
+//!   `[1, D, H / s, W / s]`, handled like the SuperPoint heads after the softmax step; or, when
+//!   the model names a descriptor head (ALIKED's SDDH), a feature map that a second model turns
+//!   into descriptors at the detected keypoints (`feature_map [1, D, H, W]`, `keypoints [1, N, 2]`
+//!   in pixels -> `descriptors [1, N, D]`).
 //!
 //! NMS keeps a pixel when it is the maximum of its `(2 r + 1)^2` window (SuperPoint's
-//! `max_pool == scores` test). Hand-written: these are a few array loops around the model run.
+//! `max_pool == scores` test). Models exported by our script carry `ksi.*` metadata that picks
+//! ALIKED's detection instead ([`Detector::Dkd`], see [`crate::dense`]), the input padding of the
+//! network, the descriptor head file and the reference code's default options
+//! ([`OnnxExtractor::model_options`]). Hand-written: these are a few array loops around the model run.
+//!
+//! Metadata keys read (all optional): `ksi.detector` (`window` | `dkd` | `strict`), `ksi.pad_multiple`,
+//! `ksi.pad_mode` (`zeros` | `replicate`), `ksi.pad_anchor` (`end` | `centre`),
+//! `ksi.descriptor_head` (file name beside the model), and the option defaults
+//! `ksi.max_keypoints`, `ksi.nms_radius`, `ksi.detection_threshold`, `ksi.remove_borders`.
 
 use std::path::Path;
 
 use image::{GrayImage, RgbImage};
 use ksi_features::{Features, Keypoint};
 
-use crate::{OnnxError, OnnxModel, fmt_shape};
+pub use crate::dense::{Detector, Padding};
+use crate::{OnnxError, OnnxModel, dense, fmt_shape};
 
 /// Which output layout a model has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,14 +84,131 @@ pub struct OnnxExtractor {
     /// Output names: (keypoints or score map, scores (sparse only), descriptors).
     names: (String, Option<String>, String),
     dim: usize,
+    detector: Detector,
+    padding: Option<Padding>,
+    /// File name of the descriptor head the model's metadata asks for.
+    head_name: Option<String>,
+    head: Option<DescriptorHead>,
+    model_options: ExtractorOptions,
     /// Options used by [`extract`](Self::extract).
     pub options: ExtractorOptions,
 }
 
+/// A keypoint-conditioned descriptor network (ALIKED's SDDH) run after detection.
+#[derive(Debug)]
+struct DescriptorHead {
+    model: OnnxModel,
+    map_input: String,
+    keypoints_input: String,
+    output: String,
+}
+
+fn meta_parse<T: std::str::FromStr>(model: &OnnxModel, key: &str) -> Result<Option<T>, OnnxError>
+where
+    T::Err: std::fmt::Display,
+{
+    model
+        .metadata()
+        .get(key)
+        .map(|v| {
+            v.trim().parse::<T>().map_err(|e| OnnxError::Metadata {
+                model: model.label().into(),
+                key: key.into(),
+                msg: format!("`{v}`: {e}"),
+            })
+        })
+        .transpose()
+}
+
 impl OnnxExtractor {
-    /// Loads an extractor model.
+    /// Loads an extractor model (and the descriptor head its metadata names, from the same folder).
     pub fn load(path: &Path, options: ExtractorOptions) -> Result<Self, OnnxError> {
-        Self::from_model(OnnxModel::load(path)?, options)
+        let ex = Self::from_model(OnnxModel::load(path)?, options)?;
+        match ex.head_name.clone() {
+            Some(name) => {
+                let head_path = path.parent().unwrap_or(Path::new(".")).join(&name);
+                let head = OnnxModel::load(&head_path).map_err(|e| OnnxError::Metadata {
+                    model: path.display().to_string(),
+                    key: "ksi.descriptor_head".into(),
+                    msg: format!("names {name}: {e}"),
+                })?;
+                ex.with_head(head)
+            }
+            None => Ok(ex),
+        }
+    }
+
+    /// Loads a model with the options its metadata recommends ([`model_options`](Self::model_options)).
+    pub fn load_recommended(path: &Path) -> Result<Self, OnnxError> {
+        let mut ex = Self::load(path, ExtractorOptions::default())?;
+        ex.options = ex.model_options.clone();
+        Ok(ex)
+    }
+
+    /// The reference implementation's options as the exporter wrote them in `ksi.*` metadata
+    /// (ALIKED: threshold 0.2, NMS radius 2, border 2; DISK: threshold 0, window 5, no border),
+    /// [`ExtractorOptions::default`] for what the metadata does not say.
+    pub fn model_options(&self) -> &ExtractorOptions {
+        &self.model_options
+    }
+
+    /// How keypoints are picked from the score map ([`Detector::Window`] unless the metadata says `dkd`).
+    pub fn detector(&self) -> Detector {
+        self.detector
+    }
+
+    /// Input padding the network needs (from metadata), if any.
+    pub fn padding(&self) -> Option<Padding> {
+        self.padding
+    }
+
+    /// Whether descriptors come from a separate head model (ALIKED), and whether it is loaded.
+    pub fn descriptor_head(&self) -> (Option<&str>, bool) {
+        (self.head_name.as_deref(), self.head.is_some())
+    }
+
+    /// Attaches the descriptor head: inputs a 4-D feature map `[1, D, H, W]` and keypoints
+    /// `[1, N, 2]` (x, y pixels of the feature map), output descriptors `[1, N, D']`.
+    pub fn with_head(mut self, head: OnnxModel) -> Result<Self, OnnxError> {
+        let label = head.label().to_string();
+        let map = head.inputs().iter().find(|t| t.shape.len() == 4);
+        let kp = head.inputs().iter().find(|t| t.shape.len() == 3 && t.shape[2] == Some(2));
+        let (Some(map), Some(kp), [out]) = (map, kp, head.outputs()) else {
+            return Err(OnnxError::Output {
+                model: label,
+                output: "*".into(),
+                msg: "a descriptor head has inputs feature_map [1, D, H, W] and keypoints [1, N, 2] and one output [1, N, D]".into(),
+            });
+        };
+        if head.inputs().len() != 2 || out.shape.len() != 3 {
+            return Err(OnnxError::Output {
+                model: label,
+                output: out.name.clone(),
+                msg: format!("expected 2 inputs and descriptors [1, N, D], got {} inputs and {}", head.inputs().len(), out.shape_string()),
+            });
+        }
+        if let (Some(c), Some(d)) = (map.shape[1], Some(self.dim)) {
+            // The map the head reads is the dense model's descriptor/feature map.
+            if c != d {
+                return Err(OnnxError::InputShape {
+                    model: label,
+                    input: map.name.clone(),
+                    expected: format!("[1, {d}, H, W] (the extractor's feature map)"),
+                    got: map.shape_string(),
+                });
+            }
+        }
+        let Some(dim) = out.shape[2].filter(|&d| d > 0) else {
+            return Err(OnnxError::Output {
+                model: label,
+                output: out.name.clone(),
+                msg: "descriptor dimension must be fixed and > 0".into(),
+            });
+        };
+        self.head =
+            Some(DescriptorHead { map_input: map.name.clone(), keypoints_input: kp.name.clone(), output: out.name.clone(), model: head });
+        self.dim = dim;
+        Ok(self)
     }
 
     /// Wraps a loaded model, recognising its layout.
@@ -146,7 +275,45 @@ impl OnnxExtractor {
         if dim == 0 {
             return Err(OnnxError::Output { model: label, output: names.2, msg: "descriptor dimension must be fixed and > 0".into() });
         }
-        Ok(Self { model, input, channels, fixed, layout, names, dim, options })
+        let meta_err = |key: &str, msg: String| OnnxError::Metadata { model: label.clone(), key: key.into(), msg };
+        let detector = match model.metadata().get("ksi.detector").map(String::as_str) {
+            None | Some("window") => Detector::Window,
+            Some("dkd") => Detector::Dkd,
+            Some("strict") => Detector::Strict,
+            Some(other) => return Err(meta_err("ksi.detector", format!("`{other}` is not `window`, `dkd` or `strict`"))),
+        };
+        let padding = match meta_parse::<usize>(&model, "ksi.pad_multiple")? {
+            None | Some(0 | 1) => None,
+            Some(multiple) => {
+                let replicate = match model.metadata().get("ksi.pad_mode").map(String::as_str) {
+                    None | Some("zeros") => false,
+                    Some("replicate") => true,
+                    Some(other) => return Err(meta_err("ksi.pad_mode", format!("`{other}` is neither `zeros` nor `replicate`"))),
+                };
+                let centred = match model.metadata().get("ksi.pad_anchor").map(String::as_str) {
+                    None | Some("end") => false,
+                    Some("centre") => true,
+                    Some(other) => return Err(meta_err("ksi.pad_anchor", format!("`{other}` is neither `end` nor `centre`"))),
+                };
+                Some(Padding { multiple, replicate, centred })
+            }
+        };
+        if (detector != Detector::Window || padding.is_some()) && layout != Layout::DenseMaps {
+            return Err(meta_err(
+                "ksi.detector",
+                format!("detector and padding metadata need the dense-map layout, the model is {layout:?}"),
+            ));
+        }
+        let head_name = model.metadata().get("ksi.descriptor_head").cloned();
+        let d = ExtractorOptions::default();
+        let model_options = ExtractorOptions {
+            max_keypoints: meta_parse(&model, "ksi.max_keypoints")?.unwrap_or(d.max_keypoints),
+            nms_radius: meta_parse(&model, "ksi.nms_radius")?.unwrap_or(d.nms_radius),
+            detection_threshold: meta_parse(&model, "ksi.detection_threshold")?.unwrap_or(d.detection_threshold),
+            remove_borders: meta_parse(&model, "ksi.remove_borders")?.unwrap_or(d.remove_borders),
+            resize_max_side: meta_parse(&model, "ksi.resize_max_side")?.unwrap_or(d.resize_max_side),
+        };
+        Ok(Self { model, input, channels, fixed, layout, names, dim, detector, padding, head_name, head: None, model_options, options })
     }
 
     /// Sets the options.
@@ -208,16 +375,42 @@ impl OnnxExtractor {
 
     fn run(&self, planes: Vec<Vec<f32>>, w: usize, h: usize) -> Result<Features, OnnxError> {
         let (ww, wh) = self.work_size(w, h);
-        let mut tensor = Vec::with_capacity(planes.len() * ww * wh);
+        if self.head_name.is_some() && self.head.is_none() {
+            return Err(OnnxError::Metadata {
+                model: self.model.label().into(),
+                key: "ksi.descriptor_head".into(),
+                msg: "the model needs its descriptor head: load it with OnnxExtractor::load or attach it with with_head".into(),
+            });
+        }
+        let (pw, ph, ox, oy) = self.padding.map_or((ww, wh, 0, 0), |p| p.layout(ww, wh));
+        let mut tensor = Vec::with_capacity(planes.len() * pw * ph);
         for p in &planes {
-            if (ww, wh) == (w, h) {
-                tensor.extend_from_slice(p);
-            } else {
-                tensor.extend(resize_plane(p, w, h, ww, wh));
+            let p = if (ww, wh) == (w, h) { std::borrow::Cow::Borrowed(p) } else { std::borrow::Cow::Owned(resize_plane(p, w, h, ww, wh)) };
+            match self.padding {
+                Some(pad) => tensor.extend(pad.pad(&p, ww, wh)),
+                None => tensor.extend_from_slice(&p),
             }
         }
-        let outs = self.model.run_named(&[(&self.input, &[1, self.channels, wh, ww], &tensor)])?;
+        let mut outs = self.model.run_named(&[(&self.input, &[1, self.channels, ph, pw], &tensor)])?;
         let label = self.model.label();
+        if (pw, ph) != (ww, wh) {
+            // The reference networks crop their maps back to the unpadded size.
+            for (shape, data) in outs.values_mut() {
+                if shape.len() == 4 && shape[2] == ph && shape[3] == pw {
+                    *data = dense::crop(data, shape[1], pw, ph, (ww, wh, ox, oy));
+                    (shape[2], shape[3]) = (wh, ww);
+                } else if shape.len() == 4 {
+                    return Err(OnnxError::Output {
+                        model: label.into(),
+                        output: "*".into(),
+                        msg: format!(
+                            "padded input {pw}x{ph} but a map of {}: padding needs full-resolution maps",
+                            fmt_shape(shape.iter().map(|&d| Some(d)))
+                        ),
+                    });
+                }
+            }
+        }
         let get = |name: &str| {
             outs.get(name).ok_or_else(|| OnnxError::Output { model: label.into(), output: name.into(), msg: "not produced".into() })
         };
@@ -291,8 +484,9 @@ impl OnnxExtractor {
                         hd.clone()
                     }
                 };
+                let map_dim = if self.head.is_some() { ds[1] } else { self.dim };
                 if ds.len() != 4
-                    || ds[1] != self.dim
+                    || ds[1] != map_dim
                     || ds[2] == 0
                     || ds[3] == 0
                     || wh % ds[2] != 0
@@ -309,8 +503,19 @@ impl OnnxExtractor {
                         ),
                     });
                 }
-                let pts = detect(&heat, ww, wh, opts);
-                let d = sample_descriptors(dd, self.dim, ds[2], ds[3], wh / ds[2], &pts);
+                let pts = match self.detector {
+                    Detector::Window => detect(&heat, ww, wh, opts),
+                    Detector::Strict => dense::strict(&heat, ww, wh, opts),
+                    Detector::Dkd => {
+                        let mut p = dense::dkd(&heat, ww, wh, opts);
+                        p.sort_by(|a, c| c.2.total_cmp(&a.2));
+                        p
+                    }
+                };
+                let d = match &self.head {
+                    Some(head) => self.run_head(head, dd, ds, &pts)?,
+                    None => sample_descriptors(dd, self.dim, ds[2], ds[3], wh / ds[2], &pts),
+                };
                 (pts, d)
             }
         };
@@ -327,6 +532,30 @@ impl OnnxExtractor {
             .map(|&(x, y, s)| Keypoint { x: (x + 0.5) * sx - 0.5, y: (y + 0.5) * sy - 0.5, size, angle: 0.0, response: s })
             .collect();
         Ok(Features { keypoints, descriptors, dim: self.dim })
+    }
+}
+
+impl OnnxExtractor {
+    /// Runs the descriptor head on the (cropped) feature map at the keypoints.
+    fn run_head(&self, head: &DescriptorHead, map: &[f32], shape: &[usize], pts: &[(f32, f32, f32)]) -> Result<Vec<f32>, OnnxError> {
+        if pts.is_empty() {
+            return Ok(Vec::new());
+        }
+        let kp: Vec<f32> = pts.iter().flat_map(|&(x, y, _)| [x, y]).collect();
+        let outs = head.model.run_named(&[(&head.map_input, shape, map), (&head.keypoints_input, &[1, pts.len(), 2], &kp)])?;
+        let (ds, dd) = outs.get(&head.output).ok_or_else(|| OnnxError::Output {
+            model: head.model.label().into(),
+            output: head.output.clone(),
+            msg: "not produced".into(),
+        })?;
+        if ds.as_slice() != [1, pts.len(), self.dim] {
+            return Err(OnnxError::Output {
+                model: head.model.label().into(),
+                output: head.output.clone(),
+                msg: format!("produced {}, expected [1, {}, {}]", fmt_shape(ds.iter().map(|&d| Some(d))), pts.len(), self.dim),
+            });
+        }
+        Ok(dd.clone())
     }
 }
 
@@ -395,6 +624,12 @@ fn superpoint_heatmap(logits: &[f32], hc: usize, wc: usize) -> Vec<f32> {
         }
     }
     heat
+}
+
+/// [`detect`] for the tests of [`crate::dense`].
+#[cfg(test)]
+pub(crate) fn detect_for_tests(heat: &[f32], w: usize, h: usize, opts: &ExtractorOptions) -> Vec<(f32, f32, f32)> {
+    detect(heat, w, h, opts)
 }
 
 /// NMS (window maximum), threshold, borders, top-k: `(x, y, score)` strongest first.

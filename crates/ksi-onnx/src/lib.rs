@@ -31,6 +31,8 @@
 compile_error!("ksi-onnx needs a backend: enable the `tract` (default) or the `onnxruntime` feature");
 
 mod backend;
+pub mod bench;
+pub mod dense;
 pub mod extractor;
 pub mod graph;
 pub mod lightglue;

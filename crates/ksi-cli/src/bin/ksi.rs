@@ -234,6 +234,8 @@ enum BenchCmd {
     Match(ksi_cli::ksi_bench::MatchArgs),
     /// The per-image KSI step (1280x720, 2000 keypoints, 20 masks) with the paper's encoder through ksi-onnx.
     Ksi(ksi_cli::ksi_bench::KsiArgs),
+    /// ALIKED/DISK extraction and LightGlue matching (ONNX exports) on tract and onnxruntime, with match quality on a session.
+    Onnx(ksi_cli::bench_onnx::OnnxArgs),
     /// Time rendering of 640x360 frames (RGB + instances + depth), per month.
     Sim {
         /// Frames per month.
@@ -475,6 +477,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Bench { what: BenchCmd::Features(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::features(&a.session, a.frames, a.json)),
         Cmd::Bench { what: BenchCmd::Match(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::matching(a.n, a.reps)),
         Cmd::Bench { what: BenchCmd::Ksi(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::ksi(a.encoder.as_deref(), a.reps)),
+        Cmd::Bench { what: BenchCmd::Onnx(a) } => ksi_cli::ksi_bench::print(ksi_cli::bench_onnx::onnx(&a)),
         Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
         Cmd::Bench { what: BenchCmd::Ingest { frames, size, quality } } => {
             let (w, h) = parse_size(&size)?;

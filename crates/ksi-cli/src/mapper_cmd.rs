@@ -5,9 +5,56 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use ksi_eval::loc::{QueryScore, loc_markdown, loc_rows, score_queries, scored_query_log};
+use ksi_eval::world::WorldInfo;
 use ksi_mapdb::MapDb;
-use ksi_mapper::world::WorldInfo;
-use ksi_mapper::{AnnotationMasks, BuildOptions, FeatureKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus, SiftSettings};
+use ksi_mapper::{
+    AnnotationMasks, BuildOptions, FeatureKind, MatcherKind, PairOptions, Prior, QueryOptions, QueryResult, QueryStatus, SiftSettings,
+};
+
+/// Parses `--features`.
+pub fn parse_features(s: &str) -> Result<FeatureKind> {
+    FeatureKind::from_name(s).with_context(|| format!("--features `{s}`: expected one of sift, orb, aliked, disk, xfeat"))
+}
+
+/// Parses `--matcher`.
+pub fn parse_matcher(s: &str) -> Result<MatcherKind> {
+    MatcherKind::from_name(s).with_context(|| format!("--matcher `{s}`: expected mnn or lightglue"))
+}
+
+/// `--features`, `--extractor-model`, `--matcher`, `--matcher-model` of `ksi eval matching`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PipelineArgs {
+    /// Features of the float rows: sift, or a learned ONNX extractor (aliked, disk, xfeat; needs
+    /// --extractor-model). The ORB rows stay ORB.
+    #[arg(long, default_value = "sift")]
+    pub features: String,
+    /// The ONNX model of a learned --features kind.
+    #[arg(long)]
+    pub extractor_model: Option<PathBuf>,
+    /// Matcher of the float rows: mnn, or lightglue (needs --matcher-model; two-pass rows stay MNN).
+    #[arg(long, default_value = "mnn")]
+    pub matcher: String,
+    /// The LightGlue ONNX model.
+    #[arg(long)]
+    pub matcher_model: Option<PathBuf>,
+}
+
+impl PipelineArgs {
+    /// The evaluation's pipeline choice.
+    pub fn eval_pipeline(&self) -> Result<ksi_eval::Pipeline> {
+        let float_features = parse_features(&self.features)?;
+        if float_features == FeatureKind::Orb {
+            bail!("--features orb: the ORB rows are always there; --features picks the float rows' features (sift, aliked, disk, xfeat)");
+        }
+        Ok(ksi_eval::Pipeline {
+            float_features,
+            extractor_model: self.extractor_model.clone(),
+            matcher: parse_matcher(&self.matcher)?,
+            matcher_model: self.matcher_model.clone(),
+        })
+    }
+}
 
 /// `ksi-map build <session>/`.
 #[derive(Debug, Clone, clap::Args)]
@@ -17,9 +64,20 @@ pub struct BuildArgs {
     /// Output map file (refused if it exists, unless --resume).
     #[arg(long, default_value = "map.sqlite")]
     pub map: PathBuf,
-    /// Local features: sift or orb.
+    /// Local features: sift, orb, or a learned ONNX extractor (aliked, disk, xfeat; needs
+    /// --extractor-model).
     #[arg(long, default_value = "sift")]
     pub features: String,
+    /// The ONNX model of a learned --features kind (stored in the map; `ksi-loc` uses it).
+    #[arg(long)]
+    pub extractor_model: Option<PathBuf>,
+    /// Matcher of the image pairs: mnn (guided by the known poses) or lightglue (needs
+    /// --matcher-model; its matches are then verified against the same epipolar geometry).
+    #[arg(long, default_value = "mnn")]
+    pub matcher: String,
+    /// The LightGlue ONNX model.
+    #[arg(long)]
+    pub matcher_model: Option<PathBuf>,
     /// Compute and match KSI descriptors (the default).
     #[arg(long, overrides_with = "no_ksi")]
     pub ksi: bool,
@@ -30,6 +88,11 @@ pub struct BuildArgs {
     /// Continue an interrupted build in an existing map file (same options).
     #[arg(long)]
     pub resume: bool,
+    /// Re-run this stage and the later ones on an existing map: extract, pairs, match, tracks,
+    /// triangulate or vocabulary (same extraction options; e.g. `--from match` after changing
+    /// the matcher).
+    #[arg(long)]
+    pub from: Option<String>,
     /// Keypoints per image (strongest first).
     #[arg(long, default_value_t = 2000)]
     pub max_keypoints: usize,
@@ -58,8 +121,7 @@ pub struct BuildArgs {
 impl BuildArgs {
     /// The library options these flags stand for.
     pub fn options(&self) -> Result<BuildOptions> {
-        let feature =
-            FeatureKind::from_name(&self.features).with_context(|| format!("--features `{}`: expected sift or orb", self.features))?;
+        let feature = parse_features(&self.features)?;
         if self.k == 0 {
             bail!("--k 0: every image needs at least one neighbour");
         }
@@ -68,9 +130,19 @@ impl BuildArgs {
             ksi: !self.no_ksi,
             max_keypoints: self.max_keypoints,
             sift: SiftSettings { first_octave: self.first_octave, contrast_threshold: self.contrast_threshold },
+            extractor_model: self.extractor_model.clone(),
+            matcher: parse_matcher(&self.matcher)?,
+            matcher_model: self.matcher_model.clone(),
             frames: self.frames,
             pairs: PairOptions { k: self.k, ..PairOptions::default() },
             resume: self.resume,
+            from: match &self.from {
+                None => None,
+                Some(s) => Some(
+                    ksi_mapdb::BuildStage::from_name(s)
+                        .with_context(|| format!("--from `{s}`: expected one of extract, pairs, match, tracks, triangulate, vocabulary"))?,
+                ),
+            },
             progress: !self.quiet,
             ..BuildOptions::default()
         })
@@ -107,7 +179,12 @@ pub fn ranges(ids: &[u64]) -> String {
 pub fn info(map: &Path) -> Result<String> {
     let db = MapDb::open_read_only(map)?;
     let mut s = format!("{}\n", db.info()?);
-    if let Some(state) = db.metadata("build_state")? {
+    if let Some(r) = db.build_record()? {
+        let state = match r.completed {
+            _ if r.is_complete() => "complete".to_string(),
+            None => "extracting".to_string(),
+            Some(st) => format!("after {st}"),
+        };
         s.push_str(&format!("build state    {state}\n"));
     }
     let inst = db.instances()?;
@@ -168,6 +245,15 @@ pub struct QueryArgs {
     /// Lowe ratio of the 2D-3D matching (1.0 = mutual nearest neighbour only).
     #[arg(long, default_value_t = 0.8)]
     pub ratio: f32,
+    /// 2D-3D matcher: mnn or lightglue (needs --matcher-model).
+    #[arg(long, default_value = "mnn")]
+    pub matcher: String,
+    /// The LightGlue ONNX model.
+    #[arg(long)]
+    pub matcher_model: Option<PathBuf>,
+    /// The learned extractor's ONNX model (default: the one the map was built with).
+    #[arg(long)]
+    pub extractor_model: Option<PathBuf>,
     /// Use at most this many frames (0 = all).
     #[arg(long, default_value_t = 0)]
     pub frames: usize,
@@ -191,21 +277,23 @@ pub fn config_label(ksi: bool, prior: Prior) -> String {
     )
 }
 
-/// One human-readable line per query: status, retrieved images, inliers, time, semantic answer.
-pub fn query_line(r: &QueryResult) -> String {
+/// One human-readable line per query: status, retrieved images, inliers, time, semantic answer
+/// (with its GT score when there is one).
+pub fn query_line(r: &QueryResult, score: Option<&QueryScore>) -> String {
     let retrieved = r.retrieved.join(",");
     match r.status {
         QueryStatus::Localised => {
-            let err = match (r.t_err_m, r.r_err_deg) {
-                (Some(t), Some(d)) => format!(" err {t:.3} m {d:.2} deg"),
+            let err = match score.map(|s| (s.t_err_m, s.r_err_deg)) {
+                Some((Some(t), Some(d))) => format!(" err {t:.3} m {d:.2} deg"),
                 _ => String::new(),
             };
+            let check = score.and_then(|s| s.semantic.as_ref());
             let sem = r.semantic.as_ref().map_or(String::new(), |s| {
                 format!(
                     " | {} trunk {}{}{}",
-                    s.lane.as_deref().unwrap_or("?"),
+                    check.and_then(|c| c.lane.as_deref()).unwrap_or("?"),
                     s.trunk_track.map_or("-".into(), |t| t.to_string()),
-                    s.trunk_row.map_or(String::new(), |r| format!(" (row {r})")),
+                    check.and_then(|c| c.trunk_row).map_or(String::new(), |r| format!(" (row {r})")),
                     s.distance_m.map_or(String::new(), |d| format!(" at {d:.2} m"))
                 )
             });
@@ -249,12 +337,16 @@ impl QueryArgs {
         if !(self.ratio > 0.0 && self.ratio <= 1.0) {
             bail!("--ratio {}: must be in (0, 1]", self.ratio);
         }
+        let matcher = parse_matcher(&self.matcher)?;
         let opts = |ksi: bool| {
             let mut o = QueryOptions {
                 ksi,
                 prior,
                 top_k: self.top_k,
                 max_keypoints: self.max_keypoints,
+                matcher,
+                matcher_model: self.matcher_model.clone(),
+                extractor_model: self.extractor_model.clone(),
                 frames: self.frames,
                 progress: !self.quiet,
                 ..QueryOptions::default()
@@ -264,19 +356,20 @@ impl QueryArgs {
         };
         let ctx = || format!("ksi-loc query {} --map {}", self.session.display(), self.map.display());
         let main_ksi = !self.no_ksi;
-        let results =
-            ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, world.as_ref(), &opts(main_ksi)).with_context(ctx)?;
+        let results = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, &opts(main_ksi)).with_context(ctx)?;
+        let gt = ksi_core::Session::open(&self.session).and_then(|s| s.read_poses()).with_context(ctx)?;
+        let scores = score_queries(&results, gt.as_deref(), world.as_ref());
         let log = self
             .log
             .clone()
             .unwrap_or_else(|| self.out.as_ref().map_or_else(|| PathBuf::from("ksi-loc.jsonl"), |o| o.with_extension("jsonl")));
-        ksi_core::io::write_atomic(&log, ksi_mapper::query_log(&results).as_bytes())?;
+        ksi_core::io::write_atomic(&log, scored_query_log(&results, &scores).as_bytes())?;
         if let Some(o) = &self.out {
             ksi_core::pose::write_tum(o, &ksi_mapper::localised_poses(&results))?;
         }
         let mut s = String::new();
-        for r in &results {
-            s.push_str(&query_line(r));
+        for (r, sc) in results.iter().zip(&scores) {
+            s.push_str(&query_line(r, Some(sc)));
             s.push('\n');
         }
         let ok = results.iter().filter(|r| r.status == QueryStatus::Localised).count();
@@ -284,13 +377,13 @@ impl QueryArgs {
         if let Some(o) = &self.out {
             s.push_str(&format!("poses (localised queries only) {}\n", o.display()));
         }
-        let has_gt = results.iter().any(|r| r.t_err_m.is_some()) || has_poses(&self.session);
+        let has_gt = scores.iter().any(|r| r.t_err_m.is_some()) || has_poses(&self.session);
         if has_gt {
-            let mut rows = ksi_mapper::eval::loc_rows(&config_label(main_ksi, prior), &results);
+            let mut rows = loc_rows(&config_label(main_ksi, prior), &results, &scores);
             if self.compare {
-                let other = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, world.as_ref(), &opts(!main_ksi))
-                    .with_context(ctx)?;
-                let mut both = ksi_mapper::eval::loc_rows(&config_label(!main_ksi, prior), &other);
+                let other = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, &opts(!main_ksi)).with_context(ctx)?;
+                let other_scores = score_queries(&other, gt.as_deref(), world.as_ref());
+                let mut both = loc_rows(&config_label(!main_ksi, prior), &other, &other_scores);
                 if main_ksi {
                     both.extend(rows);
                     rows = both;
@@ -298,7 +391,7 @@ impl QueryArgs {
                     rows.extend(both);
                 }
             }
-            let md = ksi_mapper::eval::loc_markdown(&rows);
+            let md = loc_markdown(&rows);
             s.push_str(&format!("\nmedian errors over localised queries; recall over all queries (a failed query is a miss):\n{md}"));
             if let Some(t) = &self.table {
                 ksi_core::io::write_atomic(t, md.as_bytes())?;

@@ -13,7 +13,7 @@ use crate::error::{MapError, Result};
 use crate::types::*;
 
 /// Schema version this crate reads and writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 /// `PRAGMA application_id` of a KSI map: "KSIM".
 pub const APPLICATION_ID: i64 = 0x4B53_494D;
 /// The schema, as in `schemas/map.sql`.
@@ -34,8 +34,8 @@ const SQLITE_MAGIC: &[u8; 16] = b"SQLite format 3\0";
 /// before the next checkpoint. For a map build that is harmless, since `--resume` re-does images
 /// that are missing, and it spares an fsync per image commit. Foreign keys are enforced.
 pub struct MapDb {
-    conn: Connection,
-    path: PathBuf,
+    pub(crate) conn: Connection,
+    pub(crate) path: PathBuf,
     meta: MapMeta,
 }
 
@@ -174,7 +174,7 @@ impl MapDb {
         self.conn.close().map_err(|(_, e)| MapError::sqlite(&path, "close", e))
     }
 
-    fn err(&self, what: &str) -> impl Fn(rusqlite::Error) -> MapError + '_ {
+    pub(crate) fn err(&self, what: &str) -> impl Fn(rusqlite::Error) -> MapError + '_ {
         let what = what.to_string();
         move |e| MapError::sqlite(&self.path, what.clone(), e)
     }
@@ -207,26 +207,40 @@ impl MapDb {
         plain: &Descriptors,
         enriched: Option<&Descriptors>,
     ) -> Result<ImageId> {
+        self.add_image_with_info(image, keypoints, plain, enriched, None)
+    }
+
+    /// [`add_image`](Self::add_image) with the labels and colours of the keypoints (the
+    /// extract stage's output), in the same transaction.
+    pub fn add_image_with_info(
+        &mut self,
+        image: &ImageRecord,
+        keypoints: &[Keypoint],
+        plain: &Descriptors,
+        enriched: Option<&Descriptors>,
+        info: Option<&[crate::KeypointInfo]>,
+    ) -> Result<ImageId> {
         let name = &image.name;
         let n = keypoints.len();
+        if let Some(i) = info.filter(|i| i.len() != n) {
+            return Err(MapError::invalid(&self.path, format!("image `{name}`: {} keypoint labels for {n} keypoints", i.len())));
+        }
         for (kind, d) in std::iter::once(("plain", plain)).chain(enriched.map(|e| ("enriched", e))) {
-            if d.dim != self.meta.descriptor_dim {
+            if d.dim() != self.meta.descriptor_dim {
                 return Err(MapError::invalid(
                     &self.path,
                     format!(
                         "image `{name}`: {kind} descriptors have dim {} but the map's descriptor_dim is {}",
-                        d.dim, self.meta.descriptor_dim
+                        d.dim(),
+                        self.meta.descriptor_dim
                     ),
                 ));
             }
-            match d.count() {
-                Some(c) if c == n => {}
-                _ => {
-                    return Err(MapError::invalid(
-                        &self.path,
-                        format!("image `{name}`: {} {kind} descriptor elements of dim {} for {n} keypoints", d.len_elements(), d.dim),
-                    ));
-                }
+            if d.rows() != n {
+                return Err(MapError::invalid(
+                    &self.path,
+                    format!("image `{name}`: {} {kind} descriptor elements of dim {} for {n} keypoints", d.len_elements(), d.dim()),
+                ));
             }
         }
         let q = image.world_from_camera.rotation.quaternion();
@@ -265,8 +279,15 @@ impl MapDb {
                 .prepare_cached("INSERT INTO descriptors(image_id, kind, count, dim, dtype, data) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
                 .map_err(e("descriptors"))?;
             for (kind, d) in std::iter::once(("plain", plain)).chain(enriched.map(|e| ("enriched", e))) {
-                st.execute(params![id, kind, n as i64, d.dim as i64, d.dtype().name(), d.encode()]).map_err(e("descriptors"))?;
+                st.execute(params![id, kind, n as i64, d.dim() as i64, d.dtype().name(), d.to_le_bytes()]).map_err(e("descriptors"))?;
             }
+        }
+        if let Some(info) = info {
+            tx.execute(
+                "INSERT INTO keypoint_info(image_id, count, data) VALUES (?1, ?2, ?3)",
+                params![id, n as i64, crate::stages::encode_info(info)],
+            )
+            .map_err(e("keypoint labels"))?;
         }
         tx.commit().map_err(e("commit"))?;
         Ok(ImageId(id))
@@ -479,7 +500,9 @@ impl MapDb {
                 format!("image {image}: {kind} descriptor blob of {} bytes for {count} x {dim} {dtype}", data.len()),
             ));
         }
-        Ok(Some(Descriptors::decode(dim as usize, dt, data)))
+        Descriptors::from_le_bytes(dt, dim as usize, data)
+            .map(Some)
+            .map_err(|e| MapError::corrupt(&self.path, format!("image {image}: {kind} descriptors: {e}")))
     }
 
     /// All 3D points with their tracks, by id.
@@ -604,15 +627,16 @@ impl MapDb {
             offset += count;
         }
         let descriptors = match dtype {
-            Some(DType::U8) => Descriptors::u8(dim, bytes),
-            _ => Descriptors::f32(dim, f32s),
-        };
+            Some(DType::U8) => Descriptors::binary(dim, bytes),
+            _ => Descriptors::float(dim, f32s),
+        }
+        .map_err(|e| MapError::corrupt(&self.path, format!("{kind} descriptors: {e}")))?;
         Ok(StackedDescriptors { images: ranges, descriptors })
     }
 
     // ---------------------------------------------------------------- metadata and retrieval
 
-    /// Sets a metadata key (insert or replace), e.g. the mapper's `build_state`.
+    /// Sets a metadata key (insert or replace).
     pub fn set_metadata(&self, key: &str, value: &str) -> Result<()> {
         self.conn
             .execute("INSERT OR REPLACE INTO metadata(key, value) VALUES (?1, ?2)", params![key, value])

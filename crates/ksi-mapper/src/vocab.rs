@@ -35,9 +35,9 @@ impl Default for VocabOptions {
 /// Descriptor rows as floats (bits unpacked for binary descriptors), and the row width.
 fn as_float_rows(d: &Descriptors) -> (Vec<f32>, usize) {
     match (d.as_f32(), d.as_u8()) {
-        (Some(v), _) => (v.to_vec(), d.dim),
-        (_, Some(b)) => (b.iter().flat_map(|&byte| (0..8).map(move |k| ((byte >> k) & 1) as f32)).collect(), d.dim * 8),
-        _ => (Vec::new(), d.dim),
+        (Some(v), _) => (v.to_vec(), d.dim()),
+        (_, Some(b)) => (b.iter().flat_map(|&byte| (0..8).map(move |k| ((byte >> k) & 1) as f32)).collect(), d.dim() * 8),
+        _ => (Vec::new(), d.dim()),
     }
 }
 
@@ -95,7 +95,7 @@ pub fn learn_vocabulary(images: &[&Descriptors], opts: &VocabOptions) -> Result<
     let per_image: Vec<(Vec<f32>, usize)> = images.par_iter().map(|d| as_float_rows(d)).collect();
     let dim = per_image.first().map(|p| p.1).unwrap_or(0);
     let all: Vec<f32> = per_image.iter().flat_map(|p| p.0.iter().copied()).collect();
-    let n = if dim > 0 { all.len() / dim } else { 0 };
+    let n = all.len().checked_div(dim).unwrap_or(0);
     if n == 0 {
         return Err(input("cannot learn a vocabulary: the map has no descriptors"));
     }
@@ -183,7 +183,7 @@ mod tests {
                     v.push(if d == centre { 1.0 } else { 0.0 } + rng.random_range(-0.05f32..0.05));
                 }
             }
-            Descriptors::f32(dim, v)
+            Descriptors::float(dim, v).expect("whole rows")
         };
         let imgs = [image(0, &mut rng), image(3, &mut rng), image(6, &mut rng)];
         let (vocab, globals) =

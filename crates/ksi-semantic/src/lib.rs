@@ -25,6 +25,7 @@ mod semantic_image;
 pub mod bench;
 
 pub use assign::{AssignOptions, assign_keypoints};
+pub use encoder::DEFAULT_SMOOTHING;
 pub use encoder::{
     ENCODER_SIDE, GridSupport, MaskEncoder, RandomProjectionConfig, RandomProjectionEncoder, downsample_area, downsample_area_cropped,
 };

@@ -260,9 +260,11 @@ impl SplitArgs {
 
 #[derive(Subcommand)]
 enum EvalCmd {
-    /// Matching accuracy with and without KSI on consecutive frames of each session (month):
-    /// the paper's instance metric, keypoint precision (< 3 px with GT depth and poses), match
-    /// counts and the match-domain table. Writes matching.md and matching.json with --out.
+    /// Matching accuracy with and without KSI on pairs of frames of each session (month):
+    /// consecutive frames by default, or by GT pose with --baseline / --cross-month. The paper's
+    /// instance metric, keypoint precision (< 3 px with GT depth and poses), match counts and
+    /// the match-domain table. Writes matching.md and matching.json with --out (and the
+    /// baseline curve matching-baselines.png).
     Matching {
         /// Session folders (one column per month).
         #[arg(required = true)]
@@ -293,6 +295,11 @@ enum EvalCmd {
         /// A trained ONNX mask encoder (`ksi train-encoder`): adds the AE rows next to RP.
         #[arg(long)]
         encoder: Option<PathBuf>,
+        #[command(flatten)]
+        pipeline: ksi_cli::mapper_cmd::PipelineArgs,
+        /// Pair rule and its limits (default: consecutive frames).
+        #[command(flatten)]
+        pairing: ksi_cli::eval_pairing::PairingArgs,
     },
     /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
     Pose(ksi_cli::pose_cmd::PoseArgs),
@@ -318,6 +325,12 @@ enum BenchCmd {
         /// Months to time.
         #[arg(long, value_delimiter = ',', default_value = "march,september")]
         months: Vec<String>,
+        /// World look: v2 (default) or v1.
+        #[arg(long, default_value = "v2")]
+        world: String,
+        /// Samples per pixel along each axis (v2): 2 or 1.
+        #[arg(long, default_value_t = 2)]
+        supersample: u32,
     },
     /// SIFT keypoints per frame of sessions and their share on trunk/building masks.
     Keypoints {
@@ -415,6 +428,22 @@ struct SimArgs {
     /// Image format: png or jpg.
     #[arg(long)]
     format: Option<String>,
+    /// World look: v1 (default for now, the original look) or v2 (harder: see issue 13).
+    #[arg(long)]
+    world: Option<String>,
+    /// Write human-polygon-quality masks (simplified outlines, vertices moved by up to 2 px)
+    /// instead of the exact ones.
+    #[arg(long)]
+    realistic_labels: bool,
+}
+
+/// Parses `--world v1|v2` (also `1`, `2`).
+fn parse_world(s: &str) -> Result<u32> {
+    match s.trim().trim_start_matches(['v', 'V']) {
+        "1" => Ok(1),
+        "2" => Ok(2),
+        _ => anyhow::bail!("--world `{s}`: expected v1 or v2"),
+    }
 }
 
 fn parse_months(list: &[String]) -> Result<Vec<Month>> {
@@ -455,6 +484,12 @@ fn sim_config(a: &SimArgs) -> Result<SimConfig> {
     }
     if let Some(f) = &a.format {
         c.image_format = f.clone();
+    }
+    if let Some(w) = &a.world {
+        c.world_version = parse_world(w)?;
+    }
+    if a.realistic_labels {
+        c.realistic_labels = true;
     }
     c.validate().map_err(|e| anyhow::anyhow!(e))?;
     Ok(c)
@@ -542,8 +577,12 @@ fn run(cli: Cli) -> Result<()> {
             println!("{text}");
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder } } => {
+        Cmd::Eval {
+            what: EvalCmd::Matching { sessions, out, frames, ratio, alphas, ablation, smooth, two_pass, encoder, pipeline, pairing },
+        } => {
             let mut opts = ksi_eval::EvalOptions { frames_limit: frames, progress: true, ..ksi_eval::EvalOptions::default() };
+            opts.pipeline = pipeline.eval_pipeline()?;
+            opts.pairing = pairing.rule()?;
             opts.trained_encoder = encoder.as_deref().map(ksi_cli::encoder_cmd::load_trained_encoder).transpose()?;
             opts.matching.ratio = ratio;
             opts.encoder.smoothing = smooth;
@@ -579,7 +618,9 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Bench { what: BenchCmd::Match(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::matching(a.n, a.reps)),
         Cmd::Bench { what: BenchCmd::Ksi(a) } => ksi_cli::ksi_bench::print(ksi_cli::ksi_bench::ksi(a.encoder.as_deref(), a.reps)),
         Cmd::Bench { what: BenchCmd::Onnx(a) } => ksi_cli::ksi_bench::print(ksi_cli::bench_onnx::onnx(&a)),
-        Cmd::Bench { what: BenchCmd::Sim { frames, months } } => bench::sim(frames, &parse_months(&months)?),
+        Cmd::Bench { what: BenchCmd::Sim { frames, months, world, supersample } } => {
+            bench::sim(frames, &parse_months(&months)?, parse_world(&world)?, supersample)
+        }
         Cmd::Bench { what: BenchCmd::Ingest { frames, size, quality } } => {
             let (w, h) = parse_size(&size)?;
             ksi_cli::bench_data::ingest(frames, w, h, quality)

@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ksi_core::image_io::DepthImage;
 use ksi_core::session::{Frame, SessionMeta, SessionSource};
 use ksi_core::{Camera, Session, StampedPose};
@@ -62,20 +62,8 @@ impl OutDir {
     /// Replaces the target with the written session.
     pub(crate) fn commit(mut self) -> Result<()> {
         let old = sibling(&self.target, "old");
-        let had_old = self.target.exists();
-        if had_old {
-            std::fs::rename(&self.target, &old).map_err(|e| RecordError::io(&self.target, e))?;
-        }
-        if let Err(e) = std::fs::rename(&self.tmp, &self.target) {
-            if had_old {
-                let _ = std::fs::rename(&old, &self.target);
-            }
-            return Err(RecordError::io(&self.target, e));
-        }
+        ksi_core::io::replace_dir(&self.tmp, &self.target, &old).map_err(|(p, e)| RecordError::io(&p, e))?;
         self.done = true;
-        if had_old {
-            std::fs::remove_dir_all(&old).map_err(|e| RecordError::io(&old, e))?;
-        }
         Ok(())
     }
 }
@@ -184,9 +172,7 @@ pub(crate) fn write_frames(plan: &Plan<'_>, out: &Path, bad: &mut Vec<BadLine>, 
     } else {
         ProgressBar::hidden()
     };
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {eta}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    bar.set_style(ksi_core::progress::style("frames"));
     bar.set_message("ingest");
     let mut has_depth = vec![false; n];
     let mut damaged = vec![false; n];

@@ -6,11 +6,11 @@ dense-map layout `ksi_onnx::extractor::OnnxExtractor` reads, and check the expor
     /work/venv-torch/bin/python tools/export_features_onnx.py --features aliked --out models/
     /work/venv-torch/bin/python tools/export_features_onnx.py --features disk --out models/
     # tiny random-init models + a reference for the Rust tests (crates/ksi-onnx/tests/fixtures/learned):
-    /work/venv-torch/bin/python tools/export_features_onnx.py --features aliked --tiny --out DIR --image-size 96x64
+    /work/venv-torch/bin/python tools/export_features_onnx.py --features aliked --tiny --out DIR --image-size 100x70
 
 What is written (NAME = aliked-n16 | disk-depth, or aliked-tiny | disk-tiny with --tiny):
 - NAME.onnx: image [1, 3, H, W] (RGB 0..1, H and W already padded by the caller to the multiple in
-  `ksi.pad_multiple`) -> score_map [1, 1, H, W], and descriptor_map [1, D, H, W] (DISK: the dense descriptors,
+  `ksi.pad_multiple`, declared as `32*hb` x `32*wb` (DISK: 16) so that tract can analyse the graph) -> score_map [1, 1, H, W], and descriptor_map [1, D, H, W] (DISK: the dense descriptors,
   sampled at the keypoint pixel) or feature_map [1, D, H, W] (ALIKED: the input of its SDDH descriptor head).
 - NAME.head.onnx (ALIKED only): feature_map [1, D, H, W], keypoints [1, N, 2] (x, y pixels) -> descriptors [1, N, D]:
   ALIKED's sparse deformable descriptor head (SDDH), keypoint-conditioned, so it cannot be a map.
@@ -215,7 +215,26 @@ def strip_debug_info(model):
         del model.graph.metadata_props[:]
 
 
-def export(module, args, path: Path, input_names, output_names, dynamic, opset, metadata):
+def declare_multiples(model, multiple):
+    """Declares the image axes of a dense model as multiples of the network's stride for tract.
+
+    The exporter names them `h`, `w` (input) and `4*((h//4))`-style sympy expressions (outputs, value_info).
+    tract's shape analysis then cannot tell that `2 * (h / 2)` (a pooled then upsampled map) is `h`, and fails
+    on the Concat of the multi-scale maps (`Impossible to unify Sym(h) with MulInt(2, Div(Sym(h), 2))`).
+    Declared as `32*hb` (hb: height in blocks of the stride) every pooling divides exactly, so the concat
+    inputs unify. The intermediate value_info (the exporter's own sympy names, which would contradict the
+    new symbols) is dropped: shapes are inferred from the inputs. ONNX Runtime treats the names as opaque.
+    """
+    del model.graph.value_info[:]
+    for vi in list(model.graph.input) + list(model.graph.output):
+        dims = vi.type.tensor_type.shape.dim
+        if len(dims) == 4:
+            dims[2].ClearField("dim_value")
+            dims[3].ClearField("dim_value")
+            dims[2].dim_param, dims[3].dim_param = f"{multiple}*hb", f"{multiple}*wb"
+
+
+def export(module, args, path: Path, input_names, output_names, dynamic, opset, metadata, multiple=None):
     import onnx
     import torch
 
@@ -224,6 +243,8 @@ def export(module, args, path: Path, input_names, output_names, dynamic, opset, 
                       opset_version=opset, dynamo=True, external_data=False)
     model = onnx.load(str(tmp), load_external_data=True)
     strip_debug_info(model)
+    if multiple is not None:
+        declare_multiples(model, multiple)
     del model.metadata_props[:]
     for k, v in metadata.items():
         e = model.metadata_props.add()
@@ -310,7 +331,7 @@ def main() -> int:
                      "ksi.descriptor_head": f"{name}.head.onnx"})
         dense_path = export(dense, (padded,), out / f"{name}.onnx", ["image"], ["score_map", "feature_map"],
                             {"image": {2: "h", 3: "w"}, "score_map": {2: "h", 3: "w"}, "feature_map": {2: "h", 3: "w"}},
-                            args.opset, meta)
+                            args.opset, meta, multiple=32)
         head = SddhHead(model.desc_head).eval()
         kp_ref = ref["keypoints"]
         head_meta = {"producer": meta["producer"], "ksi.source": source, "ksi.extractor": name + " SDDH descriptor head",
@@ -348,7 +369,7 @@ def main() -> int:
                      "ksi.pad_multiple": 16, "ksi.pad_mode": "zeros", "ksi.pad_anchor": "end"})
         dense_path = export(dense, (padded,), out / f"{name}.onnx", ["image"], ["score_map", "descriptor_map"],
                             {"image": {2: "h", 3: "w"}, "score_map": {2: "h", 3: "w"}, "descriptor_map": {2: "h", 3: "w"}},
-                            args.opset, meta)
+                            args.opset, meta, multiple=16)
         sess = ort.InferenceSession(str(dense_path), providers=["CPUExecutionProvider"])
         hm_o, de_o = sess.run(None, {"image": padded.numpy()})
         report["onnx_score_max_abs"] = float(np.abs(hm_o - hm_ref.numpy()).max())

@@ -128,6 +128,26 @@ fn strongest(f: LocalFeatures, max: usize) -> std::result::Result<LocalFeatures,
     Ok(LocalFeatures { keypoints, raw })
 }
 
+/// Loads the learned model of `opts` (and the descriptor head its metadata names), with the
+/// model's recommended detection options when `opts.learned.model_defaults` is set, and checks
+/// that an export which names its network (`ksi.extractor`, e.g. `aliked-n16`, `disk-depth`) is
+/// of the kind asked for.
+fn load_learned(path: &std::path::Path, opts: &ExtractOptions) -> Result<OnnxExtractor> {
+    let label = || format!("{} (model)", path.display());
+    let mut m = OnnxExtractor::load(path, opts.learned.extractor.clone()).map_err(|e| ExtractError::Onnx { image: label(), source: e })?;
+    if let Some(net) = m.model().metadata().get("ksi.extractor")
+        && matches!(opts.kind, FeatureKind::Aliked | FeatureKind::Disk)
+        && !net.starts_with(opts.kind.name())
+    {
+        return Err(input(format!("{}: features `{}` asked for, but the model is a `{net}` export", label(), opts.kind)));
+    }
+    if opts.learned.model_defaults {
+        let budget = opts.learned.extractor.max_keypoints;
+        m.options = ksi_onnx::extractor::ExtractorOptions { max_keypoints: budget, ..m.model_options().clone() };
+    }
+    Ok(m)
+}
+
 /// The extractor with its models built once (random projection, sign code, ONNX model).
 pub struct Extractor {
     opts: ExtractOptions,
@@ -150,11 +170,7 @@ impl Extractor {
         let mut opts = opts;
         let sem = |e| ExtractError::Semantic { image: "(encoder)".into(), source: e };
         let learned = match (&opts.learned.model, opts.kind.is_learned()) {
-            (Some(path), true) => {
-                let m = OnnxExtractor::load(path, opts.learned.extractor.clone())
-                    .map_err(|e| ExtractError::Onnx { image: format!("{} (model)", path.display()), source: e })?;
-                Some(Arc::new(m))
-            }
+            (Some(path), true) => Some(Arc::new(load_learned(path, &opts)?)),
             _ => None,
         };
         // Additive fusion needs the embedding as wide as the descriptor (128 for SIFT, the

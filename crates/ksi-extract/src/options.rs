@@ -127,12 +127,28 @@ impl Default for KsiOptions {
 }
 
 /// The learned extractor of [`FeatureKind::Aliked`] / `Disk` / `Xfeat`.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct LearnedOptions {
-    /// The ONNX model (LightGlue-ONNX layouts, see `ksi_onnx::extractor`).
+    /// The ONNX model (LightGlue-ONNX layouts, or the dense ALIKED / DISK exports of
+    /// `tools/export_features_onnx.py`; see `ksi_onnx::extractor`).
     pub model: Option<PathBuf>,
-    /// Detection options.
+    /// Detection options. With [`model_defaults`](Self::model_defaults) only `max_keypoints`
+    /// is taken from here.
     pub extractor: ksi_onnx::extractor::ExtractorOptions,
+    /// Take NMS radius, threshold, border and resize from the model's `ksi.*` metadata (the
+    /// reference implementation's values, written by the export script: ALIKED threshold 0.2,
+    /// radius 2, border 2; DISK threshold 0, window 5), [`ExtractorOptions::default`] for what a
+    /// model does not say (models without metadata: the same as `extractor`'s defaults). On by
+    /// default; off uses `extractor` as given.
+    ///
+    /// [`ExtractorOptions::default`]: ksi_onnx::extractor::ExtractorOptions
+    pub model_defaults: bool,
+}
+
+impl Default for LearnedOptions {
+    fn default() -> Self {
+        Self { model: None, extractor: ksi_onnx::extractor::ExtractorOptions::default(), model_defaults: true }
+    }
 }
 
 /// Everything that decides how an image is described.
@@ -160,8 +176,10 @@ impl ExtractOptions {
     /// `kind` with at most `max_keypoints` keypoints (set for every detector), the detectors'
     /// defaults otherwise and the default KSI.
     pub fn new(kind: FeatureKind, max_keypoints: usize) -> Self {
-        let learned =
-            LearnedOptions { model: None, extractor: ksi_onnx::extractor::ExtractorOptions { max_keypoints, ..Default::default() } };
+        let learned = LearnedOptions {
+            extractor: ksi_onnx::extractor::ExtractorOptions { max_keypoints, ..Default::default() },
+            ..LearnedOptions::default()
+        };
         Self {
             kind,
             sift: SiftOptions { max_keypoints, ..SiftOptions::default() },

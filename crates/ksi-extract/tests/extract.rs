@@ -98,3 +98,58 @@ fn lightglue_and_mnn_are_choices_of_the_one_matcher() {
     assert!(e.to_string().contains("orb pair"), "{e}");
     assert!(Matcher::new(MatcherKind::Lightglue, MatchOptions::default(), None).is_err());
 }
+
+/// The tiny random-init ALIKED / DISK exports of ksi-onnx's tests (tools/export_features_onnx.py --tiny).
+fn learned_fixture(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../ksi-onnx/tests/fixtures/learned").join(name)
+}
+
+#[test]
+fn aliked_and_disk_exports_run_with_the_models_own_detection_options() {
+    // On the fixture image the one extractor gives the PyTorch reference's keypoints (ALIKED's DKD
+    // with threshold 0.2, radius 2, border 2 from the model's metadata, descriptors from its SDDH
+    // head), not those of the crate's SuperPoint defaults.
+    let rgb = image::open(learned_fixture("aliked-tiny.png")).expect("fixture image").to_rgb8();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(learned_fixture("aliked-tiny.reference.json")).expect("reference")).expect("json");
+    let want: Vec<(f32, f32)> = r["keypoints"]
+        .as_array()
+        .expect("keypoints")
+        .iter()
+        .map(|p| (p[0].as_f64().unwrap_or(f64::NAN) as f32, p[1].as_f64().unwrap_or(f64::NAN) as f32))
+        .collect();
+    let opts = ExtractOptions::new(FeatureKind::Aliked, 2048).with_model(Some(learned_fixture("aliked-tiny.onnx"))).with_ksi(false);
+    let ex = Extractor::new(opts.clone()).expect("aliked");
+    let f = ex.local(&rgb, "aliked-tiny.png").expect("extract");
+    assert_eq!(f.keypoints.len(), want.len());
+    assert_eq!(f.raw.dim(), 16, "the SDDH head's width");
+    let far = want
+        .iter()
+        .filter(|&&(x, y)| !f.keypoints.iter().any(|k| (k.x - x).abs() < 1e-3 && (k.y - y).abs() < 1e-3))
+        .count();
+    assert_eq!(far, 0, "{far} of {} reference keypoints not found", want.len());
+    // The same model with the options as given (SuperPoint defaults: window NMS 4, border 4,
+    // threshold 0.005) finds another set; the budget is honoured either way.
+    let mut given = opts.clone();
+    given.learned.model_defaults = false;
+    let g = Extractor::new(given).expect("aliked").local(&rgb, "aliked-tiny.png").expect("extract");
+    assert_ne!(g.keypoints.len(), want.len());
+    let budget = Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 50).with_model(Some(learned_fixture("aliked-tiny.onnx"))))
+        .expect("aliked");
+    assert_eq!(budget.local(&rgb, "x").expect("extract").keypoints.len(), 50);
+
+    // DISK with KSI on a generated frame: enriched rows as wide as DISK's descriptors.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (_, frames) = frames(tmp.path());
+    let disk = Extractor::new(ExtractOptions::new(FeatureKind::Disk, 300).with_model(Some(learned_fixture("disk-tiny.onnx")))).expect("disk");
+    let (rgb, ann) = &frames[0];
+    let d = disk.extract(rgb, ann.as_ref(), "frame 0").expect("disk");
+    let e = d.enriched.as_ref().expect("KSI");
+    assert!(!d.keypoints.is_empty() && d.keypoints.len() <= 300);
+    assert_eq!((e.rows(), e.dim()), (d.keypoints.len(), 8));
+
+    // A DISK export asked for as ALIKED is refused, naming the model.
+    let e = Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 300).with_model(Some(learned_fixture("disk-tiny.onnx"))))
+        .expect_err("wrong kind");
+    assert!(e.to_string().contains("disk-tiny") && e.to_string().contains("aliked"), "{e}");
+}

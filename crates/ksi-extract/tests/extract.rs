@@ -123,10 +123,7 @@ fn aliked_and_disk_exports_run_with_the_models_own_detection_options() {
     let f = ex.local(&rgb, "aliked-tiny.png").expect("extract");
     assert_eq!(f.keypoints.len(), want.len());
     assert_eq!(f.raw.dim(), 16, "the SDDH head's width");
-    let far = want
-        .iter()
-        .filter(|&&(x, y)| !f.keypoints.iter().any(|k| (k.x - x).abs() < 1e-3 && (k.y - y).abs() < 1e-3))
-        .count();
+    let far = want.iter().filter(|&&(x, y)| !f.keypoints.iter().any(|k| (k.x - x).abs() < 1e-3 && (k.y - y).abs() < 1e-3)).count();
     assert_eq!(far, 0, "{far} of {} reference keypoints not found", want.len());
     // The same model with the options as given (SuperPoint defaults: window NMS 4, border 4,
     // threshold 0.005) finds another set; the budget is honoured either way.
@@ -134,14 +131,15 @@ fn aliked_and_disk_exports_run_with_the_models_own_detection_options() {
     given.learned.model_defaults = false;
     let g = Extractor::new(given).expect("aliked").local(&rgb, "aliked-tiny.png").expect("extract");
     assert_ne!(g.keypoints.len(), want.len());
-    let budget = Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 50).with_model(Some(learned_fixture("aliked-tiny.onnx"))))
-        .expect("aliked");
+    let budget =
+        Extractor::new(ExtractOptions::new(FeatureKind::Aliked, 50).with_model(Some(learned_fixture("aliked-tiny.onnx")))).expect("aliked");
     assert_eq!(budget.local(&rgb, "x").expect("extract").keypoints.len(), 50);
 
     // DISK with KSI on a generated frame: enriched rows as wide as DISK's descriptors.
     let tmp = tempfile::tempdir().expect("tmp");
     let (_, frames) = frames(tmp.path());
-    let disk = Extractor::new(ExtractOptions::new(FeatureKind::Disk, 300).with_model(Some(learned_fixture("disk-tiny.onnx")))).expect("disk");
+    let disk =
+        Extractor::new(ExtractOptions::new(FeatureKind::Disk, 300).with_model(Some(learned_fixture("disk-tiny.onnx")))).expect("disk");
     let (rgb, ann) = &frames[0];
     let d = disk.extract(rgb, ann.as_ref(), "frame 0").expect("disk");
     let e = d.enriched.as_ref().expect("KSI");

@@ -52,6 +52,9 @@ struct Agreement {
     found: usize,
     max_px: f32,
     max_score: f32,
+    /// `max_score` relative to the largest reference score magnitude (at least 1): DISK's scores
+    /// are unbounded logits (up to about 100 at its keypoints), ALIKED's probabilities.
+    max_score_rel: f32,
     min_cos: f32,
 }
 
@@ -68,7 +71,7 @@ fn compare(dir: &Path, name: &str, tol: f32) -> Agreement {
     let n = sc.len();
     let dim = de.len() / n.max(1);
     assert_eq!(dim, f.dim, "{name}: descriptor width");
-    let mut a = Agreement { reference: n, ours: f.len(), found: 0, max_px: 0.0, max_score: 0.0, min_cos: 1.0 };
+    let mut a = Agreement { reference: n, ours: f.len(), found: 0, max_px: 0.0, max_score: 0.0, max_score_rel: 0.0, min_cos: 1.0 };
     for i in 0..n {
         let (x, y) = (kp[2 * i], kp[2 * i + 1]);
         let best = f
@@ -87,6 +90,7 @@ fn compare(dir: &Path, name: &str, tol: f32) -> Agreement {
         let cos: f32 = (0..dim).map(|c| f.descriptors[j * dim + c] * de[i * dim + c]).sum();
         a.min_cos = a.min_cos.min(cos);
     }
+    a.max_score_rel = a.max_score / sc.iter().fold(1f32, |m, s| m.max(s.abs()));
     a
 }
 
@@ -249,7 +253,9 @@ fn real_exports_match_pytorch() {
         // Real networks on another backend: a few keypoints at the threshold or the top-k cut may swap.
         let share = a.found as f64 / a.reference.max(1) as f64;
         assert!(share > 0.99 && (a.ours as f64 - a.reference as f64).abs() <= 0.01 * a.reference as f64, "{name}: {a:?}");
-        assert!(a.min_cos > 0.999 && a.max_score < 1e-2, "{name}: {a:?}");
+        // Measured on tract (640x360 texture): aliked-n16 2.3e-5 abs; disk-depth 0.19 abs on logits
+        // up to 103 (1.9e-3 of their range; ONNX Runtime in the export script: 0.082 over the map).
+        assert!(a.min_cos > 0.999 && a.max_score_rel < 5e-3, "{name}: {a:?}");
     }
     for name in ["aliked-lightglue", "disk-lightglue"] {
         if !dir.join(format!("{name}.onnx")).is_file() {

@@ -53,7 +53,7 @@ fn load_pair(session: Option<&Path>, frame: usize) -> Result<Pair> {
         let depth = s.read_depth(frame)?;
         let geometry = match (poses, depth) {
             (Some(p), Some(d)) if p.len() > frame + 1 => {
-                Some((s.camera().clone(), d, p[frame].world_from_camera.clone(), p[frame + 1].world_from_camera.clone()))
+                Some((s.camera().clone(), d, p[frame].world_from_camera, p[frame + 1].world_from_camera))
             }
             _ => None,
         };

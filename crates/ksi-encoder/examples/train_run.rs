@@ -37,7 +37,8 @@ fn main() -> Result<()> {
         ksi_sim::write_world(&cfg, &world, true).context("generating the world")?;
         eprintln!("world generated in {:.1} s", t.elapsed().as_secs_f64());
     }
-    let (report, meta) = train_encoder(&sessions, &out, &opts)?;
+    let (outcome, meta) = train_encoder(&sessions, &out, &opts)?;
+    let ksi_encoder::TrainOutcome::Reconstruction(report) = outcome else { anyhow::bail!("expected the reconstruction objective") };
     println!(
         "trained on {} masks ({} available) in {:.1} s, {} steps",
         report.masks,

@@ -1,16 +1,19 @@
 //! ONNX export of the encoder half of a trained [`Autoencoder`].
 //!
-//! Gives an ONNX model (IR 8, opset 13) with input `mask` `[N, 1, 128, 128]` float (coverage
-//! 0..1) and output `embedding` `[N, D]` float, `N` symbolic; nodes
-//! `Conv -> Relu` (x3, 3x3, stride 2, pads 1) `-> Flatten(axis 1) -> Gemm(transB 1)`; weights as
-//! float initialisers in raw little-endian form. The metadata (`metadata_props`) records what
+//! Gives an ONNX model (IR 8, opset 13) with input `mask` `[N, C, S, S]` float (the paper's
+//! full mask: `[N, 1, 128, 128]` coverage 0..1; see [`crate::InputVariant`] for the others) and
+//! output `embedding` `[N, D]` float, `N` symbolic; nodes
+//! `Conv -> Relu` (x3, 3x3, stride 2, pads 1) `-> Flatten(axis 1) -> Gemm(transB 1)`, and for an
+//! identity encoder `-> ReduceL2 -> Add(eps) -> Div -> Mul(a)` (unit embedding times the fusion
+//! weight a derived from the data, so the fusion `L2(L2(d) + e)` with a = 1 applies it); weights
+//! as float initialisers in raw little-endian form. The metadata (`metadata_props`) records what
 //! produced the model ([`ExportMetadata`]). Written with the prost structs of [`crate::onnx_pb`].
 
 use std::path::Path;
 
 use prost::Message;
 
-use crate::model::{Autoencoder, Layer, SIDE};
+use crate::model::{Autoencoder, Layer};
 use crate::onnx_pb as pb;
 use crate::{EncoderError, Result};
 
@@ -20,6 +23,8 @@ pub const INPUT_NAME: &str = "mask";
 pub const OUTPUT_NAME: &str = "embedding";
 /// `producer_name` of exported models.
 pub const PRODUCER: &str = "ksi-encoder";
+/// Added to the embedding norm before dividing (identity encoders), so an all-zero output stays 0.
+pub const NORM_EPS: f32 = 1e-6;
 
 /// Key/value pairs stored in the ONNX `metadata_props`, in order.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -95,6 +100,12 @@ fn values(l: &Layer) -> Result<(Vec<usize>, Vec<f32>, Vec<f32>)> {
 
 /// The encoder of `model` as ONNX bytes.
 pub fn encoder_onnx(model: &Autoencoder, metadata: &ExportMetadata) -> Result<Vec<u8>> {
+    encoder_onnx_scaled(model, metadata, None)
+}
+
+/// The encoder of `model` as ONNX bytes; with `Some(a)` the output is the L2-normalised
+/// embedding times `a` (the identity encoder's layout).
+pub fn encoder_onnx_scaled(model: &Autoencoder, metadata: &ExportMetadata, unit_scale: Option<f32>) -> Result<Vec<u8>> {
     let dim = model.config().dim;
     let mut nodes = Vec::new();
     let mut init = Vec::new();
@@ -126,20 +137,33 @@ pub fn encoder_onnx(model: &Autoencoder, metadata: &ExportMetadata) -> Result<Ve
     let (wd, w, b) = values(&model.enc_fc)?;
     init.push(tensor("fc.weight", &wd, &w));
     init.push(tensor("fc.bias", &[b.len()], &b));
+    let gemm_out = if unit_scale.is_some() { "raw" } else { OUTPUT_NAME };
     nodes.push(node(
         "Gemm",
         "fc",
         &["flat", "fc.weight", "fc.bias"],
-        OUTPUT_NAME,
+        gemm_out,
         vec![float("alpha", 1.0), float("beta", 1.0), int("transA", 0), int("transB", 1)],
     ));
-    let side = SIDE as i64;
+    if let Some(a) = unit_scale {
+        if !(a.is_finite() && a > 0.0) {
+            return Err(EncoderError::Option { name: "fusion weight", message: format!("must be positive and finite, got {a}") });
+        }
+        init.push(tensor("norm.eps", &[1], &[NORM_EPS]));
+        init.push(tensor("fusion.weight", &[1], &[a]));
+        nodes.push(node("ReduceL2", "norm", &["raw"], "norm", vec![ints("axes", &[1]), int("keepdims", 1)]));
+        nodes.push(node("Add", "norm_eps", &["norm", "norm.eps"], "norm_eps", Vec::new()));
+        nodes.push(node("Div", "unit", &["raw", "norm_eps"], "unit", Vec::new()));
+        nodes.push(node("Mul", "scaled", &["unit", "fusion.weight"], OUTPUT_NAME, Vec::new()));
+    }
+    let side = model.config().side() as i64;
+    let cin = model.config().in_channels() as i64;
     let graph = pb::GraphProto {
         node: nodes,
         name: "ksi_mask_encoder".into(),
         initializer: init,
         doc_string: model.config().describe(),
-        input: vec![value_info(INPUT_NAME, &[Err("N"), Ok(1), Ok(side), Ok(side)])],
+        input: vec![value_info(INPUT_NAME, &[Err("N"), Ok(cin), Ok(side), Ok(side)])],
         output: vec![value_info(OUTPUT_NAME, &[Err("N"), Ok(dim as i64)])],
     };
     let proto = pb::ModelProto {
@@ -149,16 +173,17 @@ pub fn encoder_onnx(model: &Autoencoder, metadata: &ExportMetadata) -> Result<Ve
         producer_version: env!("CARGO_PKG_VERSION").into(),
         domain: "ksi".into(),
         model_version: 1,
-        doc_string: "KSI mask encoder: full-image instance mask (area coverage resampled to 128x128) -> embedding".into(),
+        doc_string: format!("KSI mask encoder: {} -> embedding", model.config().input.describe()),
         graph: Some(graph),
         metadata_props: metadata.0.iter().map(|(k, v)| pb::StringStringEntryProto { key: k.clone(), value: v.clone() }).collect(),
     };
     Ok(proto.encode_to_vec())
 }
 
-/// Writes the encoder of `model` to `path` atomically.
-pub fn write_encoder_onnx(path: &Path, model: &Autoencoder, metadata: &ExportMetadata) -> Result<()> {
-    let bytes = encoder_onnx(model, metadata)?;
+/// Writes the encoder of `model` to `path` atomically (`unit_scale` as in
+/// [`encoder_onnx_scaled`]).
+pub fn write_encoder_onnx(path: &Path, model: &Autoencoder, metadata: &ExportMetadata, unit_scale: Option<f32>) -> Result<()> {
+    let bytes = encoder_onnx_scaled(model, metadata, unit_scale)?;
     ksi_core::io::write_atomic(path, &bytes)
         .map_err(|e| EncoderError::Data { context: format!("writing {}", path.display()), message: e.to_string() })
 }

@@ -17,9 +17,9 @@ use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{EncoderError, Result};
+use crate::{EncoderError, InputVariant, Result};
 
-/// Side of the square mask grid the autoencoder sees.
+/// Side of the square mask grid the paper's autoencoder sees (the full-mask input).
 pub const SIDE: usize = ksi_semantic::ENCODER_SIDE as usize;
 
 /// Sizes of the autoencoder.
@@ -29,29 +29,42 @@ pub struct AutoencoderConfig {
     pub dim: usize,
     /// Channels of the three encoder convolutions (the paper: 32, 64, 128).
     pub channels: [usize; 3],
+    /// What the network sees (the paper's full-image mask by default); sets the input channels
+    /// and grid side.
+    pub input: InputVariant,
 }
 
 impl Default for AutoencoderConfig {
     fn default() -> Self {
-        Self { dim: 128, channels: [32, 64, 128] }
+        Self { dim: 128, channels: [32, 64, 128], input: InputVariant::FullMask }
     }
 }
 
 impl AutoencoderConfig {
     /// Values of the flattened encoder feature map (last channels x 16 x 16).
     pub fn flat_len(&self) -> usize {
-        self.channels[2] * (SIDE / 8) * (SIDE / 8)
+        let s = self.side() / 8;
+        self.channels[2] * s * s
+    }
+    /// Side of the input grid.
+    pub fn side(&self) -> usize {
+        self.input.side()
+    }
+    /// Input channels.
+    pub fn in_channels(&self) -> usize {
+        self.input.channels()
     }
     /// One-line description, recorded in the ONNX metadata.
     pub fn describe(&self) -> String {
         let [a, b, c] = self.channels;
+        let (side, cin) = (self.side(), self.in_channels());
         format!(
-            "mask [N,1,{SIDE},{SIDE}] -> Conv3x3/s2 {a} ReLU -> Conv3x3/s2 {b} ReLU -> Conv3x3/s2 {c} ReLU -> Flatten -> Linear {} \
+            "mask [N,{cin},{side},{side}] -> Conv3x3/s2 {a} ReLU -> Conv3x3/s2 {b} ReLU -> Conv3x3/s2 {c} ReLU -> Flatten -> Linear {} \
              (no activation); decoder mirrored: Linear {} -> {c}x{s}x{s} ReLU -> ConvT3x3/s2 {b} ReLU -> ConvT3x3/s2 {a} ReLU -> \
              ConvT3x3/s2 1 -> Sigmoid",
             self.dim,
             self.flat_len(),
-            s = SIDE / 8
+            s = side / 8
         )
     }
     fn check(&self) -> Result<()> {
@@ -108,7 +121,7 @@ impl Autoencoder {
             let fan = (cin * 9 / 4).max(1);
             Ok(Layer { w: uniform(rng, &[cin, cout, 3, 3], if relu { he(fan) } else { lecun(fan) })?, b: zeros(cout)? })
         };
-        let enc = [conv(&mut rng, 1, c1)?, conv(&mut rng, c1, c2)?, conv(&mut rng, c2, c3)?];
+        let enc = [conv(&mut rng, cfg.in_channels(), c1)?, conv(&mut rng, c1, c2)?, conv(&mut rng, c2, c3)?];
         let flat = cfg.flat_len();
         let enc_fc = Layer { w: uniform(&mut rng, &[cfg.dim, flat], lecun(flat))?, b: zeros(cfg.dim)? };
         let dec_fc = Layer { w: uniform(&mut rng, &[flat, cfg.dim], he(cfg.dim))?, b: zeros(flat)? };
@@ -150,7 +163,7 @@ impl Autoencoder {
     /// `[N, D]` -> `[N, 1, 128, 128]` logits.
     pub fn decode_logits(&self, z: &Tensor) -> Result<Tensor> {
         let n = z.dim(0)?;
-        let s = SIDE / 8;
+        let s = self.cfg.side() / 8;
         let h = z.matmul(&self.dec_fc.w.as_tensor().t()?)?.broadcast_add(self.dec_fc.b.as_tensor())?.relu()?;
         let mut h = h.reshape((n, self.cfg.channels[2], s, s))?;
         for (k, l) in self.dec.iter().enumerate() {
@@ -168,12 +181,14 @@ impl Autoencoder {
         Ok(candle_nn::ops::sigmoid(&self.decode_logits(&self.encode(x)?)?)?)
     }
 
-    /// Embeddings of `n` row-major 128 x 128 grids, as a row-major `n` x D buffer.
+    /// Embeddings of `n` row-major inputs (`channels x side x side` each, see
+    /// [`InputVariant`]), as a row-major `n` x D buffer.
     pub fn embed(&self, grids: &[f32]) -> Result<Vec<f32>> {
-        let cells = SIDE * SIDE;
+        let (side, cin) = (self.cfg.side(), self.cfg.in_channels());
+        let cells = cin * side * side;
         if !grids.len().is_multiple_of(cells) {
             return Err(EncoderError::Shape {
-                what: "mask grids: values, a multiple of 128 x 128".into(),
+                what: format!("encoder inputs: values, a multiple of {cin} x {side} x {side}"),
                 expected: cells,
                 got: grids.len(),
             });
@@ -182,15 +197,27 @@ impl Autoencoder {
         if n == 0 {
             return Ok(Vec::new());
         }
-        let x = Tensor::from_slice(grids, (n, 1, SIDE, SIDE), &Device::Cpu)?;
+        let x = Tensor::from_slice(grids, (n, cin, side, side), &Device::Cpu)?;
         Ok(self.encode(&x)?.flatten_all()?.to_vec1::<f32>()?)
     }
 
-    /// Mean binary cross-entropy between the reconstruction of `x` and `x` itself (the training
-    /// loss), computed stably from logits: `max(l, 0) - l t + ln(1 + exp(-|l|))`.
+    /// Mean binary cross-entropy between the reconstruction of `x` and its mask channel (channel
+    /// 0; all of `x` for the full-mask input), the reconstruction loss, computed stably from
+    /// logits: `max(l, 0) - l t + ln(1 + exp(-|l|))`.
     pub fn loss(&self, x: &Tensor) -> Result<Tensor> {
         let logits = self.decode_logits(&self.encode(x)?)?;
-        bce_with_logits(&logits, x)
+        let target = if self.cfg.in_channels() == 1 { x.clone() } else { x.narrow(1, 0, 1)? };
+        bce_with_logits(&logits, &target)
+    }
+
+    /// The encoder's trainable parameters (what the identity objective optimises).
+    pub fn encoder_vars(&self) -> Vec<Var> {
+        let mut v = Vec::new();
+        for l in self.enc.iter().chain([&self.enc_fc]) {
+            v.push(l.w.clone());
+            v.push(l.b.clone());
+        }
+        v
     }
 }
 

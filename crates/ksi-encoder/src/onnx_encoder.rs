@@ -1,10 +1,12 @@
-//! [`OnnxMaskEncoder`]: any ONNX mask encoder with the layout `[N, 1, 128, 128]` float in,
+//! [`OnnxMaskEncoder`]: any ONNX mask encoder with the layout `[N, C, S, S]` float in,
 //! `[N, D]` float out, run through `ksi_onnx::OnnxModel` (the suite's single inference path),
 //! as a [`ksi_semantic::MaskEncoder`].
 //!
-//! Takes full-image masks; each is area-resampled to 128 x 128 coverage values (the same input
-//! the trainer saw, [`ksi_semantic::downsample_area`]) and all masks of a call go through the
-//! network in one batch (in chunks of [`OnnxMaskEncoder::max_batch`]). A model exported from
+//! Takes masks (and, for the image variant, the grey frame); the input variant comes from the
+//! model's `ksi.input_variant` metadata (absent: the paper's full mask, `[N, 1, 128, 128]`),
+//! and each mask is turned into the same input the trainer saw ([`crate::prepare_input`]; for
+//! the full mask the area resampling [`ksi_semantic::downsample_area`]); all masks of a call go
+//! through the network in one batch (in chunks of [`OnnxMaskEncoder::max_batch`]). A model exported from
 //! PyTorch with that layout loads the same way as one written by `ksi train-encoder`; the
 //! input may have any name when it is the only one (else it must be called `mask`), and the
 //! output is `embedding` or the only one.
@@ -15,6 +17,8 @@ use std::path::Path;
 use ksi_core::Mask;
 use ksi_onnx::{OnnxModel, TensorInfo};
 use ksi_semantic::{ENCODER_SIDE, MaskEncoder, SemanticError, downsample_area, downsample_area_cropped};
+
+use crate::input::{GreyFrame, InputVariant, prepare_input};
 use rayon::prelude::*;
 
 use crate::export::{INPUT_NAME, OUTPUT_NAME};
@@ -31,15 +35,12 @@ pub struct OnnxMaskEncoder {
     /// `Some(b)` when the model's batch axis is fixed to `b`.
     fixed_batch: Option<usize>,
     max_batch: usize,
+    variant: InputVariant,
 }
 
 fn shape_text(t: &TensorInfo) -> String {
     let dims: Vec<String> = t.shape.iter().map(|d| d.map_or("?".to_string(), |d| d.to_string())).collect();
     format!("[{}]", dims.join(", "))
-}
-
-fn side() -> usize {
-    ENCODER_SIDE as usize
 }
 
 impl OnnxMaskEncoder {
@@ -67,11 +68,20 @@ impl OnnxMaskEncoder {
                 ))
             })?,
         };
-        let s = side();
-        let want = [None, Some(1), Some(s), Some(s)];
+        let variant = match model.metadata().get("ksi.input_variant") {
+            Some(v) => InputVariant::parse(v).map_err(|e| bad(format!("metadata ksi.input_variant: {e}")))?,
+            None => InputVariant::FullMask,
+        };
+        let (s, c) = (variant.side(), variant.channels());
+        let want = [None, Some(c), Some(s), Some(s)];
         let shape_ok = input.shape.len() == 4 && input.shape[1..].iter().zip(&want[1..]).all(|(d, w)| d.is_none() || d == w);
         if !shape_ok {
-            return Err(bad(format!("input `{}` has shape {}, expected [N, 1, {s}, {s}]", input.name, shape_text(input))));
+            return Err(bad(format!(
+                "input `{}` has shape {}, expected [N, {c}, {s}, {s}] (input variant {})",
+                input.name,
+                shape_text(input),
+                variant.name()
+            )));
         }
         if input.elem != "f32" && !input.elem.to_lowercase().contains("float") {
             return Err(bad(format!("input `{}` is {}, expected f32", input.name, input.elem)));
@@ -91,13 +101,13 @@ impl OnnxMaskEncoder {
             return Err(bad(format!("output `{}` has shape {}, expected [N, D]", output.name, shape_text(output))));
         }
         let (input, output) = (input.name.clone(), output.name.clone());
-        let mut enc = Self { model, label, input, output: output.clone(), dim: 0, fixed_batch, max_batch: 32 };
+        let mut enc = Self { model, label, input, output: output.clone(), dim: 0, fixed_batch, max_batch: 32, variant };
         // D from the declaration, else from one run on an empty mask.
         enc.dim = match enc.model.outputs().iter().find(|t| t.name == output).and_then(|t| t.shape.get(1).copied().flatten()) {
             Some(d) => d,
             None => {
                 let n = fixed_batch.unwrap_or(1);
-                enc.run_chunk(&vec![0f32; n * s * s], n, None)?.len() / n
+                enc.run_chunk(&vec![0f32; n * variant.input_len()], n, None)?.len() / n
             }
         };
         if enc.dim == 0 {
@@ -116,6 +126,17 @@ impl OnnxMaskEncoder {
         self.model.metadata()
     }
 
+    /// The input the model expects (from its `ksi.input_variant` metadata).
+    pub fn input_variant(&self) -> InputVariant {
+        self.variant
+    }
+
+    /// The fusion weight recorded by training (`ksi.fusion_weight`), if any. For identity
+    /// encoders it is already applied in the graph (the output is the unit embedding times it).
+    pub fn fusion_weight(&self) -> Option<f32> {
+        self.metadata().get("ksi.fusion_weight").and_then(|v| v.parse().ok())
+    }
+
     /// Largest batch sent in one run (default 32).
     pub fn max_batch(&self) -> usize {
         self.max_batch
@@ -128,8 +149,8 @@ impl OnnxMaskEncoder {
     }
 
     fn run_chunk(&self, grids: &[f32], n: usize, expect_dim: Option<usize>) -> Result<Vec<f32>> {
-        let s = side();
-        let shape = [n, 1, s, s];
+        let (s, c) = (self.variant.side(), self.variant.channels());
+        let shape = [n, c, s, s];
         let out = self.model.run_f32(&[(&self.input, &shape, grids)])?;
         let (_, oshape, data) = out.into_iter().find(|(name, _, _)| *name == self.output).ok_or_else(|| EncoderError::Model {
             model: self.label.as_str().into(),
@@ -145,12 +166,13 @@ impl OnnxMaskEncoder {
         Ok(data)
     }
 
-    /// Embeddings of `n` ready-made 128 x 128 coverage grids (row-major `n` x D).
+    /// Embeddings of `n` ready-made inputs (row-major `n` x D): 128 x 128 coverage grids for
+    /// the full mask, [`crate::prepare_input`] values for the other variants.
     pub fn encode_grids(&self, grids: &[f32]) -> Result<Vec<f32>> {
-        let cells = side() * side();
+        let cells = self.variant.input_len();
         if !grids.len().is_multiple_of(cells) {
             return Err(EncoderError::Shape {
-                what: "mask grids: values, a multiple of 128 x 128".into(),
+                what: format!("encoder inputs ({}): values, a multiple of {cells}", self.variant.name()),
                 expected: cells,
                 got: grids.len(),
             });
@@ -190,7 +212,7 @@ impl MaskEncoder for OnnxMaskEncoder {
         self.dim
     }
     fn name(&self) -> String {
-        format!("onnx({}, dim {}, {})", self.label.as_str(), self.dim, OnnxModel::backend())
+        format!("onnx({}, dim {}, {}, {})", self.label.as_str(), self.dim, self.variant.name(), OnnxModel::backend())
     }
     fn encode(&self, mask: &Mask) -> ksi_semantic::Result<Vec<f32>> {
         self.encode_batch(&[mask])
@@ -199,6 +221,10 @@ impl MaskEncoder for OnnxMaskEncoder {
     fn encode_batch(&self, masks: &[&Mask]) -> ksi_semantic::Result<Vec<f32>> {
         if masks.is_empty() {
             return Ok(Vec::new());
+        }
+        if self.variant != InputVariant::FullMask {
+            let crops: Vec<ksi_core::CroppedMask> = masks.par_iter().map(|m| ksi_core::CroppedMask::from_mask(m)).collect();
+            return self.encode_cropped_batch(&crops.iter().collect::<Vec<_>>());
         }
         let s = ENCODER_SIDE;
         let grids: Vec<Vec<f32>> = masks.par_iter().map(|m| downsample_area(m, s, s)).collect::<ksi_semantic::Result<_>>()?;
@@ -209,9 +235,32 @@ impl MaskEncoder for OnnxMaskEncoder {
         if masks.is_empty() {
             return Ok(Vec::new());
         }
+        if self.variant != InputVariant::FullMask {
+            return self.encode_cropped_batch_with_image(masks, None);
+        }
         let s = ENCODER_SIDE;
         let grids: Vec<Vec<f32>> =
             masks.par_iter().map(|m| downsample_area_cropped(m, s, s).map(|(g, _)| g)).collect::<ksi_semantic::Result<_>>()?;
         self.encode_grids(&grids.concat()).map_err(|e| to_semantic(self.name(), e))
+    }
+    fn uses_image(&self) -> bool {
+        self.variant.uses_image()
+    }
+    /// Every variant: the inputs built by [`crate::prepare_input`] (the image is needed by the
+    /// mask-image-crop variant only), run in batches.
+    fn encode_cropped_batch_with_image(
+        &self,
+        masks: &[&ksi_core::CroppedMask],
+        image: Option<GreyFrame<'_>>,
+    ) -> ksi_semantic::Result<Vec<f32>> {
+        if masks.is_empty() {
+            return Ok(Vec::new());
+        }
+        let inputs: Vec<Vec<f32>> = masks
+            .par_iter()
+            .map(|m| prepare_input(self.variant, m, image))
+            .collect::<Result<_>>()
+            .map_err(|e| to_semantic(self.name(), e))?;
+        self.encode_grids(&inputs.concat()).map_err(|e| to_semantic(self.name(), e))
     }
 }

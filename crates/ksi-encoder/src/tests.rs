@@ -34,7 +34,7 @@ fn tiny_set(n: usize) -> MaskSet {
 fn training_lowers_the_reconstruction_loss() {
     let data = tiny_set(8);
     // A narrower model than the paper's (same layers and code path) keeps the test fast.
-    let model = AutoencoderConfig { dim: 32, channels: [8, 16, 32] };
+    let model = AutoencoderConfig { dim: 32, channels: [8, 16, 32], ..AutoencoderConfig::default() };
     let opts = TrainOptions { model, epochs: 20, batch: 8, lr: 5e-3, seed: 3, ..TrainOptions::default() };
     let (_, report) = train(&data, &opts).expect("train");
     assert_eq!(report.step_losses.len(), 20);
@@ -55,7 +55,7 @@ fn training_lowers_the_reconstruction_loss() {
 
 #[test]
 fn the_same_seed_gives_the_same_model() {
-    let cfg = AutoencoderConfig { dim: 16, channels: [4, 8, 8] };
+    let cfg = AutoencoderConfig { dim: 16, channels: [4, 8, 8], ..AutoencoderConfig::default() };
     let data = tiny_set(2);
     let a = Autoencoder::new(cfg, 5).expect("model").embed(&data.grids).expect("embed");
     let b = Autoencoder::new(cfg, 5).expect("model").embed(&data.grids).expect("embed");
@@ -104,7 +104,7 @@ fn exported_onnx_matches_candle_through_ksi_onnx() {
     assert!(enc.metadata().get("ksi.final_loss").is_some_and(|l| l.parse::<f32>().is_ok_and(f32::is_finite)));
     // A buffer that is not whole 128 x 128 grids is a clear error, on both paths.
     let e = enc.encode_grids(&[0.0; 100]).expect_err("wrong size");
-    assert!(e.to_string().contains("128 x 128") && e.to_string().contains("100"), "{e}");
+    assert!(e.to_string().contains("16384") && e.to_string().contains("100"), "{e}");
     assert!(model.embed(&[0.0; 16385]).is_err());
 }
 
@@ -200,11 +200,17 @@ fn train_encoder_on_a_tiny_synthetic_session() {
     assert!(none.to_string().contains("robot"), "{none}");
     let out = dir.path().join("enc.onnx");
     let opts = TrainEncoderOptions {
-        train: TrainOptions { model: AutoencoderConfig { dim: 32, channels: [8, 16, 16] }, epochs: 2, batch: 4, ..TrainOptions::default() },
+        train: TrainOptions {
+            model: AutoencoderConfig { dim: 32, channels: [8, 16, 16], ..AutoencoderConfig::default() },
+            epochs: 2,
+            batch: 4,
+            ..TrainOptions::default()
+        },
         max_masks: 6,
         ..TrainEncoderOptions::default()
     };
-    let (report, meta) = train_encoder(std::slice::from_ref(&session), &out, &opts).expect("train");
+    let (outcome, meta) = train_encoder(std::slice::from_ref(&session), &out, &opts).expect("train");
+    let TrainOutcome::Reconstruction(report) = outcome else { panic!("reconstruction is the default objective") };
     assert_eq!(report.epoch_losses.len(), 2);
     let enc = OnnxMaskEncoder::load(&out).expect("load");
     assert_eq!(enc.dim(), 32);

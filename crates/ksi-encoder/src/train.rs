@@ -13,6 +13,7 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
+use crate::InputVariant;
 use crate::model::{Autoencoder, AutoencoderConfig, SIDE};
 use crate::{EncoderError, MaskSet, Result};
 
@@ -72,6 +73,12 @@ pub fn train(data: &MaskSet, opts: &TrainOptions) -> Result<(Autoencoder, TrainR
 pub fn train_model(model: &Autoencoder, data: &MaskSet, opts: &TrainOptions) -> Result<TrainReport> {
     if data.is_empty() {
         return Err(EncoderError::Option { name: "masks", message: "no masks to train on".into() });
+    }
+    if model.config().input != InputVariant::FullMask {
+        return Err(EncoderError::Option {
+            name: "input",
+            message: "reconstruction trains on the full-image mask (128 x 128 grids) only".into(),
+        });
     }
     if opts.batch == 0 {
         return Err(EncoderError::Option { name: "batch", message: "must be at least 1".into() });

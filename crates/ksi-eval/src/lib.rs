@@ -32,7 +32,7 @@ pub use config::{ConfigSpec, DEFAULT_SMOOTHING, Descriptor, EncoderKind, EvalOpt
 pub use report::{ConfigRow, EvalReport, MonthResult, Settings};
 pub use run::{eval_matching, eval_matching_cmd, eval_matching_cmd_with};
 pub use score::{MatchCounts, PairGeometry, Side, reprojection_error, score_matches};
-pub use stability::{StabilityRow, embedding_stability, stability_markdown};
+pub use stability::{Pairing, StabilityRow, embedding_stability, embedding_stability_paired, pose_pairs, stability_markdown};
 
 #[cfg(test)]
 mod tests;

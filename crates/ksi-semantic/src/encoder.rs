@@ -56,6 +56,20 @@ pub trait MaskEncoder: Send + Sync {
         let full: Vec<Mask> = masks.iter().map(|m| m.to_full()).collect();
         self.encode_batch(&full.iter().collect::<Vec<_>>())
     }
+    /// Whether the encoder reads the image around each mask (then callers should use
+    /// [`encode_cropped_batch_with_image`](MaskEncoder::encode_cropped_batch_with_image)).
+    /// Default false: mask-only encoders.
+    fn uses_image(&self) -> bool {
+        false
+    }
+    /// [`encode_cropped_batch`](MaskEncoder::encode_cropped_batch) with the grey image the masks
+    /// were drawn on, as `(width, height, row-major pixels)` of the masks' full frame. The
+    /// default ignores the image; encoders with [`uses_image`](MaskEncoder::uses_image) fail
+    /// clearly without one.
+    fn encode_cropped_batch_with_image(&self, masks: &[&CroppedMask], image: Option<(u32, u32, &[u8])>) -> Result<Vec<f32>> {
+        let _ = image;
+        self.encode_cropped_batch(masks)
+    }
 }
 
 /// Area (box) resampling of a mask to `out_w` x `out_h`: each output cell holds the fraction of

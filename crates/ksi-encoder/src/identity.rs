@@ -311,14 +311,19 @@ fn progress(show: bool, len: usize, what: &str) -> ProgressBar {
     pb
 }
 
-/// Median L2 distance of SIFT mutual-ratio (0.8) matches over the first `pairs` consecutive frame
-/// pairs of `session`.
+/// Median L2 distance of SIFT mutual-ratio (0.8) matches of L2-normalised descriptors (the
+/// space the fusion works in) over the first `pairs` consecutive frame pairs of `session`.
 pub fn descriptor_match_median(session: &Session, pairs: usize) -> Result<Option<f64>> {
     let n = session.len().min(pairs + 1);
     if n < 2 {
         return Ok(None);
     }
-    let feats: Vec<Features> = (0..n).into_par_iter().map(|i| features_of(session, i)).collect::<Result<_>>()?;
+    let mut feats: Vec<Features> = (0..n).into_par_iter().map(|i| features_of(session, i)).collect::<Result<_>>()?;
+    // The fusion adds the embedding to L2(d): measure in that space (SIFT rows are not unit).
+    for f in &mut feats {
+        let dim = f.dim.max(1);
+        f.descriptors.chunks_mut(dim).for_each(ksi_semantic::l2_normalize);
+    }
     let mut d: Vec<f64> = Vec::new();
     for w in feats.windows(2) {
         let m = ksi_match::match_features(&w[0], &w[1], &ksi_match::MatchOptions::default())

@@ -204,7 +204,7 @@ pub fn train_encoder(sessions: &[PathBuf], out: &Path, opts: &TrainEncoderOption
         Objective::Identity => {
             let dopts = IdentityDataOptions {
                 input: opts.train.model.input,
-                classes: opts.classes.clone(),
+                classes: opts.classes,
                 progress: opts.train.progress,
                 ..opts.identity_data.clone()
             };

@@ -295,7 +295,7 @@ pub fn embedding_stability_paired(
             }
             Pairing::CrossSession(r) => {
                 for s in 1..embedded.len() {
-                    let pairs = pose_pairs(&poses[0], Some(&poses[s]), *r);
+                    let pairs = pose_pairs(&poses[0], Some(poses[s].as_slice()), *r);
                     let name = format!("{} -> {}", label(&sessions[0]), label(&sessions[s]));
                     rows.extend(rows_for(encoders, &embedded[0], &embedded[s], &pairs, &name, pairing));
                 }
@@ -349,7 +349,7 @@ mod pairing_tests {
         assert_eq!(pose_pairs(&turned, None, 1.0), vec![(0, 2), (2, 4)]);
         // Another session driven 0.2 m further on: each frame pairs with its nearest.
         let b: Vec<Pose> = (0..6).map(|k| at(0.5 * k as f64 + 0.2, 0.0)).collect();
-        assert_eq!(pose_pairs(&a, Some(&b), 0.3), vec![(0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5)]);
-        assert!(pose_pairs(&a, Some(&b), 0.1).is_empty());
+        assert_eq!(pose_pairs(&a, Some(b.as_slice()), 0.3), vec![(0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5)]);
+        assert!(pose_pairs(&a, Some(b.as_slice()), 0.1).is_empty());
     }
 }

@@ -53,7 +53,7 @@ pub use pairing::{BaselineRule, CrossMonthRule, PairRule};
 pub use report::{BaselineReport, CURVE_PNG, ConfigRow, EvalReport, MonthResult, Settings};
 pub use run::{Pipeline, eval_baselines, eval_matching, eval_matching_cmd, eval_matching_cmd_with};
 pub use score::{MatchCounts, PairGeometry, Side, reprojection_error, score_matches};
-pub use stability::{StabilityRow, embedding_stability, stability_markdown};
+pub use stability::{Pairing, StabilityRow, embedding_stability, embedding_stability_paired, pose_pairs, stability_markdown};
 
 #[cfg(test)]
 mod tests;

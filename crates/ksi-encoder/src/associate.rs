@@ -23,7 +23,8 @@ use crate::{EncoderError, Result};
 /// Options of [`link_instances`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AssociationOptions {
-    /// Matches that must start on an instance to estimate its displacement. Default 3.
+    /// Matches that must start on an instance to estimate its displacement. Default 2 (3 made
+    /// 43 links instead of 51 on the test world, both without a wrong one).
     pub min_matches: usize,
     /// IoU of the moved mask with the B mask. Default 0.3.
     pub min_iou: f64,
@@ -35,7 +36,7 @@ pub struct AssociationOptions {
 
 impl Default for AssociationOptions {
     fn default() -> Self {
-        Self { min_matches: 3, min_iou: 0.3, min_vote_share: 0.3, ratio: 0.8 }
+        Self { min_matches: 2, min_iou: 0.3, min_vote_share: 0.3, ratio: 0.8 }
     }
 }
 

@@ -668,7 +668,7 @@ pub fn train_identity(data: &IdentitySet, opts: &IdentityOptions) -> Result<(Aut
     if opts.steps == 0 || opts.pairs_per_step == 0 {
         return Err(EncoderError::Option { name: "steps", message: "steps and pairs per step must be at least 1".into() });
     }
-    if !(opts.lr > 0.0 && opts.lr.is_finite()) || !(opts.temperature > 0.0 && opts.temperature.is_finite()) {
+    if !(opts.lr > 0.0 && opts.lr.is_finite() && opts.temperature > 0.0 && opts.temperature.is_finite()) {
         return Err(EncoderError::Option { name: "lr", message: "lr and temperature must be positive and finite".into() });
     }
     let t0 = Instant::now();

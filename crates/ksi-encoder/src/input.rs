@@ -16,7 +16,7 @@
 //! Constant planes keep the ONNX graph a single-input `Conv`/`Relu`/`Flatten`/`Gemm` chain that
 //! `OnnxMaskEncoder` and any runtime load unchanged.
 
-use ksi_core::{CroppedMask, Mask};
+use ksi_core::CroppedMask;
 use ksi_semantic::{ENCODER_SIDE, downsample_area_cropped};
 
 use crate::{EncoderError, Result};
@@ -174,18 +174,17 @@ fn grey_patch(mask: &CroppedMask, px: &[u8], stride: usize, coverage: &[f32], si
     }
     let mean = grid.iter().zip(coverage).map(|(g, w)| g * w).sum::<f32>() / wsum;
     let var = grid.iter().zip(coverage).map(|(g, w)| w * (g - mean).powi(2)).sum::<f32>() / wsum;
-    let inv = 1.0 / (var.sqrt() + 0.02);
+    // One grey level keeps a flat patch (a dark trunk under the canopy) from being amplified
+    // into noise, small enough that another month's light (a patch half as bright) changes the
+    // standardised values by under 0.05 (0.02 changed them by up to 0.16).
+    let inv = 1.0 / (var.sqrt() + 1.0 / 255.0);
     grid.iter().zip(coverage).map(|(g, &w)| if w > 0.0 { (g - mean) * inv } else { 0.0 }).collect()
-}
-
-/// A full-frame mask as the cropped mask the inputs are built from.
-pub fn crop_of(mask: &Mask) -> CroppedMask {
-    CroppedMask::from_mask(mask)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ksi_core::Mask;
 
     fn bar(w: u32, h: u32, x0: u32, x1: u32, y0: u32, y1: u32) -> CroppedMask {
         let mut m = Mask::new(w, h);

@@ -239,6 +239,14 @@ pub struct QueryArgs {
     /// Map images retrieved per query.
     #[arg(long, default_value_t = 5)]
     pub top_k: usize,
+    /// Retrieved images within this distance of each other are one place (PnP per place),
+    /// metres; poses further apart compete.
+    #[arg(long, default_value_t = 3.0)]
+    pub place_radius: f64,
+    /// A query whose best other place has at least this share of the best place's inliers is
+    /// reported ambiguous (no pose); 1 keeps every best pose.
+    #[arg(long, default_value_t = 0.8)]
+    pub ambiguity_ratio: f64,
     /// Keypoints per query image.
     #[arg(long, default_value_t = 2000)]
     pub max_keypoints: usize,
@@ -369,6 +377,14 @@ pub fn query_line(r: &QueryResult, score: Option<&QueryScore>) -> String {
                 r.frame, r.image, r.matches, r.inliers, r.time_ms
             )
         }
+        QueryStatus::Ambiguous => format!(
+            "{:>4} {} AMBIGUOUS ({}): {} matches, {:.0} ms, retrieved [{retrieved}]",
+            r.frame,
+            r.image,
+            r.reason.as_deref().unwrap_or("?"),
+            r.matches,
+            r.time_ms
+        ),
         QueryStatus::Failed => format!(
             "{:>4} {} FAILED ({}): {} matches, {:.0} ms, retrieved [{retrieved}]",
             r.frame,
@@ -404,6 +420,12 @@ impl QueryArgs {
         if !(self.ratio > 0.0 && self.ratio <= 1.0) {
             bail!("--ratio {}: must be in (0, 1]", self.ratio);
         }
+        if !(self.place_radius > 0.0 && self.place_radius.is_finite()) {
+            bail!("--place-radius {}: must be a positive distance in metres", self.place_radius);
+        }
+        if !(self.ambiguity_ratio > 0.0 && self.ambiguity_ratio <= 1.0) {
+            bail!("--ambiguity-ratio {}: must be in (0, 1]", self.ambiguity_ratio);
+        }
         let matcher = parse_matcher(&self.matcher)?;
         let opts = |ksi: bool| {
             let mut o = QueryOptions {
@@ -415,6 +437,8 @@ impl QueryArgs {
                 matcher_model: self.matcher_model.clone(),
                 extractor_model: self.extractor_model.clone(),
                 frames: self.frames,
+                place_radius_m: self.place_radius,
+                ambiguity_ratio: self.ambiguity_ratio,
                 progress: !self.quiet,
                 ..QueryOptions::default()
             };

@@ -121,6 +121,10 @@ pub struct LocRow {
     pub queries: usize,
     /// Localised queries.
     pub localised: usize,
+    /// Queries reported ambiguous (two places fit; no pose).
+    pub ambiguous: usize,
+    /// Localised queries more than 2 m from GT: confident wrong poses.
+    pub wrong_2m: usize,
     /// Median translation error over localised queries with GT, metres.
     pub median_t_m: Option<f64>,
     /// Median rotation error over localised queries with GT, degrees.
@@ -145,6 +149,8 @@ fn row(config: &str, group: &str, rs: &[(&QueryResult, &QueryScore)]) -> LocRow 
         group: group.to_string(),
         queries: rs.len(),
         localised: rs.iter().filter(|r| r.0.status == QueryStatus::Localised).count(),
+        ambiguous: rs.iter().filter(|r| r.0.status == QueryStatus::Ambiguous).count(),
+        wrong_2m: rs.iter().filter(|r| r.0.status == QueryStatus::Localised && r.1.t_err_m.is_some_and(|e| e > 2.0)).count(),
         median_t_m: median(&mut t),
         median_r_deg: median(&mut rot),
         recall,
@@ -174,16 +180,18 @@ pub fn loc_rows(config: &str, results: &[QueryResult], scores: &[QueryScore]) ->
 /// The table as Markdown.
 pub fn loc_markdown(rows: &[LocRow]) -> String {
     let mut s = String::from(
-        "| config | lane | queries | localised | median t (m) | median R (deg) | R@0.5m | R@1m | R@5m | nearest trunk right | median ms |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| config | lane | queries | localised | ambiguous | localised > 2 m off | median t (m) | median R (deg) | R@0.5m | R@1m | R@5m | nearest trunk right | median ms |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.0} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.0} |\n",
             r.config,
             r.group,
             r.queries,
             r.localised,
+            r.ambiguous,
+            r.wrong_2m,
             f(r.median_t_m, 3),
             f(r.median_r_deg, 2),
             100.0 * r.recall[0],
@@ -227,6 +235,8 @@ mod tests {
             time_ms: 10.0,
             stages_ms: Default::default(),
             pose: None,
+            confidence: None,
+            hypotheses: vec![],
             semantic: None,
             inlier_pairs: vec![],
             world_from_camera: t.map(|v| Pose::from_parts(Translation3::new(v, 0.0, 0.0), UnitQuaternion::identity())),
@@ -250,7 +260,9 @@ mod tests {
         let all = &rows[2];
         assert_eq!(all.group, "all");
         assert!((all.recall[2] - 0.75).abs() < 1e-12);
-        assert!(loc_markdown(&rows).contains("| c | rows 1-2 | 1 | 1 | 3.000 |"));
+        // The 3 m query is localised but more than 2 m off: a confident wrong pose, counted.
+        assert_eq!((rows[1].wrong_2m, all.wrong_2m, all.ambiguous), (1, 1, 0));
+        assert!(loc_markdown(&rows).contains("| c | rows 1-2 | 1 | 1 | 0 | 1 | 3.000 |"), "{}", loc_markdown(&rows));
         let curve = recall_curve(&sc, 5.0, 10);
         assert_eq!(curve.first().unwrap().1, 0.0);
         assert!((curve.last().unwrap().1 - 0.75).abs() < 1e-12);

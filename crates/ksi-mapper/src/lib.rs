@@ -34,7 +34,7 @@ pub use ksi_extract::{ExtractOptions, Extractor, FeatureKind, ImageFeatures, Ksi
 pub use masks::{AnnotationMasks, MaskSource, NoMasks};
 pub use pairs::{PairOptions, pairs_from_poses};
 pub use query::{
-    LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_each, localise_frame,
+    Hypothesis, LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_each, localise_frame,
     localise_session, localise_with, localised_poses, query_log,
 };
 pub use tracks::UnionFind;

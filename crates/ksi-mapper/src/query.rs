@@ -9,6 +9,14 @@
 //! RANSAC (`ksi_geom::pnp_ransac`). A query that fails gets status `failed` with the reason and
 //! NO pose: there is no fallback to the retrieved image's pose.
 //!
+//! **Places compete.** On a repeating row, retrieval returns images of several places (the same
+//! posts and trunks every few metres). The retrieved images are grouped into places (map centres
+//! chained within [`QueryOptions::place_radius_m`]) and PnP runs once per place, on that place's
+//! correspondences only. The pose with the most inliers wins; its confidence is `1 - second /
+//! best`, where `second` is the inlier count of the best pose more than
+//! [`QueryOptions::place_radius_m`] from it. When `second >= ambiguity_ratio * best` the query is
+//! `ambiguous`: no pose, both hypotheses in the log (a robot must not act on either).
+//!
 //! The pose prior `gps` is synthetic: the GT camera centre plus isotropic horizontal Gaussian
 //! noise of `sigma` metres (seeded), standing in for a GNSS fix.
 
@@ -70,6 +78,12 @@ pub struct QueryOptions {
     pub pnp: PnpOptions,
     /// Use at most this many frames (0 = all).
     pub frames: usize,
+    /// Retrieved map images whose centres chain within this distance are one place, metres;
+    /// poses further apart are distinct hypotheses.
+    pub place_radius_m: f64,
+    /// A query whose second-best distinct place has at least this share of the best one's
+    /// inliers is `ambiguous`.
+    pub ambiguity_ratio: f64,
     /// Progress bar on stderr.
     pub progress: bool,
 }
@@ -87,6 +101,8 @@ impl Default for QueryOptions {
             extractor_model: None,
             pnp: PnpOptions::default(),
             frames: 0,
+            place_radius_m: 3.0,
+            ambiguity_ratio: 0.8,
             progress: false,
         }
     }
@@ -100,6 +116,19 @@ pub enum QueryStatus {
     Localised,
     /// No pose (see the reason).
     Failed,
+    /// Two distinct places fit about equally well: no pose (see `hypotheses`).
+    Ambiguous,
+}
+
+/// One place's PnP answer to a query.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hypothesis {
+    /// world_from_camera `[tx, ty, tz, qx, qy, qz, qw]`.
+    pub pose: [f64; 7],
+    /// PnP inliers.
+    pub inliers: usize,
+    /// The place's retrieved map images.
+    pub images: Vec<String>,
 }
 
 /// Which trunk a localised query is next to (from the map's labelled points; checked against
@@ -141,6 +170,13 @@ pub struct QueryResult {
     pub pose: Option<[f64; 7]>,
     /// Semantic answer.
     pub semantic: Option<SemanticAnswer>,
+    /// `1 - second / best` inliers of the best distinct other place (1 when no other place
+    /// gave a pose; `null` when no place did).
+    #[serde(default)]
+    pub confidence: Option<f64>,
+    /// The PnP answer of every retrieved place, most inliers first.
+    #[serde(default)]
+    pub hypotheses: Vec<Hypothesis>,
     /// Inlier correspondences: (query pixel, map image index, map pixel), for the match figure.
     #[serde(skip)]
     pub inlier_pairs: Vec<(Point2<f64>, usize, Point2<f64>)>,
@@ -520,11 +556,18 @@ impl<'a> Localiser<'a> {
         stages.features = lap();
         let retrieved = self.map.retrieve(&f.plain, prior, self.opts.top_k)?;
         stages.retrieval = lap();
-        let corr = self.correspondences(&f.keypoints, desc, &retrieved, &frame.image)?;
-        stages.matching = lap();
-        let pixels: Vec<Point2<f64>> = corr.iter().map(|c| pixels_of(&f.keypoints, c.query)).collect();
-        let pnp = self.solve(&corr, &pixels);
-        stages.pnp = lap();
+        // One PnP per place: correspondences of a place's images only.
+        let places = self.places(&retrieved);
+        let mut tried = Vec::with_capacity(places.len());
+        for place in &places {
+            let corr = self.correspondences(&f.keypoints, desc, place, &frame.image)?;
+            stages.matching += lap();
+            let pixels: Vec<Point2<f64>> = corr.iter().map(|c| pixels_of(&f.keypoints, c.query)).collect();
+            let pnp = self.solve(&corr, &pixels);
+            stages.pnp += lap();
+            tried.push((place, corr, pixels, pnp));
+        }
+        let matches = tried.iter().map(|t| t.1.len()).max().unwrap_or(0);
         let mut r = QueryResult {
             frame: i,
             image: frame.image.clone(),
@@ -533,34 +576,94 @@ impl<'a> Localiser<'a> {
             reason: None,
             retrieved: retrieved.iter().map(|&k| self.map.images[k].name.clone()).collect(),
             keypoints: f.keypoints.len(),
-            matches: corr.len(),
+            matches,
             inliers: 0,
             time_ms: t.elapsed().as_secs_f64() * 1000.0,
             stages_ms: stages,
             pose: None,
+            confidence: None,
+            hypotheses: Vec::new(),
             semantic: None,
             inlier_pairs: Vec::new(),
             world_from_camera: None,
         };
-        match pnp {
-            Err(e) => r.reason = Some(e),
-            Ok(p) => {
-                r.status = QueryStatus::Localised;
-                r.inliers = p.num_inliers;
-                r.pose = Some(pose7(&p.world_from_camera));
-                r.world_from_camera = Some(p.world_from_camera);
-                r.inlier_pairs = corr
-                    .iter()
-                    .zip(&pixels)
-                    .zip(&p.inliers)
-                    .filter(|(_, ok)| **ok)
-                    .map(|((c, px), _)| (*px, c.image, self.map.images[c.image].keypoints[c.keypoint as usize]))
-                    .collect();
-                let near = self.map.nearest_trunk(&Point3::from(p.world_from_camera.translation.vector));
-                r.semantic = Some(SemanticAnswer { trunk_track: near.map(|n| n.0), distance_m: near.map(|n| n.1) });
-            }
+        let mut solved: Vec<_> = tried.iter().filter_map(|(place, corr, px, p)| p.as_ref().ok().map(|p| (*place, corr, px, p))).collect();
+        solved.sort_by_key(|s| std::cmp::Reverse(s.3.num_inliers));
+        r.hypotheses = solved
+            .iter()
+            .map(|(place, _, _, p)| Hypothesis {
+                pose: pose7(&p.world_from_camera),
+                inliers: p.num_inliers,
+                images: place.iter().map(|&k| self.map.images[k].name.clone()).collect(),
+            })
+            .collect();
+        let Some(&(_, corr, pixels, best)) = solved.first() else {
+            // No place gave a pose: the reason of the place with the most correspondences.
+            r.reason = tried.iter().max_by_key(|t| t.1.len()).and_then(|t| t.3.as_ref().err().cloned());
+            return Ok(r);
+        };
+        let centre = |p: &Pose| Point3::from(p.translation.vector);
+        let c0 = centre(&best.world_from_camera);
+        let second = solved.iter().skip(1).find(|s| (centre(&s.3.world_from_camera) - c0).norm() > self.opts.place_radius_m).map(|s| s.3);
+        r.inliers = best.num_inliers;
+        r.confidence = Some(1.0 - second.map_or(0, |s| s.num_inliers) as f64 / best.num_inliers.max(1) as f64);
+        if let Some(s2) = second
+            && s2.num_inliers as f64 >= self.opts.ambiguity_ratio * best.num_inliers as f64
+        {
+            r.status = QueryStatus::Ambiguous;
+            let at = |p: &Pose| format!("({:.1}, {:.1})", p.translation.vector.x, p.translation.vector.y);
+            r.reason = Some(format!(
+                "two places fit: {} inliers at {}, {} inliers at {}",
+                best.num_inliers,
+                at(&best.world_from_camera),
+                s2.num_inliers,
+                at(&s2.world_from_camera)
+            ));
+            return Ok(r);
         }
+        r.status = QueryStatus::Localised;
+        r.pose = Some(pose7(&best.world_from_camera));
+        r.world_from_camera = Some(best.world_from_camera);
+        r.inlier_pairs = corr
+            .iter()
+            .zip(pixels)
+            .zip(&best.inliers)
+            .filter(|(_, ok)| **ok)
+            .map(|((c, px), _)| (*px, c.image, self.map.images[c.image].keypoints[c.keypoint as usize]))
+            .collect();
+        let near = self.map.nearest_trunk(&c0);
+        r.semantic = Some(SemanticAnswer { trunk_track: near.map(|n| n.0), distance_m: near.map(|n| n.1) });
         Ok(r)
+    }
+
+    /// The retrieved images grouped into places: single-linkage chains of map centres within
+    /// `place_radius_m`, in retrieval order (the best-ranked image's place first).
+    fn places(&self, retrieved: &[usize]) -> Vec<Vec<usize>> {
+        let centre = |k: usize| self.map.images[k].pose.translation.vector;
+        let mut label: Vec<Option<usize>> = vec![None; retrieved.len()];
+        let mut out: Vec<Vec<usize>> = Vec::new();
+        for a in 0..retrieved.len() {
+            if label[a].is_some() {
+                continue;
+            }
+            let id = out.len();
+            label[a] = Some(id);
+            let mut members = vec![a];
+            let mut k = 0;
+            while k < members.len() {
+                let m = members[k];
+                for b in 0..retrieved.len() {
+                    if label[b].is_none() && (centre(retrieved[b]) - centre(retrieved[m])).norm() <= self.opts.place_radius_m {
+                        label[b] = Some(id);
+                        members.push(b);
+                    }
+                }
+                k += 1;
+            }
+            members.sort_unstable();
+            out.push(members.into_iter().map(|k| retrieved[k]).collect());
+        }
+        out
     }
 
     /// 2D-3D correspondences: the query matched against each retrieved image's keypoints that

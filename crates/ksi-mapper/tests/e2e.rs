@@ -133,7 +133,9 @@ fn september_localises_against_a_march_map_and_failures_are_explicit() {
         for r in &results {
             match r.status {
                 QueryStatus::Localised => assert!(r.pose.is_some() && r.reason.is_none() && r.inliers >= 12 && r.semantic.is_some()),
-                QueryStatus::Failed => assert!(r.pose.is_none() && r.world_from_camera.is_none() && r.reason.is_some(), "{r:?}"),
+                QueryStatus::Failed | QueryStatus::Ambiguous => {
+                    assert!(r.pose.is_none() && r.world_from_camera.is_none() && r.reason.is_some(), "{r:?}")
+                }
             }
             assert!(!r.retrieved.is_empty() && r.retrieved.len() <= 5);
         }
@@ -306,4 +308,93 @@ fn sift_settings_are_stored_in_the_map_and_used_by_queries() {
     .to_string();
     assert!(e.contains("first octave"), "{e}");
     assert!(!fresh.exists(), "no map file for refused options");
+}
+
+/// Copies every image, point and the vocabulary of `src` into a new map at `dst` twice: as they
+/// are and moved by `shift` (world metres): a perfectly periodic row, where each place has an
+/// identical twin `shift` away.
+fn periodic_copy(src: &Path, dst: &Path, shift: nalgebra::Vector3<f64>) {
+    let a = MapDb::open_read_only(src).expect("open");
+    let mut b = MapDb::create(dst, a.meta()).expect("create");
+    let cam = b.add_camera(&a.cameras().expect("cams")[0].1).expect("camera");
+    let mut ids = std::collections::HashMap::new();
+    let images = a.images().expect("images");
+    for (copy, offset) in [("", nalgebra::Vector3::zeros()), ("twin/", shift)] {
+        for im in &images {
+            let mut rec = im.record.clone();
+            rec.name = format!("{copy}{}", rec.name);
+            rec.camera = cam;
+            rec.world_from_camera.translation.vector += offset;
+            let plain = a.descriptors(im.id, false).expect("plain").expect("plain");
+            let enr = a.descriptors(im.id, true).expect("enriched");
+            let id = b.add_image(&rec, &a.keypoints(im.id).expect("kps"), &plain, enr.as_ref()).expect("add");
+            ids.insert((copy, im.id), id);
+        }
+    }
+    let mut points = Vec::new();
+    for (copy, offset) in [("", nalgebra::Vector3::zeros()), ("twin/", shift)] {
+        for p in a.points3d().expect("points") {
+            let mut r = p.record.clone();
+            r.xyz += offset;
+            for o in &mut r.observations {
+                o.image = ids[&(copy, o.image)];
+            }
+            points.push(r);
+        }
+    }
+    b.add_points(&points).expect("points");
+    let vocab = a.vocabulary().expect("vocab").expect("the map has a vocabulary");
+    let globals = a.global_descriptors().expect("globals");
+    let ids = &ids;
+    let both: Vec<_> = ["", "twin/"].iter().flat_map(|c| globals.iter().map(move |(id, g)| (ids[&(*c, *id)], g.clone()))).collect();
+    b.set_vocabulary(&vocab, &both).expect("vocabulary");
+}
+
+/// On a periodic row, a single frame cannot tell a place from its twin: PnP finds a pose at
+/// both places with about as many inliers, and the query is reported ambiguous with both
+/// hypotheses instead of a confident pose that is wrong half the time. The same queries against
+/// the map without twins are localised with full confidence.
+#[test]
+fn a_query_on_a_periodic_row_is_ambiguous_not_a_confident_wrong_pose() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March], 12);
+    let map = tmp.path().join("march.map.sqlite");
+    ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
+    let twin = tmp.path().join("periodic.map.sqlite");
+    let shift = nalgebra::Vector3::new(0.0, 20.0, 0.0);
+    periodic_copy(&map, &twin, shift);
+    let session = Session::open(&sessions[0]).expect("session");
+    let gt = session.read_poses().expect("poses").expect("gt");
+    let opts = QueryOptions { top_k: 6, frames: 12, ..QueryOptions::default() };
+    let single = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, &opts).expect("single map");
+    let localised: Vec<_> = single.iter().filter(|r| r.status == QueryStatus::Localised).collect();
+    assert!(localised.len() >= 10, "{:?}", single.iter().map(|r| &r.reason).collect::<Vec<_>>());
+    assert!(localised.iter().all(|r| r.confidence == Some(1.0) && r.hypotheses.len() == 1), "one place, full confidence");
+    let periodic = ksi_mapper::localise_session(&sessions[0], &twin, &AnnotationMasks, &opts).expect("periodic map");
+    let mut ambiguous = 0;
+    for r in &periodic {
+        let c = gt[r.frame].world_from_camera.translation.vector;
+        let near = |h: &ksi_mapper::Hypothesis, at: nalgebra::Vector3<f64>| {
+            (nalgebra::Vector3::new(h.pose[0], h.pose[1], h.pose[2]) - at).norm() < 0.5
+        };
+        match r.status {
+            QueryStatus::Ambiguous => {
+                ambiguous += 1;
+                assert!(r.pose.is_none() && r.world_from_camera.is_none() && r.semantic.is_none(), "{r:?}");
+                assert!(r.confidence.is_some_and(|c| c <= 0.2), "{:?}", r.confidence);
+                assert!(r.reason.as_deref().is_some_and(|m| m.contains("two places")), "{:?}", r.reason);
+                // Both hypotheses are kept: the true place and its twin.
+                assert!(r.hypotheses.iter().any(|h| near(h, c)) && r.hypotheses.iter().any(|h| near(h, c + shift)), "{:?}", r.hypotheses);
+            }
+            // Never a confident pose at the twin.
+            QueryStatus::Localised => panic!("frame {}: localised on a periodic row: {r:?}", r.frame),
+            QueryStatus::Failed => {}
+        }
+    }
+    assert!(ambiguous >= 10, "{ambiguous}/12 ambiguous");
+    // The log keeps the hypotheses and --resume reads them back.
+    let line = ksi_mapper::query_log(&periodic[..1]);
+    let back = ksi_mapper::QueryResult::from_log_line(line.trim()).expect("log line");
+    assert_eq!(back.status, periodic[0].status);
+    assert_eq!(back.hypotheses, periodic[0].hypotheses);
 }

@@ -273,6 +273,11 @@ pub struct QueryArgs {
     /// every 10 queries, so a killed run loses at most the query it was on).
     #[arg(long)]
     pub resume: bool,
+    /// Sequence mode: after the single-frame queries, fuse consecutive frames through the
+    /// session's odometry (odometry.tum): ambiguous queries resolved, unconfirmed single-frame
+    /// poses rejected, short gaps bridged. The table gets a sequence row per configuration.
+    #[arg(long)]
+    pub sequence: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -355,6 +360,14 @@ pub fn config_label(ksi: bool, prior: Prior) -> String {
 /// One human-readable line per query: status, retrieved images, inliers, time, semantic answer
 /// (with its GT score when there is one).
 pub fn query_line(r: &QueryResult, score: Option<&QueryScore>) -> String {
+    let line = query_line_single(r, score);
+    match &r.sequence {
+        Some(n) => format!("{line} [sequence: {}; single frame {:?}]", n.verdict, n.single_status),
+        None => line,
+    }
+}
+
+fn query_line_single(r: &QueryResult, score: Option<&QueryScore>) -> String {
     let retrieved = r.retrieved.join(",");
     match r.status {
         QueryStatus::Localised => {
@@ -467,6 +480,17 @@ impl QueryArgs {
                 self.session.display()
             );
         }
+        let odometry = if self.sequence {
+            let o = session.read_odometry().with_context(ctx)?;
+            Some(o.with_context(|| {
+                format!(
+                    "--sequence needs the session's odometry: {} is missing (one odom_from_camera pose per frame, TUM)",
+                    session.odometry_path().display()
+                )
+            })?)
+        } else {
+            None
+        };
         let map = {
             let db = MapDb::open_read_only(&self.map).with_context(ctx)?;
             ksi_mapper::LocalisedMap::load(&db, main_ksi).with_context(ctx)?
@@ -501,6 +525,13 @@ impl QueryArgs {
         drop(file);
         results.sort_by_key(|r| r.frame);
         let gt = session.read_poses().with_context(ctx)?;
+        let seq_opts = ksi_mapper::SequenceOptions::default();
+        // With --sequence the single-frame results stay for the table; the outputs are the
+        // sequence's.
+        let single = results.clone();
+        if let Some(o) = &odometry {
+            results = ksi_mapper::localise_sequence(&results, o, &map, &seq_opts).with_context(ctx)?;
+        }
         let scores = score_queries(&results, gt.as_deref(), world.as_ref());
         // The finished log carries the GT scores where the session has GT.
         ksi_core::io::write_atomic(&log, scored_query_log(&results, &scores).as_bytes())?;
@@ -526,11 +557,25 @@ impl QueryArgs {
         }
         let has_gt = scores.iter().any(|r| r.t_err_m.is_some()) || has_poses(&self.session);
         if has_gt {
-            let mut rows = loc_rows(&config_label(main_ksi, prior), &results, &scores);
+            let rows_of = |label: String, single: &[QueryResult], seq: Option<&[QueryResult]>| {
+                let mut rows = loc_rows(&label, single, &score_queries(single, gt.as_deref(), world.as_ref()));
+                if let Some(seq) = seq {
+                    rows.extend(loc_rows(&format!("{label}, sequence"), seq, &score_queries(seq, gt.as_deref(), world.as_ref())));
+                }
+                rows
+            };
+            let mut rows = rows_of(config_label(main_ksi, prior), &single, odometry.is_some().then_some(results.as_slice()));
             if self.compare {
-                let other = ksi_mapper::localise_session(&self.session, &self.map, &AnnotationMasks, &opts(!main_ksi)).with_context(ctx)?;
-                let other_scores = score_queries(&other, gt.as_deref(), world.as_ref());
-                let mut both = loc_rows(&config_label(!main_ksi, prior), &other, &other_scores);
+                let other_map = {
+                    let db = MapDb::open_read_only(&self.map).with_context(ctx)?;
+                    ksi_mapper::LocalisedMap::load(&db, !main_ksi).with_context(ctx)?
+                };
+                let other = ksi_mapper::localise_with(&session, &other_map, &AnnotationMasks, &opts(!main_ksi)).with_context(ctx)?;
+                let other_seq = match &odometry {
+                    Some(o) => Some(ksi_mapper::localise_sequence(&other, o, &other_map, &seq_opts).with_context(ctx)?),
+                    None => None,
+                };
+                let mut both = rows_of(config_label(!main_ksi, prior), &other, other_seq.as_deref());
                 if main_ksi {
                     both.extend(rows);
                     rows = both;

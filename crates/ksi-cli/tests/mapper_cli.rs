@@ -252,4 +252,30 @@ fn ksi_loc_streams_resumes_and_checks_its_inputs_first() {
     args.extend([os("--log"), other.into_os_string()]);
     let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
     assert!(!ok && err.contains("another session"), "{err}");
+
+    // Sequence mode: needs odometry.tum (named when missing), adds a sequence row to the table,
+    // and a resumed sequence run (from its own log, cut) gives the same poses.
+    std::fs::remove_file(bare.join("odometry.tum")).expect("rm odometry");
+    let (ok, _, err) = run(
+        env!("CARGO_BIN_EXE_ksi-loc"),
+        &[&os("query"), bare.as_os_str(), &os("--map"), map.as_os_str(), &os("--no-ksi"), &os("--sequence"), &os("--quiet")],
+    );
+    assert!(!ok && err.contains("odometry.tum") && err.contains("--sequence"), "{err}");
+    let seq = tmp.path().join("seq.tum");
+    let args = refs(&query(&seq, &["--sequence"]));
+    let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    assert!(out.contains("GPS prior 1 m, sequence | all | 10 |") && out.contains("[sequence: "), "{out}");
+    let seq_log = std::fs::read_to_string(tmp.path().join("seq.jsonl")).expect("log");
+    let seq_lines: Vec<&str> = seq_log.lines().collect();
+    std::fs::write(tmp.path().join("seqcut.jsonl"), format!("{}\n", seq_lines[..6].join("\n"))).expect("write");
+    let seqcut = tmp.path().join("seqcut.tum");
+    let args = refs(&query(&seqcut, &["--sequence", "--resume"]));
+    let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(ok && out.contains("resumed: 6 queries kept"), "{err}{out}");
+    let (a, b) = (ksi_core::pose::read_tum(&seq).expect("tum"), ksi_core::pose::read_tum(&seqcut).expect("tum"));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x.world_from_camera.translation.vector - y.world_from_camera.translation.vector).norm() < 1e-9);
+    }
 }

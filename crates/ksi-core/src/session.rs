@@ -4,6 +4,8 @@
 //! <session>/
 //!   session.json                 name, month, camera, source, frames (validated by schemas/session.schema.json)
 //!   poses.tum                    optional: world_from_camera per frame, same order and stamps as frames
+//!   odometry.tum                 optional: odom_from_camera per frame (wheel/visual odometry: drifts, so only
+//!                                its relative motion between frames is meaningful), same order and stamps
 //!   images/<stem>.png|jpg        RGB images
 //!   depth/<stem>.png             optional: 16-bit z-depth, millimetres, 0 = none
 //!   annotations/<stem>.json      optional: instances (validated by schemas/annotations.schema.json)
@@ -25,6 +27,8 @@ use crate::schema::{self, SchemaKind};
 pub const SESSION_FILE: &str = "session.json";
 /// File name of the trajectory.
 pub const POSES_FILE: &str = "poses.tum";
+/// File name of the odometry trajectory.
+pub const ODOMETRY_FILE: &str = "odometry.tum";
 /// Largest difference (s) between a frame's stamp and its poses.tum line.
 pub const STAMP_TOLERANCE: f64 = 1e-5;
 
@@ -198,6 +202,16 @@ impl Session {
         self.root.join(POSES_FILE)
     }
 
+    /// Path of the odometry file.
+    pub fn odometry_path(&self) -> PathBuf {
+        self.root.join(ODOMETRY_FILE)
+    }
+
+    /// Reads odometry.tum if present, checked like poses.tum (one line per frame, same stamps).
+    pub fn read_odometry(&self) -> Result<Option<Vec<StampedPose>>> {
+        self.read_trajectory(&self.odometry_path())
+    }
+
     /// Decodes frame `i`'s image, checking its size against the camera.
     pub fn read_image(&self, i: usize) -> Result<image::RgbImage> {
         let path = self.image_path(i);
@@ -237,7 +251,11 @@ impl Session {
 
     /// Reads poses.tum if present, checking that it has one line per frame with matching stamps.
     pub fn read_poses(&self) -> Result<Option<Vec<StampedPose>>> {
-        let path = self.poses_path();
+        self.read_trajectory(&self.poses_path())
+    }
+
+    fn read_trajectory(&self, path: &Path) -> Result<Option<Vec<StampedPose>>> {
+        let path = path.to_path_buf();
         if !path.exists() {
             return Ok(None);
         }

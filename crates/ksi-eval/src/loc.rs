@@ -237,6 +237,7 @@ mod tests {
             pose: None,
             confidence: None,
             hypotheses: vec![],
+            sequence: None,
             semantic: None,
             inlier_pairs: vec![],
             world_from_camera: t.map(|v| Pose::from_parts(Translation3::new(v, 0.0, 0.0), UnitQuaternion::identity())),

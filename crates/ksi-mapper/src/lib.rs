@@ -25,6 +25,7 @@ mod build;
 mod masks;
 mod pairs;
 mod query;
+mod sequence;
 pub mod stages;
 mod tracks;
 mod vocab;
@@ -37,6 +38,7 @@ pub use query::{
     Hypothesis, LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_each, localise_frame,
     localise_session, localise_with, localised_poses, query_log,
 };
+pub use sequence::{SequenceNote, SequenceOptions, localise_sequence};
 pub use tracks::UnionFind;
 pub use vocab::{VocabOptions, global_descriptor, learn_vocabulary};
 

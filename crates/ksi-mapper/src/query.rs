@@ -177,6 +177,9 @@ pub struct QueryResult {
     /// The PnP answer of every retrieved place, most inliers first.
     #[serde(default)]
     pub hypotheses: Vec<Hypothesis>,
+    /// With `--sequence`: the single-frame answer and what the sequence made of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sequence: Option<crate::sequence::SequenceNote>,
     /// Inlier correspondences: (query pixel, map image index, map pixel), for the match figure.
     #[serde(skip)]
     pub inlier_pairs: Vec<(Point2<f64>, usize, Point2<f64>)>,
@@ -206,6 +209,14 @@ impl QueryResult {
     /// inlier correspondences of the match figure are not in the log and stay empty.
     pub fn from_log_line(line: &str) -> std::result::Result<Self, String> {
         let mut r: QueryResult = serde_json::from_str(line).map_err(|e| e.to_string())?;
+        // A sequence-revised line gives back its single-frame answer (the sequence is re-run).
+        if let Some(n) = r.sequence.take() {
+            r.status = n.single_status;
+            r.pose = n.single_pose;
+            r.reason = n.single_reason;
+            r.semantic = n.single_semantic;
+            r.inliers = n.single_inliers;
+        }
         r.world_from_camera = match r.pose {
             Some([tx, ty, tz, qx, qy, qz, qw]) => {
                 let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
@@ -583,6 +594,7 @@ impl<'a> Localiser<'a> {
             pose: None,
             confidence: None,
             hypotheses: Vec::new(),
+            sequence: None,
             semantic: None,
             inlier_pairs: Vec::new(),
             world_from_camera: None,

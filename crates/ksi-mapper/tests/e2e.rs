@@ -310,17 +310,21 @@ fn sift_settings_are_stored_in_the_map_and_used_by_queries() {
     assert!(!fresh.exists(), "no map file for refused options");
 }
 
-/// Copies every image, point and the vocabulary of `src` into a new map at `dst` twice: as they
-/// are and moved by `shift` (world metres): a perfectly periodic row, where each place has an
-/// identical twin `shift` away.
-fn periodic_copy(src: &Path, dst: &Path, shift: nalgebra::Vector3<f64>) {
+/// Copies every image, point and the vocabulary of `src` into a new map at `dst`, and the images
+/// from the `twin_from`-th on (in name order) a second time, moved by `shift` (world metres): a
+/// periodic row, where each of those places has an identical twin `shift` away.
+fn periodic_copy(src: &Path, dst: &Path, shift: nalgebra::Vector3<f64>, twin_from: usize) {
     let a = MapDb::open_read_only(src).expect("open");
     let mut b = MapDb::create(dst, a.meta()).expect("create");
     let cam = b.add_camera(&a.cameras().expect("cams")[0].1).expect("camera");
     let mut ids = std::collections::HashMap::new();
-    let images = a.images().expect("images");
+    let mut images = a.images().expect("images");
+    images.sort_by(|x, y| x.record.name.cmp(&y.record.name));
     for (copy, offset) in [("", nalgebra::Vector3::zeros()), ("twin/", shift)] {
-        for im in &images {
+        for (k, im) in images.iter().enumerate() {
+            if copy == "twin/" && k < twin_from {
+                continue;
+            }
             let mut rec = im.record.clone();
             rec.name = format!("{copy}{}", rec.name);
             rec.camera = cam;
@@ -336,17 +340,21 @@ fn periodic_copy(src: &Path, dst: &Path, shift: nalgebra::Vector3<f64>) {
         for p in a.points3d().expect("points") {
             let mut r = p.record.clone();
             r.xyz += offset;
+            r.observations.retain(|o| ids.contains_key(&(copy, o.image)));
             for o in &mut r.observations {
                 o.image = ids[&(copy, o.image)];
             }
-            points.push(r);
+            if r.observations.len() >= 2 {
+                points.push(r);
+            }
         }
     }
     b.add_points(&points).expect("points");
     let vocab = a.vocabulary().expect("vocab").expect("the map has a vocabulary");
     let globals = a.global_descriptors().expect("globals");
     let ids = &ids;
-    let both: Vec<_> = ["", "twin/"].iter().flat_map(|c| globals.iter().map(move |(id, g)| (ids[&(*c, *id)], g.clone()))).collect();
+    let both: Vec<_> =
+        ["", "twin/"].iter().flat_map(|c| globals.iter().filter_map(move |(id, g)| ids.get(&(*c, *id)).map(|n| (*n, g.clone())))).collect();
     b.set_vocabulary(&vocab, &both).expect("vocabulary");
 }
 
@@ -362,7 +370,7 @@ fn a_query_on_a_periodic_row_is_ambiguous_not_a_confident_wrong_pose() {
     ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
     let twin = tmp.path().join("periodic.map.sqlite");
     let shift = nalgebra::Vector3::new(0.0, 20.0, 0.0);
-    periodic_copy(&map, &twin, shift);
+    periodic_copy(&map, &twin, shift, 0);
     let session = Session::open(&sessions[0]).expect("session");
     let gt = session.read_poses().expect("poses").expect("gt");
     let opts = QueryOptions { top_k: 6, frames: 12, ..QueryOptions::default() };
@@ -397,4 +405,53 @@ fn a_query_on_a_periodic_row_is_ambiguous_not_a_confident_wrong_pose() {
     let back = ksi_mapper::QueryResult::from_log_line(line.trim()).expect("log line");
     assert_eq!(back.status, periodic[0].status);
     assert_eq!(back.hypotheses, periodic[0].hypotheses);
+}
+
+/// A row repeated over half the drive: the single-frame queries there are ambiguous, but the
+/// sequence carries the place through the odometry from the frames where the row is not
+/// repeated, and every frame is localised at its true place.
+#[test]
+fn sequence_mode_resolves_the_periodic_half_of_the_row() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let sessions = world(tmp.path(), vec![Month::March], 12);
+    let map = tmp.path().join("march.map.sqlite");
+    ksi_mapper::build_map(&sessions[0], &map, &AnnotationMasks, &small_build()).expect("build");
+    let twin = tmp.path().join("periodic.map.sqlite");
+    periodic_copy(&map, &twin, nalgebra::Vector3::new(0.0, 20.0, 0.0), 6);
+    let session = Session::open(&sessions[0]).expect("session");
+    let gt = session.read_poses().expect("poses").expect("gt");
+    let odometry = session.read_odometry().expect("odometry").expect("ksi sim writes odometry.tum");
+    let opts = QueryOptions { top_k: 6, frames: 12, ..QueryOptions::default() };
+    let db = MapDb::open_read_only(&twin).expect("open");
+    let lmap = ksi_mapper::LocalisedMap::load(&db, false).expect("load");
+    let single = ksi_mapper::localise_with(&session, &lmap, &AnnotationMasks, &opts).expect("single");
+    let err = |r: &ksi_mapper::QueryResult| {
+        r.world_from_camera.map(|p| (p.translation.vector - gt[r.frame].world_from_camera.translation.vector).norm())
+    };
+    let ambiguous = single.iter().filter(|r| r.status == QueryStatus::Ambiguous).count();
+    assert!(ambiguous >= 4, "single frame: {ambiguous}/12 ambiguous: {:?}", single.iter().map(|r| r.status).collect::<Vec<_>>());
+    let seq = ksi_mapper::localise_sequence(&single, &odometry, &lmap, &ksi_mapper::SequenceOptions::default()).expect("sequence");
+    assert_eq!(seq.len(), 12);
+    for r in &seq {
+        assert_eq!(r.status, QueryStatus::Localised, "frame {}: {:?} ({:?})", r.frame, r.reason, r.sequence);
+        let e = err(r).expect("pose");
+        assert!(e < 0.5, "frame {}: {e:.2} m from GT ({:?})", r.frame, r.sequence);
+        assert!(r.sequence.is_some());
+    }
+    // The log of the sequence gives back the single-frame answers (what --resume re-runs).
+    for (a, b) in single.iter().zip(&seq) {
+        let back = ksi_mapper::QueryResult::from_log_line(ksi_mapper::query_log(std::slice::from_ref(b)).trim()).expect("line");
+        assert_eq!((back.status, back.pose, back.inliers), (a.status, a.pose, a.inliers));
+    }
+    // A wrong single-frame pose is rejected: move one frame's only hypothesis 6 m away.
+    let mut bad = single.clone();
+    let k = 3;
+    bad[k].status = QueryStatus::Localised;
+    bad[k].hypotheses.truncate(1);
+    bad[k].hypotheses[0].pose[1] += 6.0;
+    bad[k].pose = Some(bad[k].hypotheses[0].pose);
+    let seq = ksi_mapper::localise_sequence(&bad, &odometry, &lmap, &ksi_mapper::SequenceOptions::default()).expect("sequence");
+    let e = err(&seq[k]);
+    assert!(e.is_some_and(|e| e < 0.5), "frame {k} must be bridged by odometry, not kept 6 m off: {:?} {:?}", e, seq[k].sequence);
+    assert_eq!(seq[k].sequence.as_ref().map(|n| n.verdict.as_str()), Some("odometry"));
 }

@@ -376,6 +376,9 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     // Poses first, manifest last: a session.json only exists for a complete session.
     let poses = path::stamped(&frames);
     ksi_core::pose::write_tum(&dir.join(ksi_core::session::POSES_FILE), &poses)?;
+    // Wheel odometry with drift: what a robot's sequence localisation gets instead of GT.
+    let odometry = path::odometry(&poses, config.seed.wrapping_mul(31).wrapping_add(month.number() as u64));
+    ksi_core::pose::write_tum(&dir.join(ksi_core::session::ODOMETRY_FILE), &odometry)?;
     Session::create(dir, meta)?;
     Ok(frames.len())
 }

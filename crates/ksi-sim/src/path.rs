@@ -128,9 +128,61 @@ pub fn stamped(frames: &[PathFrame]) -> Vec<StampedPose> {
     frames.iter().map(|f| StampedPose { timestamp: f.timestamp, world_from_camera: f.world_from_camera }).collect()
 }
 
+/// Wheel odometry of a month's drive: the GT motion between consecutive frames with the errors
+/// of a wheeled robot (a 1.5 % scale bias plus 1 % noise on each step's distance; heading drift
+/// of 0.05 deg/m bias plus 0.3 deg/sqrt(m) noise about the vertical), integrated from the
+/// identity (the odometry frame is not the world frame: only relative motion is meaningful).
+/// Seeded by `seed`, so every month drifts differently.
+pub fn odometry(poses: &[StampedPose], seed: u64) -> Vec<StampedPose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0d0e_7e11);
+    let mut gauss = move || {
+        let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+        let u2: f64 = rng.random_range(0.0..1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let mut odom = Pose::identity();
+    let mut out = Vec::with_capacity(poses.len());
+    for (k, p) in poses.iter().enumerate() {
+        if k > 0 {
+            let prev = &poses[k - 1].world_from_camera;
+            let rel = prev.inverse() * p.world_from_camera;
+            let d = rel.translation.vector.norm();
+            // The world's vertical in the previous camera's frame.
+            let up = prev.rotation.inverse() * Vector3::z();
+            let yaw = (0.05 * d + 0.3 * d.sqrt() * gauss()).to_radians();
+            let turn = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(up), yaw);
+            let scale = 1.015 + 0.01 * gauss();
+            let noisy = Isometry3::from_parts(Translation3::from(turn * rel.translation.vector * scale), turn * rel.rotation);
+            odom *= noisy;
+        }
+        out.push(StampedPose { timestamp: p.timestamp, world_from_camera: odom });
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn odometry_follows_the_motion_and_drifts() {
+        let cfg = SimConfig { max_frames: 200, frame_spacing: 0.5, ..SimConfig::default() };
+        let gt = stamped(&month_path(&cfg, Month::March));
+        let odo = odometry(&gt, 7);
+        assert_eq!(odo.len(), gt.len());
+        assert_eq!(odo[0].world_from_camera, Pose::identity());
+        // Step lengths within a few per cent, but the integrated trajectory drifts away.
+        for k in 1..gt.len() {
+            let g = (gt[k - 1].world_from_camera.inverse() * gt[k].world_from_camera).translation.vector.norm();
+            let o = (odo[k - 1].world_from_camera.inverse() * odo[k].world_from_camera).translation.vector.norm();
+            assert!((o / g - 1.015).abs() < 0.05, "step {k}: {o} vs {g}");
+        }
+        let align = gt[0].world_from_camera;
+        let end = |p: &Pose| p.translation.vector;
+        let drift = (end(&(align * odo.last().expect("odo").world_from_camera)) - end(&gt.last().expect("gt").world_from_camera)).norm();
+        assert!(drift > 0.3 && drift < 15.0, "drift after {} frames: {drift:.2} m", gt.len());
+        assert_ne!(odometry(&gt, 8)[50].world_from_camera, odo[50].world_from_camera, "seeded per month");
+    }
 
     #[test]
     fn loop_is_continuous_and_about_150_m() {

@@ -227,7 +227,8 @@ pub struct QueryArgs {
     /// main run's).
     #[arg(long)]
     pub compare: bool,
-    /// Retrieval prior: `none` (bag of words) or `gps` (synthetic: GT centre + noise).
+    /// Retrieval prior: `none` (bag of words), `gnss` (the session's gnss.csv, as on a robot) or
+    /// `gps` (synthetic: GT centre + noise, for reproducing older tables).
     #[arg(long, default_value = "none")]
     pub prior: String,
     /// Standard deviation of the synthetic GPS noise per horizontal axis, metres.
@@ -353,6 +354,7 @@ pub fn config_label(ksi: bool, prior: Prior) -> String {
         match prior {
             Prior::None => ", BoW retrieval".to_string(),
             Prior::Gps { sigma_m, .. } => format!(", GPS prior {sigma_m} m"),
+            Prior::Gnss => ", session GNSS prior".to_string(),
         }
     )
 }
@@ -419,7 +421,8 @@ impl QueryArgs {
                 }
                 Prior::Gps { sigma_m: self.gps_sigma, seed: self.seed }
             }
-            other => bail!("--prior `{other}`: expected none or gps"),
+            "gnss" => Prior::Gnss,
+            other => bail!("--prior `{other}`: expected none, gnss or gps"),
         })
     }
 

@@ -261,6 +261,18 @@ fn ksi_loc_streams_resumes_and_checks_its_inputs_first() {
         &[&os("query"), bare.as_os_str(), &os("--map"), map.as_os_str(), &os("--no-ksi"), &os("--sequence"), &os("--quiet")],
     );
     assert!(!ok && err.contains("odometry.tum") && err.contains("--sequence"), "{err}");
+    // The session's own GNSS as the prior: named when missing, used when there.
+    std::fs::remove_file(bare.join("gnss.csv")).expect("rm gnss");
+    let (ok, _, err) = run(
+        env!("CARGO_BIN_EXE_ksi-loc"),
+        &[&os("query"), bare.as_os_str(), &os("--map"), map.as_os_str(), &os("--no-ksi"), &os("--prior"), &os("gnss"), &os("--quiet")],
+    );
+    assert!(!ok && err.contains("gnss.csv") && err.contains("--prior gnss"), "{err}");
+    let mut args = vec![os("query"), september.clone().into_os_string(), os("--map"), map.clone().into_os_string()];
+    args.extend([os("--prior"), os("gnss"), os("--max-keypoints"), os("800"), os("--quiet"), os("--log")]);
+    args.push(tmp.path().join("gnss.jsonl").into_os_string());
+    let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());
+    assert!(ok && out.contains("session GNSS prior | all | 10 |"), "{err}{out}");
     let seq = tmp.path().join("seq.tum");
     let args = refs(&query(&seq, &["--sequence"]));
     let (ok, out, err) = run(env!("CARGO_BIN_EXE_ksi-loc"), &args.iter().map(|s| s.as_os_str()).collect::<Vec<_>>());

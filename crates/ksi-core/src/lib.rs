@@ -18,6 +18,7 @@
 
 pub mod camera;
 pub mod error;
+pub mod gnss;
 pub mod io;
 pub mod pose;
 pub mod progress;

@@ -4,6 +4,7 @@
 //! <session>/
 //!   session.json                 name, month, camera, source, frames (validated by schemas/session.schema.json)
 //!   poses.tum                    optional: world_from_camera per frame, same order and stamps as frames
+//!   gnss.csv                     optional: GNSS fixes in the world frame (`timestamp,x,y,z,sigma_m`, see [`crate::gnss`])
 //!   odometry.tum                 optional: odom_from_camera per frame (wheel/visual odometry: drifts, so only
 //!                                its relative motion between frames is meaningful), same order and stamps
 //!   images/<stem>.png|jpg        RGB images
@@ -27,6 +28,8 @@ use crate::schema::{self, SchemaKind};
 pub const SESSION_FILE: &str = "session.json";
 /// File name of the trajectory.
 pub const POSES_FILE: &str = "poses.tum";
+/// File name of the GNSS fixes.
+pub const GNSS_FILE: &str = "gnss.csv";
 /// File name of the odometry trajectory.
 pub const ODOMETRY_FILE: &str = "odometry.tum";
 /// Largest difference (s) between a frame's stamp and its poses.tum line.
@@ -205,6 +208,20 @@ impl Session {
     /// Path of the odometry file.
     pub fn odometry_path(&self) -> PathBuf {
         self.root.join(ODOMETRY_FILE)
+    }
+
+    /// Path of the GNSS file.
+    pub fn gnss_path(&self) -> PathBuf {
+        self.root.join(GNSS_FILE)
+    }
+
+    /// Reads gnss.csv if present.
+    pub fn read_gnss(&self) -> Result<Option<Vec<crate::gnss::GnssFix>>> {
+        let p = self.gnss_path();
+        if !p.exists() {
+            return Ok(None);
+        }
+        crate::gnss::read_gnss(&p).map(Some)
     }
 
     /// Reads odometry.tum if present, checked like poses.tum (one line per frame, same stamps).

@@ -46,6 +46,9 @@ use crate::{Extractor, FeatureKind, MaskSource, Result, SiftSettings, input};
 pub enum Prior {
     /// No prior: bag-of-words retrieval.
     None,
+    /// The session's own GNSS (`gnss.csv`, world frame): the fix nearest each frame's stamp
+    /// within 0.5 s; a frame without one (a dropout) falls back to bag-of-words retrieval.
+    Gnss,
     /// Synthetic GNSS: GT centre + horizontal Gaussian noise of `sigma_m` metres.
     Gps {
         /// Noise standard deviation per horizontal axis, metres.
@@ -267,7 +270,8 @@ pub struct LocalisedMap {
     pub labels: Vec<(Option<Class>, Option<u64>)>,
     vocab: Option<ksi_mapdb::Vocabulary>,
     globals: Vec<Vec<f32>>,
-    tree: ImmutableKdTree<f64, 3>,
+    /// Horizontal image centres (a GNSS prior's height is its least certain axis).
+    tree: ImmutableKdTree<f64, 2>,
     /// Trunk instances: (track id, centroid).
     trunks: Vec<(u64, Point3<f64>)>,
     /// Feature type of the map.
@@ -345,7 +349,7 @@ impl LocalisedMap {
                 globals[k] = g;
             }
         }
-        let centres: Vec<[f64; 3]> = images.iter().map(|m| m.pose.translation.vector.into()).collect();
+        let centres: Vec<[f64; 2]> = images.iter().map(|m| [m.pose.translation.vector.x, m.pose.translation.vector.y]).collect();
         let tree = ImmutableKdTree::new_from_slice(&centres).map_err(|e| input(format!("{path}: k-d tree of image centres: {e:?}")))?;
         let mut acc: HashMap<u64, (nalgebra::Vector3<f64>, usize)> = HashMap::new();
         for p in &points {
@@ -394,7 +398,7 @@ impl LocalisedMap {
             let n = NonZeroUsize::new(k).unwrap_or(NonZeroUsize::MIN);
             return Ok(self
                 .tree
-                .query(&[c.x, c.y, c.z])
+                .query(&[c.x, c.y])
                 .nearest_n::<SquaredEuclidean<f64>>(n)
                 .execute()
                 .into_iter()
@@ -450,11 +454,15 @@ pub fn localise_each(
     sink: &mut dyn FnMut(QueryResult) -> Result<()>,
 ) -> Result<()> {
     let gt = check_query_inputs(session, map, opts)?;
+    let fixes = match opts.prior {
+        Prior::Gnss => session.read_gnss()?,
+        _ => None,
+    };
     let localiser = Localiser::new(map, opts, session.camera().clone())?;
     let n = if opts.frames > 0 { opts.frames.min(session.len()) } else { session.len() };
     let mut rng = match opts.prior {
         Prior::Gps { seed, .. } => ChaCha8Rng::seed_from_u64(seed),
-        Prior::None => ChaCha8Rng::seed_from_u64(0),
+        Prior::None | Prior::Gnss => ChaCha8Rng::seed_from_u64(0),
     };
     let pb = crate::build::bar(opts.progress, n, "queries");
     for i in 0..n {
@@ -465,6 +473,9 @@ pub fn localise_each(
                 let c = p.translation.vector;
                 let (dx, dy) = (gauss(&mut rng) * sigma_m, gauss(&mut rng) * sigma_m);
                 Some(Point3::new(c.x + dx, c.y + dy, c.z))
+            }
+            (Prior::Gnss, _) => {
+                fixes.as_deref().and_then(|f| ksi_core::gnss::fix_at(f, session.meta.frames[i].timestamp, 0.5)).map(|f| Point3::from(f.xyz))
             }
             _ => None,
         };
@@ -501,6 +512,13 @@ fn check_query_inputs(session: &Session, map: &LocalisedMap, opts: &QueryOptions
         return Err(input("internal: map loaded with the other descriptor kind"));
     }
     let gt = session.read_poses()?;
+    if opts.prior == Prior::Gnss && !session.gnss_path().exists() {
+        return Err(input(format!(
+            "{}: --prior gnss needs the session's GNSS fixes in {} (timestamp,x,y,z,sigma_m in the world frame)",
+            session.root().display(),
+            session.gnss_path().display()
+        )));
+    }
     if matches!(opts.prior, Prior::Gps { .. }) && gt.is_none() {
         return Err(input(format!(
             "{}: --prior gps needs poses.tum: the synthetic GPS prior is the GT centre plus noise",

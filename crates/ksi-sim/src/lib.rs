@@ -379,6 +379,9 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     // Wheel odometry with drift: what a robot's sequence localisation gets instead of GT.
     let odometry = path::odometry(&poses, config.seed.wrapping_mul(31).wrapping_add(month.number() as u64));
     ksi_core::pose::write_tum(&dir.join(ksi_core::session::ODOMETRY_FILE), &odometry)?;
+    // GNSS with a consumer receiver's noise and dropouts: the localiser's prior, as on a robot.
+    let fixes = path::gnss(&poses, config.seed.wrapping_mul(37).wrapping_add(month.number() as u64));
+    ksi_core::gnss::write_gnss(&dir.join(ksi_core::session::GNSS_FILE), &fixes)?;
     Session::create(dir, meta)?;
     Ok(frames.len())
 }

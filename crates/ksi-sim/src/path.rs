@@ -160,9 +160,69 @@ pub fn odometry(poses: &[StampedPose], seed: u64) -> Vec<StampedPose> {
     out
 }
 
+/// GNSS fixes of a month's drive, as a consumer receiver gives them: the camera's GT centre plus
+/// a slowly wandering bias (Gauss-Markov, 60 s time constant, 0.8 m per horizontal axis, twice
+/// that vertically) and 0.4 m white noise, with 5 % of the frames dropped at random and one
+/// outage of 10 consecutive frames per 150. Seeded by `seed`.
+pub fn gnss(poses: &[StampedPose], seed: u64) -> Vec<ksi_core::gnss::GnssFix> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e55_0001);
+    let gauss = |rng: &mut ChaCha8Rng| {
+        let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+        let u2: f64 = rng.random_range(0.0..1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let (sb, sw, tau) = (0.8, 0.4, 60.0);
+    let mut bias = [gauss(&mut rng) * sb, gauss(&mut rng) * sb, gauss(&mut rng) * 2.0 * sb];
+    let mut out = Vec::with_capacity(poses.len());
+    let mut last_t = poses.first().map_or(0.0, |p| p.timestamp);
+    let outage_len = 10;
+    for (k, p) in poses.iter().enumerate() {
+        let dt = (p.timestamp - last_t).max(0.0);
+        last_t = p.timestamp;
+        let a = (-dt / tau).exp();
+        for (i, b) in bias.iter_mut().enumerate() {
+            let s = if i == 2 { 2.0 * sb } else { sb };
+            *b = a * *b + (1.0 - a * a).sqrt() * s * gauss(&mut rng);
+        }
+        let dropped = rng.random_range(0.0..1.0) < 0.05;
+        let outage = k % 150 >= 70 && k % 150 < 70 + outage_len;
+        if dropped || outage {
+            continue;
+        }
+        let c = p.world_from_camera.translation.vector;
+        let h = sw;
+        out.push(ksi_core::gnss::GnssFix {
+            timestamp: p.timestamp,
+            xyz: [c.x + bias[0] + h * gauss(&mut rng), c.y + bias[1] + h * gauss(&mut rng), c.z + bias[2] + 2.0 * h * gauss(&mut rng)],
+            sigma_m: (sb * sb + sw * sw).sqrt(),
+        });
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gnss_is_near_the_truth_with_dropouts() {
+        let cfg = SimConfig { max_frames: 300, frame_spacing: 0.5, ..SimConfig::default() };
+        let gt = stamped(&month_path(&cfg, Month::March));
+        let fixes = gnss(&gt, 3);
+        let kept = fixes.len() as f64 / gt.len() as f64;
+        assert!(kept > 0.8 && kept < 0.95, "{kept}");
+        let mut errs: Vec<f64> = fixes
+            .iter()
+            .map(|f| {
+                let p = gt.iter().find(|p| p.timestamp == f.timestamp).expect("stamp of a frame");
+                let c = p.world_from_camera.translation.vector;
+                ((f.xyz[0] - c.x).powi(2) + (f.xyz[1] - c.y).powi(2)).sqrt()
+            })
+            .collect();
+        errs.sort_by(f64::total_cmp);
+        let med = errs[errs.len() / 2];
+        assert!(med > 0.3 && med < 2.5, "median horizontal error {med:.2} m");
+    }
 
     #[test]
     fn odometry_follows_the_motion_and_drifts() {

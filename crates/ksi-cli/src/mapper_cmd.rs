@@ -56,6 +56,19 @@ impl PipelineArgs {
     }
 }
 
+/// Loads a trained ONNX mask encoder for KSI (`--encoder`).
+pub fn load_mask_encoder(path: Option<&Path>) -> Result<Option<ksi_extract::SharedEncoder>> {
+    let Some(p) = path else { return Ok(None) };
+    let bytes = std::fs::read(p).with_context(|| format!("--encoder {}", p.display()))?;
+    // Named by file name and content (FNV-1a), so the map's record survives moving the file
+    // and a different model under the same name is told apart.
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3));
+    let name = p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let e = ksi_encoder::OnnxMaskEncoder::from_bytes(&bytes, &format!("{name} #{hash:016x}"))
+        .with_context(|| format!("--encoder {}", p.display()))?;
+    Ok(Some(ksi_extract::SharedEncoder(std::sync::Arc::new(e))))
+}
+
 /// `ksi-map build <session>/`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BuildArgs {
@@ -71,6 +84,11 @@ pub struct BuildArgs {
     /// The ONNX model of a learned --features kind (stored in the map; `ksi-loc` uses it).
     #[arg(long)]
     pub extractor_model: Option<PathBuf>,
+    /// A trained ONNX mask encoder (`ksi train-encoder`, e.g. `--objective identity --input
+    /// mask-crop`) for the KSI descriptors instead of the random projection; `ksi-loc` must be
+    /// given the same one.
+    #[arg(long)]
+    pub encoder: Option<PathBuf>,
     /// Matcher of the image pairs: mnn (guided by the known poses) or lightglue (needs
     /// --matcher-model; its matches are then verified against the same epipolar geometry).
     #[arg(long, default_value = "mnn")]
@@ -131,6 +149,7 @@ impl BuildArgs {
             max_keypoints: self.max_keypoints,
             sift: SiftSettings { first_octave: self.first_octave, contrast_threshold: self.contrast_threshold },
             extractor_model: self.extractor_model.clone(),
+            mask_encoder: load_mask_encoder(self.encoder.as_deref())?,
             matcher: parse_matcher(&self.matcher)?,
             matcher_model: self.matcher_model.clone(),
             frames: self.frames,
@@ -260,6 +279,9 @@ pub struct QueryArgs {
     /// The LightGlue ONNX model.
     #[arg(long)]
     pub matcher_model: Option<PathBuf>,
+    /// The trained ONNX mask encoder the map was built with (`ksi-map build --encoder`).
+    #[arg(long)]
+    pub encoder: Option<PathBuf>,
     /// The learned extractor's ONNX model (default: the one the map was built with).
     #[arg(long)]
     pub extractor_model: Option<PathBuf>,
@@ -443,6 +465,7 @@ impl QueryArgs {
             bail!("--ambiguity-ratio {}: must be in (0, 1]", self.ambiguity_ratio);
         }
         let matcher = parse_matcher(&self.matcher)?;
+        let mask_encoder = load_mask_encoder(self.encoder.as_deref())?;
         let opts = |ksi: bool| {
             let mut o = QueryOptions {
                 ksi,
@@ -452,6 +475,7 @@ impl QueryArgs {
                 matcher,
                 matcher_model: self.matcher_model.clone(),
                 extractor_model: self.extractor_model.clone(),
+                mask_encoder: mask_encoder.clone(),
                 frames: self.frames,
                 place_radius_m: self.place_radius,
                 ambiguity_ratio: self.ambiguity_ratio,

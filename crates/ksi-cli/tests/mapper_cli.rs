@@ -291,3 +291,77 @@ fn ksi_loc_streams_resumes_and_checks_its_inputs_first() {
         assert!((x.world_from_camera.translation.vector - y.world_from_camera.translation.vector).norm() < 1e-9);
     }
 }
+
+/// A trained mask encoder (here an untrained one of the identity layout) replaces the random
+/// projection in the map and the queries: the map records it, a query must give the same one,
+/// and an encoder that reads the image is refused clearly.
+#[test]
+fn ksi_map_and_ksi_loc_use_a_trained_mask_encoder() {
+    use ksi_encoder::{Autoencoder, AutoencoderConfig, ExportMetadata, InputVariant, write_encoder_onnx};
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (march, september) = world(tmp.path(), 6);
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let enc = |input: InputVariant, name: &str| {
+        let model = Autoencoder::new(AutoencoderConfig { dim: 128, channels: [8, 16, 32], input }, 3).expect("model");
+        let path = tmp.path().join(name);
+        let meta = ExportMetadata(vec![("ksi.input_variant".into(), input.name().into())]);
+        write_encoder_onnx(&path, &model, &meta, Some(0.4)).expect("write");
+        path
+    };
+    let crop = enc(InputVariant::MaskCrop, "crop.onnx");
+    let map = tmp.path().join("m.sqlite");
+    let (ok, _, err) = run(
+        env!("CARGO_BIN_EXE_ksi-map"),
+        &[
+            &os("build"),
+            march.as_os_str(),
+            &os("--map"),
+            map.as_os_str(),
+            &os("--encoder"),
+            crop.as_os_str(),
+            &os("--max-keypoints"),
+            &os("800"),
+            &os("--quiet"),
+        ],
+    );
+    assert!(ok, "{err}");
+    let db = ksi_mapdb::MapDb::open_read_only(&map).expect("map");
+    assert!(db.meta().encoder.starts_with("trained ") && db.meta().encoder.contains("crop.onnx"), "{}", db.meta().encoder);
+    drop(db);
+    let q = |extra: &[&std::ffi::OsStr]| {
+        let mut a: Vec<&std::ffi::OsStr> =
+            vec![std::ffi::OsStr::new("query"), september.as_os_str(), std::ffi::OsStr::new("--map"), map.as_os_str()];
+        a.extend([
+            std::ffi::OsStr::new("--prior"),
+            std::ffi::OsStr::new("gps"),
+            std::ffi::OsStr::new("--quiet"),
+            std::ffi::OsStr::new("--log"),
+        ]);
+        a.push(tmp.path().join("q.jsonl").into_os_string().leak());
+        a.extend_from_slice(extra);
+        run(env!("CARGO_BIN_EXE_ksi-loc"), &a)
+    };
+    let (ok, out, err) = q(&[std::ffi::OsStr::new("--encoder"), crop.as_os_str()]);
+    assert!(ok && out.contains("queries localised"), "{err}{out}");
+    // Without the map's encoder the KSI descriptors would not be comparable: refused.
+    let (ok, _, err) = q(&[]);
+    assert!(!ok && err.contains("mask encoder") && err.contains("--encoder"), "{err}");
+    // The plain descriptors need no encoder.
+    let (ok, _, err) = q(&[std::ffi::OsStr::new("--no-ksi")]);
+    assert!(ok, "{err}");
+    // An encoder that needs the image is refused before any work.
+    let img = enc(InputVariant::MaskImageCrop, "img.onnx");
+    let (ok, _, err) = run(
+        env!("CARGO_BIN_EXE_ksi-map"),
+        &[
+            &os("build"),
+            march.as_os_str(),
+            &os("--map"),
+            tmp.path().join("m2.sqlite").as_os_str(),
+            &os("--encoder"),
+            img.as_os_str(),
+            &os("--quiet"),
+        ],
+    );
+    assert!(!ok && err.contains("mask-image-crop") && !err.contains("panicked"), "{err}");
+}

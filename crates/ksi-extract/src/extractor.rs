@@ -152,6 +152,8 @@ fn load_learned(path: &std::path::Path, opts: &ExtractOptions) -> Result<OnnxExt
 pub struct Extractor {
     opts: ExtractOptions,
     encoder: Option<RandomProjectionEncoder>,
+    /// A trained encoder given in the options, used instead of `encoder`'s projection.
+    trained: Option<crate::options::SharedEncoder>,
     code: Option<SignCode>,
     learned: Option<Arc<OnnxExtractor>>,
 }
@@ -180,6 +182,27 @@ impl Extractor {
         {
             opts.ksi.encoder.dim = dim;
         }
+        let trained = if opts.ksi.enabled { opts.mask_encoder.clone() } else { None };
+        if let Some(t) = &trained {
+            let want = opts.ksi.encoder.dim;
+            if t.0.uses_image() {
+                return Err(input(format!(
+                    "mask encoder {}: it reads the image around each mask (mask-image-crop), which the extractor does not pass yet; train a mask-crop or full-mask encoder",
+                    t.0.name()
+                )));
+            }
+            if !opts.kind.is_binary() && t.0.dim() != want {
+                return Err(input(format!(
+                    "mask encoder {}: embeddings of {} values, but the {} descriptors have {want} (additive fusion needs both the same)",
+                    t.0.name(),
+                    t.0.dim(),
+                    opts.kind
+                )));
+            }
+            if opts.kind.is_binary() {
+                opts.ksi.encoder.dim = t.0.dim();
+            }
+        }
         let (encoder, code) = if opts.ksi.enabled {
             let enc = RandomProjectionEncoder::new(opts.ksi.encoder).map_err(sem)?;
             let code = if opts.kind.is_binary() {
@@ -192,7 +215,7 @@ impl Extractor {
         } else {
             (None, None)
         };
-        Ok(Self { opts, encoder, code, learned })
+        Ok(Self { opts, encoder, trained, code, learned })
     }
 
     /// The options.
@@ -250,6 +273,9 @@ impl Extractor {
 
     /// Identity of the mask encoder (empty without KSI).
     pub fn encoder_identity(&self) -> String {
+        if let Some(t) = &self.trained {
+            return format!("trained {}", t.0.name());
+        }
         match &self.encoder {
             None => String::new(),
             Some(e) => {
@@ -314,8 +340,17 @@ impl Extractor {
             (Some(enc), Some(fusion)) => {
                 let sem = match ann {
                     Some(a) => Some(
-                        SemanticImage::from_decoded(a, &masks, &self.opts.ksi.classes, Overlap::FrontMost, enc)
-                            .map_err(|e| ExtractError::Semantic { image: name.to_string(), source: e })?,
+                        SemanticImage::from_decoded(
+                            a,
+                            &masks,
+                            &self.opts.ksi.classes,
+                            Overlap::FrontMost,
+                            match &self.trained {
+                                Some(t) => t.0.as_ref(),
+                                None => enc,
+                            },
+                        )
+                        .map_err(|e| ExtractError::Semantic { image: name.to_string(), source: e })?,
                     ),
                     None => None,
                 };

@@ -20,7 +20,7 @@ mod options;
 
 pub use extractor::{Extractor, ImageFeatures, KsiFusion, LocalFeatures, enrich, instance_labels, plain_descriptors};
 pub use matcher::{MatchSide, Matcher, MatcherKind};
-pub use options::{ExtractOptions, FeatureKind, KsiOptions, LearnedOptions, SiftSettings};
+pub use options::{ExtractOptions, FeatureKind, KsiOptions, LearnedOptions, SharedEncoder, SiftSettings};
 
 /// Errors of extraction and matching; each names the image or pair at fault.
 #[derive(Debug, thiserror::Error)]

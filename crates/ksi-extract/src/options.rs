@@ -151,6 +151,24 @@ impl Default for LearnedOptions {
     }
 }
 
+/// A trained mask encoder shared by the extractor's threads (e.g. `ksi_encoder::OnnxMaskEncoder`,
+/// the identity encoder of `ksi train-encoder --objective identity`), in place of the default
+/// random projection. Compared and shown by its [`MaskEncoder::name`](ksi_semantic::MaskEncoder::name).
+#[derive(Clone)]
+pub struct SharedEncoder(pub std::sync::Arc<dyn ksi_semantic::MaskEncoder + Send + Sync>);
+
+impl std::fmt::Debug for SharedEncoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "SharedEncoder({})", self.0.name())
+    }
+}
+
+impl PartialEq for SharedEncoder {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.name() == other.0.name() && self.0.dim() == other.0.dim()
+    }
+}
+
 /// Everything that decides how an image is described.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExtractOptions {
@@ -164,6 +182,8 @@ pub struct ExtractOptions {
     pub learned: LearnedOptions,
     /// KSI.
     pub ksi: KsiOptions,
+    /// A trained mask encoder instead of the random projection (KSI only).
+    pub mask_encoder: Option<SharedEncoder>,
 }
 
 impl Default for ExtractOptions {
@@ -186,6 +206,7 @@ impl ExtractOptions {
             orb: OrbOptions { max_keypoints, ..OrbOptions::default() },
             learned,
             ksi: KsiOptions::default(),
+            mask_encoder: None,
         }
     }
 
@@ -213,6 +234,12 @@ impl ExtractOptions {
     /// With KSI on or off.
     pub fn with_ksi(mut self, enabled: bool) -> Self {
         self.ksi.enabled = enabled;
+        self
+    }
+
+    /// With a trained mask encoder instead of the random projection.
+    pub fn with_mask_encoder(mut self, encoder: Option<SharedEncoder>) -> Self {
+        self.mask_encoder = encoder;
         self
     }
 

@@ -39,6 +39,9 @@ pub struct BuildOptions {
     pub sift: SiftSettings,
     /// The ONNX model of a learned feature kind (stored in the map; queries use the map's).
     pub extractor_model: Option<std::path::PathBuf>,
+    /// A trained mask encoder for KSI instead of the random projection (its name is stored in
+    /// the map's `encoder` metadata; queries must give the same encoder).
+    pub mask_encoder: Option<ksi_extract::SharedEncoder>,
     /// Matcher of the image pairs: MNN + ratio (guided or not) or LightGlue (unguided, then the
     /// same epipolar verification).
     pub matcher: MatcherKind,
@@ -81,6 +84,7 @@ impl Default for BuildOptions {
             max_keypoints: 2000,
             sift: SiftSettings::default(),
             extractor_model: None,
+            mask_encoder: None,
             matcher: MatcherKind::Mnn,
             matcher_model: None,
             frames: 0,
@@ -104,6 +108,7 @@ impl BuildOptions {
             .with_sift(self.sift)
             .with_ksi(self.ksi)
             .with_model(self.extractor_model.clone())
+            .with_mask_encoder(self.mask_encoder.clone())
     }
 
     /// The options that decide the map's images (stored in its build record; a resumed or

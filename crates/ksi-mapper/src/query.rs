@@ -77,6 +77,8 @@ pub struct QueryOptions {
     pub matcher_model: Option<std::path::PathBuf>,
     /// The learned extractor's model, overriding the one the map names.
     pub extractor_model: Option<std::path::PathBuf>,
+    /// The trained mask encoder the map was built with (KSI); its name must match the map's.
+    pub mask_encoder: Option<ksi_extract::SharedEncoder>,
     /// PnP RANSAC.
     pub pnp: PnpOptions,
     /// Use at most this many frames (0 = all).
@@ -102,6 +104,7 @@ impl Default for QueryOptions {
             matcher: MatcherKind::Mnn,
             matcher_model: None,
             extractor_model: None,
+            mask_encoder: None,
             pnp: PnpOptions::default(),
             frames: 0,
             place_radius_m: 3.0,
@@ -281,6 +284,8 @@ pub struct LocalisedMap {
     pub sift: SiftSettings,
     /// The learned extractor's model the map was built with.
     pub extractor_model: Option<std::path::PathBuf>,
+    /// The map's mask encoder identity (its `encoder` metadata).
+    pub encoder: String,
     enriched: bool,
 }
 
@@ -373,6 +378,7 @@ impl LocalisedMap {
             feature,
             sift,
             extractor_model,
+            encoder: db.meta().encoder.clone(),
             enriched,
         })
     }
@@ -561,9 +567,22 @@ struct Localiser<'a> {
 impl<'a> Localiser<'a> {
     fn new(map: &'a LocalisedMap, opts: &'a QueryOptions, camera: Camera) -> Result<Self> {
         let model = opts.extractor_model.clone().or_else(|| map.extractor_model.clone());
-        let eo = ExtractOptions::new(map.feature, opts.max_keypoints).with_sift(map.sift).with_ksi(opts.ksi).with_model(model);
+        let eo = ExtractOptions::new(map.feature, opts.max_keypoints)
+            .with_sift(map.sift)
+            .with_ksi(opts.ksi)
+            .with_model(model)
+            .with_mask_encoder(opts.mask_encoder.clone());
+        let extractor = Extractor::new(eo)?;
+        if opts.ksi && extractor.encoder_identity() != map.encoder {
+            return Err(input(format!(
+                "the map's KSI descriptors come from the mask encoder `{}`, but the query uses `{}`{}",
+                map.encoder,
+                extractor.encoder_identity(),
+                if map.encoder.starts_with("trained") { " (give the map's --encoder)" } else { " (drop --encoder)" }
+            )));
+        }
         let matcher = Matcher::new(opts.matcher, opts.matching, opts.matcher_model.as_deref())?;
-        Ok(Self { map, opts, extractor: Extractor::new(eo)?, matcher, camera })
+        Ok(Self { map, opts, extractor, matcher, camera })
     }
 
     /// Localises frame `i` (read, features, retrieval, matching, PnP, semantic answer).

@@ -141,7 +141,7 @@ pub struct Hypothesis {
 /// GT by `ksi-eval`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SemanticAnswer {
-    /// Track id of the nearest trunk instance in the map (centroid of its points).
+    /// Track id of the nearest trunk instance in the map (per-axis median of its points).
     pub trunk_track: Option<u64>,
     /// Horizontal distance from the estimated camera centre to that trunk, metres.
     pub distance_m: Option<f64>,
@@ -275,7 +275,7 @@ pub struct LocalisedMap {
     globals: Vec<Vec<f32>>,
     /// Horizontal image centres (a GNSS prior's height is its least certain axis).
     tree: ImmutableKdTree<f64, 2>,
-    /// Trunk instances: (track id, centroid).
+    /// Trunk instances: (track id, per-axis median of their points).
     trunks: Vec<(u64, Point3<f64>)>,
     /// Feature type of the map.
     pub feature: FeatureKind,
@@ -356,15 +356,26 @@ impl LocalisedMap {
         }
         let centres: Vec<[f64; 2]> = images.iter().map(|m| [m.pose.translation.vector.x, m.pose.translation.vector.y]).collect();
         let tree = ImmutableKdTree::new_from_slice(&centres).map_err(|e| input(format!("{path}: k-d tree of image centres: {e:?}")))?;
-        let mut acc: HashMap<u64, (nalgebra::Vector3<f64>, usize)> = HashMap::new();
+        // A trunk's position is the per-axis median of its points: a mean is dragged by the few
+        // mistriangulated points far behind or in front (a median 0.5 m on the default world).
+        let mut acc: HashMap<u64, Vec<Point3<f64>>> = HashMap::new();
         for p in &points {
             if let (Some(Class::Trunk), Some(t)) = (p.record.class, p.record.track_id) {
-                let e = acc.entry(t).or_insert((nalgebra::Vector3::zeros(), 0));
-                e.0 += p.record.xyz.coords;
-                e.1 += 1;
+                acc.entry(t).or_default().push(p.record.xyz);
             }
         }
-        let mut trunks: Vec<(u64, Point3<f64>)> = acc.into_iter().map(|(t, (s, n))| (t, Point3::from(s / n as f64))).collect();
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let mut trunks: Vec<(u64, Point3<f64>)> = acc
+            .into_iter()
+            .map(|(t, ps)| {
+                let (mut xs, mut ys, mut zs): (Vec<f64>, Vec<f64>, Vec<f64>) =
+                    (ps.iter().map(|p| p.x).collect(), ps.iter().map(|p| p.y).collect(), ps.iter().map(|p| p.z).collect());
+                (t, Point3::new(med(&mut xs), med(&mut ys), med(&mut zs)))
+            })
+            .collect();
         trunks.sort_by_key(|t| t.0);
         Ok(Self {
             camera,
@@ -393,7 +404,7 @@ impl LocalisedMap {
         (&self.images[k].name, &self.images[k].pose)
     }
 
-    /// Trunk instances of the map: (track id, centroid of its points).
+    /// Trunk instances of the map: (track id, per-axis median of its points).
     pub fn trunks(&self) -> &[(u64, Point3<f64>)] {
         &self.trunks
     }

@@ -414,18 +414,11 @@ fn query_line_single(r: &QueryResult, score: Option<&QueryScore>) -> String {
                 r.frame, r.image, r.matches, r.inliers, r.time_ms
             )
         }
-        QueryStatus::Ambiguous => format!(
-            "{:>4} {} AMBIGUOUS ({}): {} matches, {:.0} ms, retrieved [{retrieved}]",
+        QueryStatus::Ambiguous | QueryStatus::Failed => format!(
+            "{:>4} {} {} ({}): {} matches, {:.0} ms, retrieved [{retrieved}]",
             r.frame,
             r.image,
-            r.reason.as_deref().unwrap_or("?"),
-            r.matches,
-            r.time_ms
-        ),
-        QueryStatus::Failed => format!(
-            "{:>4} {} FAILED ({}): {} matches, {:.0} ms, retrieved [{retrieved}]",
-            r.frame,
-            r.image,
+            if r.status == QueryStatus::Ambiguous { "AMBIGUOUS" } else { "FAILED" },
             r.reason.as_deref().unwrap_or("?"),
             r.matches,
             r.time_ms

@@ -64,18 +64,23 @@ fn frame_context(s: &Session, i: usize) -> String {
     format!("{}: frame {i} ({})", s.root().display(), s.meta.frames.get(i).map_or("?", |f| f.image.as_str()))
 }
 
-/// Collects the masks of `classes` from every annotated frame of `sessions`; keeps at most
-/// `max_masks` (0 = all), chosen with `seed`.
-pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize, seed: u64, progress: bool) -> Result<MaskSet> {
+/// Opens the training sessions (at least one), naming the one that fails.
+pub(crate) fn open_sessions(sessions: &[PathBuf]) -> Result<Vec<Session>> {
     if sessions.is_empty() {
         return Err(EncoderError::Option { name: "sessions", message: "no session given".into() });
     }
-    let opened: Vec<Session> = sessions
+    sessions
         .iter()
         .map(|p| {
             Session::open(p).map_err(|e| EncoderError::Data { context: format!("opening session {}", p.display()), message: e.to_string() })
         })
-        .collect::<Result<_>>()?;
+        .collect()
+}
+
+/// Collects the masks of `classes` from every annotated frame of `sessions`; keeps at most
+/// `max_masks` (0 = all), chosen with `seed`.
+pub fn collect_masks(sessions: &[PathBuf], classes: &ClassSet, max_masks: usize, seed: u64, progress: bool) -> Result<MaskSet> {
+    let opened = open_sessions(sessions)?;
     // Pass 1: which (session, frame, instance) are selected.
     let mut refs: Vec<(usize, usize, usize)> = Vec::new();
     for (si, s) in opened.iter().enumerate() {

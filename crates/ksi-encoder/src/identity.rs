@@ -339,15 +339,7 @@ pub fn descriptor_match_median(session: &Session, pairs: usize) -> Result<Option
 
 /// Collects instances, track ids and frame pairs from `sessions`.
 pub fn collect_identity(sessions: &[PathBuf], opts: &IdentityDataOptions) -> Result<IdentitySet> {
-    if sessions.is_empty() {
-        return Err(EncoderError::Option { name: "sessions", message: "no session given".into() });
-    }
-    let opened: Vec<Session> = sessions
-        .iter()
-        .map(|p| {
-            Session::open(p).map_err(|e| EncoderError::Data { context: format!("opening session {}", p.display()), message: e.to_string() })
-        })
-        .collect::<Result<_>>()?;
+    let opened = crate::data::open_sessions(sessions)?;
     let with_features = opts.tracks == TrackSource::Association;
     let total_frames: usize = opened.iter().map(|s| if opts.max_frames > 0 { s.len().min(opts.max_frames) } else { s.len() }).sum();
     let pb = progress(opts.progress, total_frames, "instances");

@@ -128,6 +128,13 @@ pub fn stamped(frames: &[PathFrame]) -> Vec<StampedPose> {
     frames.iter().map(|f| StampedPose { timestamp: f.timestamp, world_from_camera: f.world_from_camera }).collect()
 }
 
+/// A standard normal draw (Box-Muller), for the sensor noise models below.
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 /// Wheel odometry of a month's drive: the GT motion between consecutive frames with the errors
 /// of a wheeled robot (a 1.5 % scale bias plus 1 % noise on each step's distance; heading drift
 /// of 0.05 deg/m bias plus 0.3 deg/sqrt(m) noise about the vertical), integrated from the
@@ -135,11 +142,7 @@ pub fn stamped(frames: &[PathFrame]) -> Vec<StampedPose> {
 /// Seeded by `seed`, so every month drifts differently.
 pub fn odometry(poses: &[StampedPose], seed: u64) -> Vec<StampedPose> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0d0e_7e11);
-    let mut gauss = move || {
-        let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-        let u2: f64 = rng.random_range(0.0..1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    };
+    let mut gauss = move || standard_normal(&mut rng);
     let mut odom = Pose::identity();
     let mut out = Vec::with_capacity(poses.len());
     for (k, p) in poses.iter().enumerate() {
@@ -166,11 +169,7 @@ pub fn odometry(poses: &[StampedPose], seed: u64) -> Vec<StampedPose> {
 /// outage of 10 consecutive frames per 150. Seeded by `seed`.
 pub fn gnss(poses: &[StampedPose], seed: u64) -> Vec<ksi_core::gnss::GnssFix> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e55_0001);
-    let gauss = |rng: &mut ChaCha8Rng| {
-        let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-        let u2: f64 = rng.random_range(0.0..1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    };
+    let gauss = standard_normal;
     let (sb, sw, tau) = (0.8, 0.4, 60.0);
     let mut bias = [gauss(&mut rng) * sb, gauss(&mut rng) * sb, gauss(&mut rng) * 2.0 * sb];
     let mut out = Vec::with_capacity(poses.len());

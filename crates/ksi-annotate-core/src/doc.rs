@@ -29,29 +29,10 @@ use ksi_core::annotation::{ImageStatus, Review, Source};
 use ksi_core::mask::{Mask, Polygon, rasterize_polygons};
 
 use crate::error::{EditError, Result};
+pub use crate::polyops::{RingRef, VertexRef};
 
 /// Default undo depth.
 pub const DEFAULT_UNDO_DEPTH: usize = 200;
-
-/// Which ring of a polygon part.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RingRef {
-    /// The outer ring.
-    Outer,
-    /// Hole `k`.
-    Hole(usize),
-}
-
-/// A vertex of a polygon instance: part `part` of `polygons`, ring `ring`, vertex `index`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct VertexRef {
-    /// Index into the instance's `polygons`.
-    pub part: usize,
-    /// Outer ring or a hole.
-    pub ring: RingRef,
-    /// Vertex index in the ring.
-    pub index: usize,
-}
 
 #[derive(Debug, Clone)]
 struct Change {

@@ -6,7 +6,25 @@
 
 use ksi_core::Instance;
 
-use crate::doc::{RingRef, VertexRef};
+/// Which ring of a polygon part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RingRef {
+    /// The outer ring.
+    Outer,
+    /// Hole `k`.
+    Hole(usize),
+}
+
+/// A vertex of a polygon instance: part `part` of `polygons`, ring `ring`, vertex `index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VertexRef {
+    /// Index into the instance's `polygons`.
+    pub part: usize,
+    /// Outer ring or a hole.
+    pub ring: RingRef,
+    /// Vertex index in the ring.
+    pub index: usize,
+}
 
 /// Squared distance from `p` to the segment `a`-`b`.
 pub fn segment_distance2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -4,6 +4,7 @@
 //! - [`triangulate`]: one track, known poses -> 3D point with angle / depth / reprojection filters.
 //! - [`pnp`]: 2D-3D correspondences -> `world_from_camera` (P3P LO-RANSAC + LM refinement).
 //! - [`relpose`]: 2D-2D matches -> `cam2_from_cam1` (5-point LO-RANSAC, cheirality, refinement).
+//! - [`affine2d`]: 2-D point matches -> affine / similarity map (RANSAC), for label propagation.
 //! - [`traj`]: RPE / APE with evo's definitions, SE(3) chaining of relative motions.
 //!
 //! Conventions are ksi-core's: poses are `Isometry3<f64>` named by the way they map
@@ -14,6 +15,7 @@
 //! local optimisation, refinements and filters are written here (each module says which is which).
 //! Every function returns a [`GeomError`] on bad input or when no reliable estimate exists.
 
+pub mod affine2d;
 pub mod cam;
 mod error;
 pub mod pnp;

@@ -19,6 +19,15 @@
 //! - `annotations/.<stem>.autosave.json`: the recovery journal, written first on every save and
 //!   also when dirty for more than `journal_delay` (normally shorter); removed after a successful
 //!   save of the annotation file. [`recover`] returns the newer of the two.
+//!
+//! **Never overwrite what another program wrote**: the autosave remembers the identity (length
+//! and content hash, [`FileStamp`]) of the annotation file as loaded and as last written
+//! ([`Autosave::track_file`]). Before each write it compares the file on disk with it; if another
+//! process (e.g. `ksi segment`) changed the file meanwhile, the write is refused and the autosave
+//! goes **journal-only** ([`SaveState::JournalOnly`]): edits keep going to the recovery journal,
+//! the file is left as the other program wrote it, and the caller offers a merge
+//! ([`crate::merge::merge_external`]) or a choice. An unreadable (e.g. truncated) file is handled
+//! the same way ([`Autosave::hold`]): the edits are journaled, the file is not touched.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
@@ -43,6 +52,37 @@ pub enum SaveState {
     Saving,
     /// The last save failed (message); the edits are not on disk and will be retried.
     Failed(String),
+    /// The annotation file is not written (why): edits go to the recovery journal only.
+    JournalOnly(String),
+}
+
+/// Identity of an annotation file's content: its length and a hash of its bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FileStamp {
+    /// Length in bytes.
+    pub len: u64,
+    /// FNV-1a hash of the bytes.
+    pub hash: u64,
+}
+
+impl FileStamp {
+    /// The stamp of `bytes`.
+    pub fn of_bytes(bytes: &[u8]) -> Self {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for &b in bytes {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+        Self { len: bytes.len() as u64, hash: h }
+    }
+
+    /// The stamp of the file at `path`, `None` if it does not exist.
+    pub fn of_file(path: &Path) -> Result<Option<Self>> {
+        match std::fs::read(path) {
+            Ok(b) => Ok(Some(Self::of_bytes(&b))),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(EditError::Invalid(format!("{}: {e}", path.display()))),
+        }
+    }
 }
 
 /// Where one frame's annotations and journal live.
@@ -91,6 +131,10 @@ pub struct Autosave {
     dirty_since: Option<Instant>,
     last_failure: Option<Instant>,
     last_revision: Option<u64>,
+    /// The file as loaded / last written (`Some(None)`: it did not exist); `None`: not tracked.
+    expected: Option<Option<FileStamp>>,
+    /// Journal-only: why the annotation file is not written.
+    hold: Option<String>,
 }
 
 impl Autosave {
@@ -113,6 +157,52 @@ impl Autosave {
             dirty_since: None,
             last_failure: None,
             last_revision: None,
+            expected: None,
+            hold: None,
+        }
+    }
+
+    /// Remembers the annotation file as it is on disk now: a later write is refused if the file
+    /// has changed meanwhile (another program wrote it).
+    pub fn track_file(&mut self) -> Result<()> {
+        self.expected = Some(FileStamp::of_file(&self.paths.file)?);
+        Ok(())
+    }
+
+    /// The file on disk differs from the one loaded or last written (tracked files only; a file
+    /// that cannot be read counts as unchanged: the write then fails and says why).
+    pub fn changed_on_disk(&self) -> bool {
+        self.expected.is_some_and(|exp| FileStamp::of_file(&self.paths.file).is_ok_and(|now| now != exp))
+    }
+
+    /// Goes journal-only: the annotation file is not written (`why`), edits go to the journal.
+    pub fn hold(&mut self, why: impl Into<String>) {
+        let why = why.into();
+        self.state = SaveState::JournalOnly(why.clone());
+        self.hold = Some(why);
+    }
+
+    /// Why the autosave is journal-only, if it is.
+    pub fn held(&self) -> Option<&str> {
+        self.hold.as_deref()
+    }
+
+    /// Leaves journal-only mode and tracks the file as it is now (after a merge or a choice);
+    /// the document stays dirty until the next save.
+    pub fn release(&mut self, now: Instant) -> Result<()> {
+        self.hold = None;
+        self.track_file()?;
+        self.state = SaveState::Dirty;
+        self.dirty_since.get_or_insert(now);
+        self.edits += 1;
+        Ok(())
+    }
+
+    fn journal_only_error(&self, why: &str) -> EditError {
+        EditError::JournalOnly {
+            file: self.paths.file.display().to_string(),
+            journal: self.paths.journal.display().to_string(),
+            why: why.to_string(),
         }
     }
 
@@ -159,13 +249,13 @@ impl Autosave {
         }
         let age = now.saturating_duration_since(since);
         let retry_ok = self.last_failure.is_none_or(|t| now.saturating_duration_since(t) > self.delay);
-        if age > self.delay && retry_ok {
+        if age > self.delay && retry_ok && self.hold.is_none() {
             return Some(self.flush(now, ann));
         }
         if age > self.journal_delay && self.journaled < self.edits {
             let edits = self.edits;
             match write_json(&self.paths.journal, ann) {
-                Ok(()) => self.journaled = edits,
+                Ok(_) => self.journaled = edits,
                 Err(e) => self.state = SaveState::Failed(format!("recovery journal: {e}")),
             }
         }
@@ -173,15 +263,32 @@ impl Autosave {
     }
 
     /// Saves now (journal, then the annotation file), e.g. before switching frames or quitting.
+    /// Journal-only (held, or the file changed on disk since it was tracked): writes the journal
+    /// and returns [`EditError::JournalOnly`], leaving the file alone.
     pub fn flush(&mut self, now: Instant, ann: &ImageAnnotations) -> Result<()> {
         let token = self.begin_save();
-        let result = write_json(&self.paths.journal, ann).and_then(|()| {
-            self.journaled = token;
-            write_json(&self.paths.file, ann)
-        });
+        if let Err(e) = write_json(&self.paths.journal, ann) {
+            self.finish_save(token, now, Some(e.to_string()));
+            return Err(e);
+        }
+        self.journaled = token;
+        if self.hold.is_none() && self.changed_on_disk() {
+            self.hold = Some("another program changed the file since it was loaded".into());
+        }
+        if let Some(why) = self.hold.clone() {
+            self.saving = None;
+            self.state = SaveState::JournalOnly(why.clone());
+            return Err(self.journal_only_error(&why));
+        }
+        let result = write_json(&self.paths.file, ann);
+        if let Ok(stamp) = &result
+            && self.expected.is_some()
+        {
+            self.expected = Some(Some(*stamp));
+        }
         let msg = result.as_ref().err().map(|e| e.to_string());
         self.finish_save(token, now, msg);
-        result
+        result.map(|_| ())
     }
 
     /// Marks a save as started (for a save done on another thread) and returns its token.
@@ -216,12 +323,13 @@ impl Autosave {
     }
 }
 
-fn write_json(path: &Path, ann: &ImageAnnotations) -> Result<()> {
+/// Writes `ann` atomically; returns the stamp of the bytes written.
+fn write_json(path: &Path, ann: &ImageAnnotations) -> Result<FileStamp> {
     ann.check(path)?;
     let mut bytes = serde_json::to_vec_pretty(ann).map_err(|e| EditError::Invalid(format!("{}: {e}", path.display())))?;
     bytes.push(b'\n');
     ksi_core::io::write_atomic(path, &bytes)?;
-    Ok(())
+    Ok(FileStamp::of_bytes(&bytes))
 }
 
 /// The newer of the annotation file and the recovery journal of frame `frame` (whichever reads
@@ -304,6 +412,44 @@ pub(crate) mod tests {
         assert_eq!(ImageAnnotations::read(&paths.file).expect("read"), a);
         assert_eq!(recover(&s, 1), Some(a));
         assert_eq!(recover(&s, 0), None);
+    }
+
+    #[test]
+    fn a_write_by_another_program_is_never_overwritten() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let s = session(dir.path(), 1);
+        let paths = AutosavePaths::for_frame(&s, 0);
+        s.write_annotations(0, &content(1)).expect("write");
+        let mut au = Autosave::new(paths.clone());
+        au.track_file().expect("track");
+        let t0 = Instant::now();
+        // My save works and is tracked: a second one is no conflict.
+        au.edit(t0);
+        au.flush(t0, &content(2)).expect("first save");
+        au.edit(t0);
+        au.flush(t0, &content(3)).expect("second save");
+        assert!(!au.changed_on_disk());
+        // Another program writes the file; my next save must not overwrite it.
+        s.write_annotations(0, &content(4)).expect("theirs");
+        let theirs = std::fs::read(&paths.file).expect("read");
+        assert!(au.changed_on_disk());
+        au.edit(t0);
+        let e = au.flush(t0, &content(5)).expect_err("journal only");
+        assert!(matches!(e, EditError::JournalOnly { .. }), "{e}");
+        assert!(e.to_string().contains("another program"), "{e}");
+        assert!(matches!(au.state(), SaveState::JournalOnly(_)));
+        assert_eq!(std::fs::read(&paths.file).expect("read"), theirs, "their bytes stay");
+        assert_eq!(ImageAnnotations::read(&paths.journal).expect("journal"), content(5), "my edits are in the journal");
+        // Later edits keep going to the journal only, never to the file.
+        au.edit(t0);
+        assert!(au.tick(t0 + Duration::from_secs(10), &content(6)).is_none());
+        assert_eq!(std::fs::read(&paths.file).expect("read"), theirs);
+        assert_eq!(ImageAnnotations::read(&paths.journal).expect("journal"), content(6));
+        // Released (after a merge or a choice): saving works again.
+        au.release(t0).expect("release");
+        au.flush(t0, &content(7)).expect("save after release");
+        assert!(au.is_clean());
+        assert_eq!(ImageAnnotations::read(&paths.file).expect("read"), content(7));
     }
 
     #[test]

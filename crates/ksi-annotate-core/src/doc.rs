@@ -223,7 +223,17 @@ impl Doc {
             if inst.locked {
                 return Err(EditError::Locked(id));
             }
-            f(inst, w, h)
+            let (class, rle, polygons) = (inst.class, inst.rle.clone(), inst.polygons.clone());
+            let v = f(inst, w, h)?;
+            // A person changed what a model or the propagation proposed: it is their work now,
+            // so re-running `ksi segment` or pre-labelling keeps it.
+            if (inst.class != class || inst.rle != rle || inst.polygons != polygons)
+                && inst.review == Review::Pending
+                && matches!(inst.source, Source::Model | Source::Propagated)
+            {
+                inst.source = Source::Manual;
+            }
+            Ok(v)
         })
     }
 
@@ -447,7 +457,9 @@ impl Doc {
 
     /// Copies instances of the previous frame (`ids`, or all when `None`) into this image as new
     /// instances: same class, track id, mask and z-order, `source: propagated`, review pending,
-    /// no score, unlocked and visible. Instances whose track id already exists here are skipped.
+    /// no score, unlocked and visible. Instances already here are skipped: by track id, or (without
+    /// one) a mask IoU >= [`crate::merge::SAME_OBJECT_IOU`], so copying twice
+    /// never duplicates.
     /// One undo step; returns the new ids.
     pub fn copy_from_previous(&mut self, prev: &ImageAnnotations, ids: Option<&[u32]>) -> Result<Vec<u32>> {
         self.transact(|ann| {
@@ -466,6 +478,10 @@ impl Doc {
                 if let Some(t) = src.track_id
                     && !tracks.insert(t)
                 {
+                    continue;
+                }
+                // Untracked: the same object already here (an earlier copy, a propagation)?
+                if src.track_id.is_none() && crate::merge::same_object(ann, src, crate::merge::SAME_OBJECT_IOU).is_some() {
                     continue;
                 }
                 let mut inst = src.clone();
@@ -497,6 +513,7 @@ impl Doc {
             return Err(EditError::Invalid(format!("bad brush: centre {centre:?}, radius {radius}")));
         }
         self.edit_instance(id, |inst, w, h| {
+            refuse_polygons(inst)?;
             let mut m = inst.mask(w, h)?;
             let before = m.clone();
             let r2 = radius * radius;
@@ -597,6 +614,7 @@ impl Doc {
             return Err(EditError::Invalid(format!("bad brush stroke: {from:?} -> {to:?}, radius {radius}")));
         }
         self.edit_instance(id, |inst, w, h| {
+            refuse_polygons(inst)?;
             let mut m = inst.mask(w, h)?;
             let changed = stamp_capsule(&mut m, from, to, radius, !erase);
             if !changed && inst.rle.is_some() {
@@ -667,6 +685,40 @@ impl Doc {
         })
     }
 
+    /// Converts a polygon instance to a raster one (its filled polygons become its RLE; the
+    /// polygons are dropped). One undo step; false if it already is a raster instance.
+    pub fn to_raster(&mut self, id: u32) -> Result<bool> {
+        self.transact(|ann| {
+            let (w, h) = (ann.width, ann.height);
+            let inst = find_mut(ann, id)?;
+            if inst.locked {
+                return Err(EditError::Locked(id));
+            }
+            if inst.rle.is_some() {
+                return Ok(false);
+            }
+            let m = inst.mask(w, h)?;
+            inst.rle = Some(m.to_rle());
+            inst.polygons.clear();
+            inst.bbox = m.bbox();
+            inst.area = Some(m.area());
+            Ok(true)
+        })
+    }
+
+    /// Replaces the whole annotations' instances and status (a merge with the file on disk, a
+    /// reload). One undo step; size and image name must match.
+    pub fn replace_annotations(&mut self, new: &ImageAnnotations) -> Result<()> {
+        self.transact(|ann| {
+            if (new.width, new.height) != (ann.width, ann.height) {
+                return Err(EditError::Invalid(format!("annotations are {}x{} but the image is {}x{}", new.width, new.height, ann.width, ann.height)));
+            }
+            ann.instances = new.instances.clone();
+            ann.status = new.status;
+            Ok(())
+        })
+    }
+
     /// Instances waiting for acceptance (propagated or model, review pending).
     pub fn pending_count(&self) -> usize {
         self.ann.instances.iter().filter(|i| i.review == Review::Pending && matches!(i.source, Source::Propagated | Source::Model)).count()
@@ -692,6 +744,14 @@ pub(crate) fn stamp_capsule(m: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64,
         }
     }
     changed
+}
+
+/// The brush works on raster instances only (see [`Doc::to_raster`]).
+fn refuse_polygons(inst: &Instance) -> Result<()> {
+    if inst.rle.is_none() && !inst.polygons.is_empty() {
+        return Err(EditError::geometry(inst.id, "is a polygon instance: convert it to a raster mask first (Doc::to_raster)"));
+    }
+    Ok(())
 }
 
 fn draw_order(instances: &[Instance]) -> Vec<usize> {
@@ -936,10 +996,17 @@ mod tests {
     }
 
     #[test]
-    fn brush_converts_to_rle_and_updates_stats() {
+    fn brush_needs_an_explicit_raster_conversion_and_updates_stats() {
         let mut d = Doc::new(base());
         let area0 = d.instance(7).and_then(|i| i.area).expect("area");
         assert_eq!(area0, 10 * 26);
+        // Issue 18 item 5: a dab on a polygon instance used to drop its polygons silently.
+        assert!(d.paint(7, [20.0, 15.0], 2.0, false).is_err());
+        assert!(d.paint_line(7, [20.0, 15.0], [21.0, 15.0], 2.0, false).is_err());
+        assert_eq!(bytes(d.annotations()), bytes(&base()));
+        assert!(d.to_raster(7).expect("convert"));
+        assert!(!d.to_raster(7).expect("already raster"));
+        assert_eq!(d.instance(7).and_then(|i| i.area), Some(area0));
         d.paint(7, [20.0, 15.0], 2.0, false).expect("paint");
         let inst = d.instance(7).expect("inst");
         assert!(inst.polygons.is_empty() && inst.rle.is_some());
@@ -966,7 +1033,45 @@ mod tests {
         assert_eq!(d.undo_len(), n + 1);
         d.undo();
         d.undo();
+        assert!(d.instance(7).is_some_and(|i| i.rle.is_some()), "the conversion is its own step");
+        d.undo();
         assert_eq!(bytes(d.annotations()), bytes(&base()));
+    }
+
+    #[test]
+    fn editing_a_pending_prediction_makes_it_manual() {
+        let mut ann = base();
+        for i in &mut ann.instances {
+            i.source = Source::Model;
+            i.review = Review::Pending;
+            i.score = Some(0.9);
+        }
+        let mut d = Doc::new(ann);
+        let ids = d.draw_order();
+        d.set_hidden(ids[0], true).expect("hide");
+        assert_eq!(d.instance(ids[0]).map(|i| i.source), Some(Source::Model), "hiding is not an edit of the object");
+        d.set_class(ids[0], Class::Building).expect("class");
+        let i = d.instance(ids[0]).expect("inst");
+        assert_eq!((i.source, i.score), (Source::Manual, Some(0.9)));
+        d.undo();
+        assert_eq!(d.instance(ids[0]).map(|i| i.source), Some(Source::Model));
+    }
+
+    #[test]
+    fn copying_the_previous_frame_twice_adds_nothing_the_second_time() {
+        // Without track ids (issue 18 item 2: these were copied again on every C).
+        let mut prev = base();
+        for i in &mut prev.instances {
+            i.track_id = None;
+        }
+        let mut ann = base();
+        ann.instances.clear();
+        let mut d = Doc::new(ann);
+        let first = d.copy_from_previous(&prev, None).expect("copy");
+        assert_eq!(first.len(), prev.instances.len());
+        let again = d.copy_from_previous(&prev, None).expect("copy again");
+        assert!(again.is_empty(), "duplicated {again:?}");
+        assert_eq!(d.annotations().instances.len(), prev.instances.len());
     }
 
     #[test]

@@ -25,6 +25,17 @@ pub enum EditError {
     /// An argument is invalid (no instance concerned).
     #[error("{0}")]
     Invalid(String),
+    /// The annotation file was not written: the edits are only in the recovery journal (the
+    /// file is unreadable, or another program changed it since it was loaded).
+    #[error("not saved to {file}: {why} (the edits are kept in the recovery journal {journal})")]
+    JournalOnly {
+        /// The annotation file left alone.
+        file: String,
+        /// The journal holding the edits.
+        journal: String,
+        /// Why the file is not written.
+        why: String,
+    },
     /// From the core crate (mask decoding, I/O, validation).
     #[error(transparent)]
     Core(#[from] CoreError),

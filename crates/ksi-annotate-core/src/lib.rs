@@ -10,6 +10,8 @@
 //!   journal and [`recover`].
 //! - [`propagate`]: carry labels forward: per-instance affine (RANSAC on SIFT matches) from frame
 //!   t to t+1, chained over a session and scored against its GT.
+//! - [`merge`]: same-object tests (track id or mask IoU) against duplicates, and the three-way
+//!   merge of a frame another program changed while it was open.
 //! - [`polyops`]: vertex / edge hit tests, point-in-ring, segment distances (polygon tools).
 //! - [`stats`]: per-class counts and labelling progress over a session (dataset panel).
 //! - [`nav`]: next/previous/unlabelled/unreviewed frame over a [`ksi_core::Session`], image status.
@@ -21,6 +23,7 @@
 pub mod autosave;
 pub mod doc;
 pub mod error;
+pub mod merge;
 pub mod nav;
 pub mod polyops;
 pub mod propagate;
@@ -28,7 +31,7 @@ pub mod raster;
 pub mod stats;
 pub mod transform;
 
-pub use autosave::{Autosave, AutosavePaths, RecoverySource, SaveState, recover, recover_with_source};
+pub use autosave::{Autosave, AutosavePaths, FileStamp, RecoverySource, SaveState, recover, recover_with_source};
 pub use doc::{Doc, RingRef, VertexRef};
 pub use error::{EditError, Result};
 pub use propagate::{

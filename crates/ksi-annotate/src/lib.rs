@@ -28,11 +28,20 @@ pub use prelabel::{PreLabeler, Prediction, YoloPreLabeler};
 
 /// Opens the window on `path` (a session folder or a folder of sessions) and runs until it is
 /// closed.
-/// With `model`, "Pre-label" runs that YOLO-seg ONNX model.
-pub fn run(path: &std::path::Path, model: Option<&std::path::Path>) -> anyhow::Result<()> {
+/// With `model`, "Pre-label" runs that YOLO-seg ONNX model, its classes mapped through
+/// `class_map` (`model=suite,...`, `model=-` drops; see [`ksi_onnx::yolo::ClassMap`]).
+pub fn run(path: &std::path::Path, model: Option<&std::path::Path>, class_map: &str) -> anyhow::Result<()> {
     let mut app = AnnotatorApp::open(path)?;
     if let Some(m) = model {
-        app = app.with_prelabeler(Box::new(YoloPreLabeler::load(m).map_err(anyhow::Error::msg)?));
+        let map = ksi_onnx::yolo::ClassMap::parse(class_map).map_err(|e| anyhow::anyhow!("--class-map: {e}"))?;
+        match YoloPreLabeler::load_with_map(m, &map) {
+            Ok(p) => app = app.with_prelabeler(Box::new(p)),
+            // Classes the suite does not know: the window asks for the mapping.
+            Err(e) => match YoloPreLabeler::model_class_names(m) {
+                Ok(names) => app.ask_class_map(m, names, e),
+                Err(_) => anyhow::bail!(e),
+            },
+        }
     }
     if std::env::var_os("EFRAME_SCREENSHOT_TO").is_some() {
         app.block_on_image(true);

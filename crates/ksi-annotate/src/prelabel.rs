@@ -20,6 +20,15 @@ pub struct Prediction {
     pub mask: Mask,
 }
 
+impl Prediction {
+    /// The prediction as a new instance `id`: `source: model`, review pending, with its score.
+    pub fn into_instance(self, id: u32) -> ksi_core::Instance {
+        let mut inst = ksi_core::Instance::from_mask(id, self.class, None, ksi_core::annotation::Source::Model, &self.mask);
+        inst.score = Some(self.score);
+        inst
+    }
+}
+
 /// A segmentation model that proposes instances for a frame.
 pub trait PreLabeler: Send {
     /// Short name shown in the menu (e.g. the model file).
@@ -38,8 +47,22 @@ impl YoloPreLabeler {
     /// Loads a YOLO-seg ONNX model (ultralytics export whose `names` are the suite's classes).
     /// The error names the file.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let model = YoloSeg::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::load_with_map(path, &ksi_onnx::yolo::ClassMap::default())
+    }
+
+    /// Loads a YOLO-seg ONNX model whose class names are mapped through `map` (the error names
+    /// the file and every unmapped class).
+    pub fn load_with_map(path: &Path, map: &ksi_onnx::yolo::ClassMap) -> Result<Self, String> {
+        let model = YoloSeg::load_with_map(path, map).map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(Self::from_model(model, path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())))
+    }
+
+    /// The model's own class names (its `names` metadata), to build a class map for it.
+    pub fn model_class_names(path: &Path) -> Result<Vec<String>, String> {
+        let m = ksi_onnx::OnnxModel::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = m.metadata().get("names").ok_or_else(|| format!("{}: no `names` metadata", path.display()))?;
+        let names = ksi_onnx::yolo::parse_names(text).map_err(|e| format!("{}: names: {e}", path.display()))?;
+        Ok(names.into_iter().map(|(_, n)| n).collect())
     }
 
     /// Wraps an already loaded model.

@@ -65,6 +65,15 @@ fn key(h: &mut Harness<'_, AnnotatorApp>, modifiers: Modifiers, k: Key) {
     h.run();
 }
 
+/// Ctrl+M, then waits for the background pre-labelling (the status-bar spinner keeps the UI
+/// repainting while it runs, so the harness is stepped, not settled, until it is done).
+fn prelabel_and_wait(h: &mut Harness<'_, AnnotatorApp>) {
+    h.key_press_modifiers(Modifiers::COMMAND, Key::M);
+    h.run_steps(2);
+    assert!(h.state_mut().wait_for_jobs(Duration::from_secs(60)), "pre-label finished");
+    h.run();
+}
+
 fn on_disk(dir: &Path, frame: usize) -> serde_json::Value {
     let p = dir.join(format!("annotations/{frame:06}.json"));
     let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
@@ -271,6 +280,11 @@ fn export_coco_from_the_dataset_panel() {
 /// A YOLO-seg-shaped ONNX model on a 64x64 input whose outputs are constants: two boxes
 /// (trunk, building) survive NMS, as in ksi-onnx's own tests.
 fn constant_yolo() -> Vec<u8> {
+    constant_yolo_named("{0: 'trunk', 1: 'building'}")
+}
+
+/// [`constant_yolo`] with other class names.
+fn constant_yolo_named(names: &str) -> Vec<u8> {
     use ksi_onnx::graph::{Dim, Elem, GraphBuilder, attr_int};
     let cols: [[f32; 7]; 3] =
         [[20.0, 32.0, 16.0, 16.0, 0.9, 0.05, 1.0], [21.0, 32.0, 16.0, 16.0, 0.8, 0.05, 1.0], [48.0, 32.0, 8.0, 8.0, 0.1, 0.6, 1.0]];
@@ -292,7 +306,7 @@ fn constant_yolo() -> Vec<u8> {
     g.node("Add", &[&z, &protos], &["output1"], vec![]);
     g.output("output0", Elem::F32, &[Dim::Fixed(1), Dim::Fixed(7), Dim::Fixed(n as i64)]);
     g.output("output1", Elem::F32, &[1.into(), 1.into(), 16.into(), 16.into()]);
-    g.metadata("names", "{0: 'trunk', 1: 'building'}").metadata("imgsz", "[64, 64]");
+    g.metadata("names", names).metadata("imgsz", "[64, 64]");
     g.to_bytes()
 }
 
@@ -311,10 +325,15 @@ fn prelabel_with_a_yolo_seg_model_adds_pending_model_instances() {
         .with_max_steps(64)
         .build_ui_state(|ui, app: &mut AnnotatorApp| app.ui(ui), app);
     h.run();
-    key(&mut h, Modifiers::COMMAND, Key::M);
+    // Pre-labelling runs in the background (the window stays responsive).
+    prelabel_and_wait(&mut h);
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     let ann = h.state().doc().annotations().clone();
     assert!(!ann.instances.is_empty(), "the model's detections become instances");
+    // Issue 18 item 2: Ctrl+M again replaces its own untouched predictions, never duplicates.
+    prelabel_and_wait(&mut h);
+    assert_eq!(h.state().doc().annotations(), &ann, "{}", h.state().message());
+    assert_eq!(h.state().doc().undo_len(), 1, "the same predictions again change nothing");
     for i in &ann.instances {
         assert_eq!((i.source, i.review), (Source::Model, ksi_core::annotation::Review::Pending), "{i:?}");
         assert!(i.score.is_some_and(|s| s > 0.25) && i.area.is_some_and(|a| a > 0), "{i:?}");
@@ -420,4 +439,195 @@ fn an_unreadable_annotation_file_is_never_overwritten() {
     key(&mut h, Modifiers::COMMAND, Key::S);
     assert!(h.state().error().is_some_and(|e| e.contains("not saving")), "{:?}", h.state().error());
     assert_eq!(std::fs::read(&file).expect("read"), b"{ not json", "the unreadable file is left as it was");
+    // Issue 18 item 4: the edits are not lost: they are in the journal, and the user is told.
+    let journal = dir.path().join("annotations/.000000.autosave.json");
+    let j = ImageAnnotations::read(&journal).expect("the journal holds the edits");
+    assert_eq!(j.instances.len(), 1);
+    assert!(h.state().error().is_some_and(|e| e.contains("journal")), "{:?}", h.state().error());
+    // Leaving the frame is allowed (the edits are safe) and coming back shows them again.
+    assert!(matches!(h.state().save_state(), SaveState::JournalOnly(_)), "{:?}", h.state().save_state());
+}
+
+/// Two frames; frame 0 labelled with `n` instances without track ids, frame 1 unlabelled.
+fn untracked_session(dir: &Path, n: usize) -> ksi_core::Session {
+    let s = synthetic_session(dir, 3, 320, 240, n, true).expect("session");
+    let mut a = s.read_annotations(0).expect("read").expect("frame 0");
+    for i in &mut a.instances {
+        i.track_id = None;
+    }
+    s.write_annotations(0, &a).expect("write");
+    std::fs::remove_file(s.annotation_path(1)).expect("rm");
+    std::fs::remove_file(s.annotation_path(2)).expect("rm");
+    s
+}
+
+#[test]
+fn copy_previous_twice_then_propagate_never_duplicates() {
+    let dir = tempfile::tempdir().expect("tmp");
+    untracked_session(dir.path(), 2);
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().frame(), 1);
+    key(&mut h, Modifiers::NONE, Key::C);
+    assert_eq!(h.state().doc().annotations().instances.len(), 2);
+    key(&mut h, Modifiers::NONE, Key::C);
+    assert_eq!(h.state().doc().annotations().instances.len(), 2, "C twice: {}", h.state().message());
+    // G from frame 0 into frame 1, which holds the untracked copies.
+    key(&mut h, Modifiers::NONE, Key::ArrowLeft);
+    assert_eq!(h.state().frame(), 0);
+    h.state_mut().apply(ksi_annotate::Action::Propagate);
+    assert!(h.state_mut().wait_for_jobs(Duration::from_secs(120)), "propagation finished");
+    h.run();
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let f1 = ImageAnnotations::read(&dir.path().join("annotations/000001.json")).expect("frame 1");
+    assert_eq!(f1.instances.len(), 2, "G after C: {}", h.state().message());
+}
+
+#[test]
+fn undo_history_survives_a_frame_change() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 3, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    key(&mut h, Modifiers::NONE, Key::B);
+    let p = screen(&h, [100.0, 100.0]);
+    drag(&mut h, &[p, p + vec2(20.0, 0.0)]);
+    assert_eq!(h.state().doc().undo_len(), 1);
+    key(&mut h, Modifiers::NONE, Key::ArrowRight);
+    key(&mut h, Modifiers::NONE, Key::ArrowLeft);
+    assert_eq!(h.state().frame(), 0);
+    assert!(h.state().doc().undo_len() >= 1, "the frame's undo history is back");
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert!(h.state().doc().annotations().instances.is_empty(), "the stroke is undone after coming back");
+}
+
+#[test]
+fn brush_on_a_polygon_converts_it_explicitly() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    for p in [[50.0, 50.0], [150.0, 50.0], [150.0, 150.0], [50.0, 150.0]] {
+        let s = screen(&h, p);
+        click_at(&mut h, s, Modifiers::NONE);
+    }
+    key(&mut h, Modifiers::NONE, Key::Enter);
+    let id = h.state().selected().expect("selected");
+    key(&mut h, Modifiers::NONE, Key::B);
+    let p = screen(&h, [150.0, 100.0]);
+    drag(&mut h, &[p, p + vec2(4.0, 0.0)]);
+    assert!(h.state().message().contains("converted"), "{}", h.state().message());
+    assert_eq!(h.state().doc().undo_len(), 3, "polygon, conversion, stroke");
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert!(h.state().doc().instance(id).is_some_and(|i| i.rle.is_some()), "undo of the stroke keeps the conversion");
+    key(&mut h, Modifiers::COMMAND, Key::Z);
+    assert!(h.state().doc().instance(id).is_some_and(|i| i.rle.is_none() && i.polygons.len() == 1), "the polygon is back");
+}
+
+#[test]
+fn a_write_by_another_program_is_detected_and_merged() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let s = synthetic_session(dir.path(), 1, 320, 240, 2, true).expect("session");
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().doc().annotations().instances.len(), 2);
+    // My edit: a brush stroke (a new instance), not saved yet.
+    key(&mut h, Modifiers::NONE, Key::Escape);
+    key(&mut h, Modifiers::NONE, Key::B);
+    let p = screen(&h, [20.0, 220.0]);
+    drag(&mut h, &[p, p + vec2(10.0, 0.0)]);
+    // Another program (say `ksi segment`) adds an instance to the file meanwhile.
+    let mut theirs = s.read_annotations(0).expect("read").expect("file");
+    let mut extra = theirs.instances[0].clone();
+    extra.id = 40;
+    extra.track_id = Some(99);
+    extra.class = Class::Vehicle;
+    extra.source = Source::Model;
+    theirs.instances.push(extra);
+    s.write_annotations(0, &theirs).expect("write");
+    let written = std::fs::read(s.annotation_path(0)).expect("read");
+    key(&mut h, Modifiers::COMMAND, Key::S);
+    assert!(matches!(h.state().save_state(), SaveState::JournalOnly(_)), "{:?}", h.state().save_state());
+    assert_eq!(std::fs::read(s.annotation_path(0)).expect("read"), written, "their write is not overwritten");
+    assert!(h.state().external_conflict());
+    let _ = h.get_by_label("merge theirs + mine");
+    h.state_mut().apply(ksi_annotate::Action::Resolve(ksi_annotate::Resolution::Merge));
+    h.run();
+    assert_eq!(h.state().save_state(), &SaveState::Clean, "{:?}", h.state().error());
+    let merged = ImageAnnotations::read(&s.annotation_path(0)).expect("merged file");
+    assert_eq!(merged.instances.len(), 4, "theirs 3 + my stroke");
+    assert!(merged.instances.iter().any(|i| i.class == Class::Vehicle));
+}
+
+#[test]
+fn tab_selects_instances_and_double_click_near_an_edge_inserts_a_vertex() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    let mut h = harness(dir.path());
+    for p in [[50.0, 50.0], [150.0, 50.0], [150.0, 150.0], [50.0, 150.0]] {
+        let s = screen(&h, p);
+        click_at(&mut h, s, Modifiers::NONE);
+    }
+    key(&mut h, Modifiers::NONE, Key::Enter);
+    for p in [[200.0, 60.0], [260.0, 60.0], [260.0, 120.0]] {
+        let s = screen(&h, p);
+        click_at(&mut h, s, Modifiers::NONE);
+    }
+    key(&mut h, Modifiers::NONE, Key::Enter);
+    let (a, b) = (1, 2);
+    assert_eq!(h.state().selected(), Some(b));
+    key(&mut h, Modifiers::NONE, Key::Tab);
+    assert_eq!(h.state().selected(), Some(a), "Tab selects the next instance (wrapping)");
+    key(&mut h, Modifiers::NONE, Key::Tab);
+    assert_eq!(h.state().selected(), Some(b));
+    key(&mut h, Modifiers::SHIFT, Key::Tab);
+    assert_eq!(h.state().selected(), Some(a));
+    // Keys still reach the app (the focus did not go to the menus): V switches the tool.
+    key(&mut h, Modifiers::NONE, Key::V);
+    assert_eq!(h.state().tool(), Tool::Select);
+    // Double-click 3 screen points outside the top edge of #1 (within the 8 px tolerance).
+    let q = screen(&h, [100.0, 50.0]) - vec2(0.0, 3.0);
+    click_at(&mut h, q, Modifiers::NONE);
+    assert_eq!(h.state().selected(), Some(a), "the first click of the double-click keeps the selection");
+    click_at(&mut h, q, Modifiers::NONE);
+    assert_eq!(h.state().selected(), Some(a), "still selected");
+    assert_eq!(h.state().doc().instance(a).map(|i| i.polygons[0].outer.len()), Some(5), "a vertex was inserted");
+}
+
+#[test]
+fn next_unlabelled_and_unreviewed_wrap_around() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let s = synthetic_session(dir.path(), 4, 320, 240, 2, true).expect("session");
+    std::fs::remove_file(s.annotation_path(0)).expect("rm");
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().frame(), 0);
+    h.state_mut().apply(ksi_annotate::Action::Goto(2));
+    h.run();
+    key(&mut h, Modifiers::NONE, Key::U);
+    assert_eq!(h.state().frame(), 0, "wraps to the unlabelled frame 0: {}", h.state().message());
+    h.state_mut().apply(ksi_annotate::Action::Goto(3));
+    h.run();
+    key(&mut h, Modifiers::NONE, Key::R);
+    assert_eq!(h.state().frame(), 1, "wraps to the first annotated frame: {}", h.state().message());
+}
+
+#[test]
+fn a_model_with_foreign_classes_opens_the_class_map_dialog() {
+    let dir = tempfile::tempdir().expect("tmp");
+    synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
+    let model = dir.path().join("foreign.onnx");
+    std::fs::write(&model, constant_yolo_named("{0: 'trunk', 1: 'shed'}")).expect("model");
+    let e = ksi_annotate::YoloPreLabeler::load(&model).err().expect("unmapped class");
+    assert!(e.contains("`shed`") && e.contains("--class-map"), "{e}");
+    let names = ksi_annotate::YoloPreLabeler::model_class_names(&model).expect("names");
+    assert_eq!(names, vec!["trunk".to_string(), "shed".to_string()]);
+    let mut h = harness(dir.path());
+    h.state_mut().ask_class_map(&model, names, e);
+    h.run();
+    let _ = h.get_by_label("Map the model's classes");
+    // Defaults: `trunk` keeps its class, `shed` is dropped.
+    h.state_mut().load_mapped_model().expect("load with the map");
+    h.run();
+    assert!(!h.state().class_dialog_open());
+    assert!(h.state().message().contains("trunk=trunk,shed=-"), "{}", h.state().message());
+    prelabel_and_wait(&mut h);
+    let ann = h.state().doc().annotations();
+    assert!(!ann.instances.is_empty() && ann.instances.iter().all(|i| i.class == Class::Trunk), "{:?}", ann.instances);
 }

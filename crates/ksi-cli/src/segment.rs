@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use ksi_core::Class;
 use ksi_onnx::OnnxModel;
 use ksi_onnx::segment::{MergeMode, segment_session};
-use ksi_onnx::yolo::{YoloOptions, YoloSeg};
+use ksi_onnx::yolo::{ClassMap, YoloOptions, YoloSeg};
 
 /// Arguments of `ksi segment`.
 #[derive(clap::Args, Debug)]
@@ -30,7 +30,11 @@ pub struct SegmentArgs {
     /// Maximum detections per image (ultralytics `max_det`).
     #[arg(long, default_value_t = 300)]
     pub max_det: usize,
-    /// Keep only these classes (comma-separated names, e.g. `trunk,building`).
+    /// Map the model's class names to the suite's: `model=suite,...`, `model=-` drops a class
+    /// (e.g. `cordon=trunk,post=pole,grass=-`). Names not listed must be suite classes.
+    #[arg(long, default_value = "")]
+    pub class_map: String,
+    /// Keep only these classes (comma-separated suite names, e.g. `trunk,building`).
     #[arg(long, value_delimiter = ',')]
     pub classes: Vec<String>,
     /// Class-agnostic NMS.
@@ -59,23 +63,35 @@ pub fn parse_classes(names: &[String]) -> Result<Option<Vec<Class>>> {
 /// Runs `ksi segment`.
 pub fn run(a: &SegmentArgs) -> Result<()> {
     let options = YoloOptions { conf: a.conf, iou: a.iou, max_det: a.max_det, classes: parse_classes(&a.classes)?, agnostic: a.agnostic };
-    let yolo = YoloSeg::load(&a.model)?.with_options(options);
+    let map = ClassMap::parse(&a.class_map).map_err(|e| anyhow::anyhow!("--class-map: {e}"))?;
+    let yolo = YoloSeg::load_with_map(&a.model, &map)?.with_options(options);
     let mode = if a.overwrite { MergeMode::Overwrite } else { MergeMode::Merge };
     eprintln!(
         "model {} ({} backend): classes {}",
         a.model.display(),
         OnnxModel::backend(),
-        yolo.class_names().iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
+        yolo.model_class_names()
+            .iter()
+            .zip(yolo.class_names())
+            .map(|(m, c)| match c {
+                Some(c) if c.name() == m => m.clone(),
+                Some(c) => format!("{m}->{}", c.name()),
+                None => format!("{m}->(dropped)"),
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     for s in &a.sessions {
         let r = segment_session(s, &yolo, mode, true).with_context(|| format!("segmenting {}", s.display()))?;
         println!(
-            "{}: {} images, {} instances predicted, {} existing kept, {} replaced",
+            "{}: {} images, {} instances predicted, {} existing kept, {} replaced, {} not added (already labelled), {} detections with an empty mask at image size not written",
             s.display(),
             r.images,
             r.predicted,
             r.kept,
-            r.replaced
+            r.replaced,
+            r.duplicates,
+            r.empty_masks
         );
     }
     Ok(())

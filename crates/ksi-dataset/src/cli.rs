@@ -16,21 +16,25 @@ fn refs(sessions: &[PathBuf]) -> Vec<&Path> {
 /// `ksi data export --format coco|yolo SESSIONS... --out DIR`: exports with default options
 /// (YOLO: hashed 70/20/10 split), validates the result and returns both summaries.
 pub fn export_cmd(format: &str, sessions: &[PathBuf], out: &Path) -> Result<String> {
+    export_cmd_with(format, sessions, out, &ExportOptions::default())
+}
+
+/// [`export_cmd`] with explicit options (e.g. `--only accepted|reviewed|all`).
+pub fn export_cmd_with(format: &str, sessions: &[PathBuf], out: &Path, opts: &ExportOptions) -> Result<String> {
     if sessions.is_empty() {
         return Err(DatasetError::Usage("no sessions given".into()));
     }
-    let opts = ExportOptions::default();
     let (summary, report) = match format.to_ascii_lowercase().as_str() {
         "coco" => {
-            let s = coco::export_coco(&refs(sessions), out, &opts)?;
+            let s = coco::export_coco(&refs(sessions), out, opts)?;
             (s, coco::validate_coco(&out.join(coco::COCO_FILE))?)
         }
         "yolo" => {
-            let s = yolo::export_yolo(&refs(sessions), out, &opts, &SplitRule::default())?;
+            let s = yolo::export_yolo(&refs(sessions), out, opts, &SplitRule::default())?;
             (s, yolo::validate_yolo(out)?)
         }
         "panoptic" | "coco-panoptic" => {
-            let s = panoptic::export_panoptic(&refs(sessions), out, &opts)?;
+            let s = panoptic::export_panoptic(&refs(sessions), out, opts)?;
             (s, panoptic::validate_panoptic(&out.join(panoptic::PANOPTIC_FILE))?)
         }
         other => {

@@ -6,7 +6,7 @@ use std::collections::{BTreeMap, HashSet};
 use std::fmt;
 use std::path::{Component, Path, PathBuf};
 
-use ksi_core::annotation::{ImageStatus, Review};
+use ksi_core::annotation::{ImageStatus, Review, Source};
 use ksi_core::{Class, Instance, Mask, Session};
 
 use crate::error::{DatasetError, Result};
@@ -19,6 +19,37 @@ pub enum LinkMode {
     HardLinkOrCopy,
     /// Always copy.
     Copy,
+}
+
+/// Which instances an export takes, by review state (`ksi data export --only ...`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReviewFilter {
+    /// Everything except rejected instances and rejected frames (pending model / propagated
+    /// proposals included).
+    All,
+    /// What a person made or accepted: rejected instances and pending model / propagated
+    /// proposals are left out (counted in [`ExportSummary::skipped_pending`]). The default.
+    #[default]
+    Accepted,
+    /// As [`ReviewFilter::Accepted`], and only frames with status `reviewed`.
+    Reviewed,
+}
+
+impl ReviewFilter {
+    /// Parses `all`, `accepted` or `reviewed`.
+    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "all" => Ok(Self::All),
+            "accepted" => Ok(Self::Accepted),
+            "reviewed" => Ok(Self::Reviewed),
+            o => Err(format!("`{o}`: expected all, accepted or reviewed")),
+        }
+    }
+
+    /// Whether a pending model / propagated proposal is left out.
+    fn is_pending_proposal(self, inst: &Instance) -> bool {
+        self != Self::All && inst.review == Review::Pending && matches!(inst.source, Source::Model | Source::Propagated)
+    }
 }
 
 /// Options shared by the COCO and YOLO exporters.
@@ -40,6 +71,8 @@ pub struct ExportOptions {
     /// Export frames that have no annotation file (as images without instances). Off by default:
     /// an unlabelled frame is not a negative example.
     pub include_unannotated: bool,
+    /// Review states exported (default: rejected and pending proposals left out).
+    pub review: ReviewFilter,
 }
 
 impl Default for ExportOptions {
@@ -51,6 +84,7 @@ impl Default for ExportOptions {
             max_polygon_vertices: 4000,
             max_parts: 64,
             include_unannotated: false,
+            review: ReviewFilter::default(),
         }
     }
 }
@@ -76,6 +110,8 @@ pub struct ExportSummary {
     pub skipped_frames: usize,
     /// Instances left out: review `rejected` or an empty mask.
     pub skipped_instances: usize,
+    /// Pending model / propagated proposals left out ([`ReviewFilter`]).
+    pub skipped_pending: usize,
     /// Lowest polygon-fill vs mask IoU among polygon instances (1 when there are none).
     pub worst_polygon_iou: f64,
     /// Images per split `[train, val, test]` (YOLO only).
@@ -101,8 +137,8 @@ impl fmt::Display for ExportSummary {
         }
         write!(
             f,
-            "  skipped {} frames, {} instances; worst polygon IoU {:.4}",
-            self.skipped_frames, self.skipped_instances, self.worst_polygon_iou
+            "  skipped {} frames, {} instances, {} pending model/propagated proposals; worst polygon IoU {:.4}",
+            self.skipped_frames, self.skipped_instances, self.skipped_pending, self.worst_polygon_iou
         )
     }
 }
@@ -213,7 +249,11 @@ pub(crate) fn gather(sessions: &[&Path], opts: &ExportOptions, summary: &mut Exp
                     summary.skipped_frames += 1;
                     continue;
                 }
-                Some(a) if a.status == ImageStatus::Rejected => {
+                Some(a) if a.status == ImageStatus::Rejected || (opts.review == ReviewFilter::Reviewed && a.status != ImageStatus::Reviewed) => {
+                    summary.skipped_frames += 1;
+                    continue;
+                }
+                None if opts.review == ReviewFilter::Reviewed => {
                     summary.skipped_frames += 1;
                     continue;
                 }
@@ -224,6 +264,10 @@ pub(crate) fn gather(sessions: &[&Path], opts: &ExportOptions, summary: &mut Exp
             for inst in instances {
                 if inst.review == Review::Rejected {
                     summary.skipped_instances += 1;
+                    continue;
+                }
+                if opts.review.is_pending_proposal(inst) {
+                    summary.skipped_pending += 1;
                     continue;
                 }
                 let mask = inst.mask(w, h)?;

@@ -24,9 +24,9 @@ pub mod split;
 pub mod stats;
 pub mod yolo;
 
-pub use cli::{dups_cmd, export_cmd, import_cmd, split_cmd, stats_cmd, stats_cmd_png, validate_cmd};
+pub use cli::{dups_cmd, export_cmd, export_cmd_with, import_cmd, split_cmd, stats_cmd, stats_cmd_png, validate_cmd};
 pub use coco::{ImportOptions, export_coco, import_coco, validate_coco};
-pub use common::{ExportOptions, ExportSummary, ImportSummary, LinkMode};
+pub use common::{ExportOptions, ExportSummary, ImportSummary, LinkMode, ReviewFilter};
 pub use dups::{DupReason, FrameRef, NearDupOptions, dhash, near_duplicates};
 pub use error::{DatasetError, Result};
 pub use panoptic::{export_panoptic, validate_panoptic};

@@ -4,8 +4,12 @@
 //! instances are marked `source: model`, `review: pending`, with their score. Human work is never
 //! clobbered silently: in the default [`MergeMode::Merge`] every instance that is not a model
 //! prediction, and every model prediction a person has touched (reviewed, locked or hidden), is
-//! kept; only untouched earlier predictions are replaced. [`MergeMode::Overwrite`] replaces the
-//! whole file and must be asked for.
+//! kept; only untouched earlier predictions are replaced, and a new prediction of an object a
+//! kept instance already covers (mask IoU >= [`SAME_OBJECT_IOU`], any class: a person may have
+//! corrected the class) is not added, so
+//! re-running never duplicates. (The annotator turns a prediction a person edits into `manual`,
+//! so such edits are kept too.) [`MergeMode::Overwrite`] replaces the whole file and must be
+//! asked for.
 
 use std::path::Path;
 
@@ -37,6 +41,25 @@ pub struct SegmentReport {
     pub kept: usize,
     /// Earlier untouched model predictions replaced, or (overwrite) all instances dropped.
     pub replaced: usize,
+    /// Detections with an empty mask at the image's size (box and score only), not written.
+    pub empty_masks: usize,
+    /// New predictions not added because a kept instance covers the same object (mask IoU >=
+    /// [`SAME_OBJECT_IOU`], whatever its class): a person's version of it wins (merge mode).
+    pub duplicates: usize,
+}
+
+/// Mask IoU from which a prediction is taken for an object already labelled.
+pub const SAME_OBJECT_IOU: f64 = 0.5;
+
+/// Mask IoU of two instances (boxes first; 0 when a mask cannot be decoded).
+fn instance_iou(a: &Instance, b: &Instance, width: u32, height: u32) -> f64 {
+    if let (Some(p), Some(q)) = (a.bbox, b.bbox)
+        && (p[0] + p[2] <= q[0] || q[0] + q[2] <= p[0] || p[1] + p[3] <= q[1] || q[1] + q[3] <= p[1])
+    {
+        return 0.0;
+    }
+    let (Ok(ma), Ok(mb)) = (a.mask(width, height), b.mask(width, height)) else { return 0.0 };
+    ma.iou(&mb).unwrap_or(0.0)
 }
 
 /// Whether merging keeps an existing instance.
@@ -44,9 +67,13 @@ fn keep_on_merge(inst: &Instance) -> bool {
     inst.source != Source::Model || inst.review != Review::Pending || inst.locked || inst.hidden
 }
 
-/// Turns detections into instances with ids `first_id..`.
+/// Turns detections into instances with ids `first_id..`. A detection whose mask is empty at
+/// the image's size (a tiny mask that vanishes when scaled back from the letterbox; ultralytics
+/// keeps it with its box) is not written: an instance without pixels has no box in the file
+/// format. [`empty_masks`] counts them for the report.
 fn instances(dets: &[Detection], first_id: u32) -> Vec<Instance> {
     dets.iter()
+        .filter(|d| d.mask.area() > 0)
         .enumerate()
         .map(|(k, d)| {
             let mut inst = Instance::from_mask(first_id + k as u32, d.class, None, Source::Model, &d.mask);
@@ -54,6 +81,11 @@ fn instances(dets: &[Detection], first_id: u32) -> Vec<Instance> {
             inst
         })
         .collect()
+}
+
+/// Detections whose mask is empty at the image's size (not written, see [`instances`]).
+pub fn empty_masks(dets: &[Detection]) -> usize {
+    dets.iter().filter(|d| d.mask.area() == 0).count()
 }
 
 /// Segments one image: its instances as a fresh annotation record (`image` left empty for the
@@ -92,12 +124,19 @@ pub fn merge_predictions(
             old.instances.retain(keep_on_merge);
             report.kept = old.instances.len();
             report.replaced = before - report.kept;
-            let next = old.instances.iter().map(|i| i.id).max().unwrap_or(0) + 1;
-            let mut dets = fresh.instances;
-            for (k, inst) in dets.iter_mut().enumerate() {
-                inst.id = next + k as u32;
+            let (w, h) = (old.width, old.height);
+            let kept = old.instances.clone();
+            let mut next = old.instances.iter().map(|i| i.id).max().unwrap_or(0) + 1;
+            for mut inst in fresh.instances {
+                if kept.iter().any(|k| instance_iou(k, &inst, w, h) >= SAME_OBJECT_IOU) {
+                    report.duplicates += 1;
+                    continue;
+                }
+                inst.id = next;
+                next += 1;
+                old.instances.push(inst);
             }
-            old.instances.extend(dets);
+            report.predicted -= report.duplicates;
         }
     }
     Ok((old, report))
@@ -116,17 +155,38 @@ pub fn segment_session(dir: &Path, model: &YoloSeg, mode: MergeMode, progress: b
     for i in 0..session.len() {
         let rgb = session.read_image(i)?;
         let existing = session.read_annotations(i)?;
-        let mut fresh = segment_image(model, &rgb)?;
-        fresh.image = session.meta.frames[i].image.clone();
+        let dets = model.predict(&rgb)?;
+        let mut fresh = ImageAnnotations::new(session.meta.frames[i].image.clone(), rgb.width(), rgb.height());
+        fresh.instances = instances(&dets, 1);
         let (merged, r) = merge_predictions(existing, fresh, mode)?;
+        total.empty_masks += empty_masks(&dets);
         session.write_annotations(i, &merged)?;
         total.images += r.images;
         total.predicted += r.predicted;
         total.kept += r.kept;
         total.replaced += r.replaced;
+        total.duplicates += r.duplicates;
         bar.set_message(format!("{} instances", total.predicted));
         bar.inc(1);
     }
     bar.finish_and_clear();
     Ok(total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ksi_core::{Class, Mask};
+
+    #[test]
+    fn detections_with_an_empty_mask_are_counted_not_written() {
+        let mut m = Mask::new(16, 8);
+        m.set(3, 3, true);
+        let det = |mask: Mask| Detection { class: Class::Trunk, class_index: 0, score: 0.7, bbox: [2.0, 2.0, 5.0, 5.0], mask };
+        let dets = vec![det(Mask::new(16, 8)), det(m)];
+        let inst = instances(&dets, 1);
+        assert_eq!(inst.len(), 1, "no box-less zero-area instance");
+        assert_eq!((inst[0].area, inst[0].score), (Some(1), Some(0.7)));
+        assert_eq!(empty_masks(&dets), 1);
+    }
 }

@@ -20,7 +20,10 @@
 //!    bilinear back to the original size); the final mask is `> 0.5`.
 //!
 //! Class names come from the model's `names` metadata (`{0: 'building', 1: 'pipe', ...}`) and map
-//! to [`ksi_core::Class`] by name; a name the suite does not know is an error naming it.
+//! to [`ksi_core::Class`] by name, through a [`ClassMap`] (`cordon=trunk,grass=-`) for models
+//! trained on other class names: a mapped class is relabelled, a class mapped to `-` is dropped
+//! (after NMS, so the other detections are exactly the model's), and a name that is neither a
+//! suite class nor mapped is an error naming every such class.
 
 use std::path::Path;
 
@@ -77,12 +80,68 @@ pub struct YoloSeg {
     input: String,
     /// Letterbox size (height, width).
     imgsz: (usize, usize),
-    /// Model class index -> suite class.
-    names: Vec<Class>,
+    /// Model class index -> suite class (`None`: dropped by the class map).
+    names: Vec<Option<Class>>,
+    /// The model's own class names.
+    model_names: Vec<String>,
     /// Number of mask coefficients.
     nm: usize,
     /// Options used by [`predict`](Self::predict).
     pub options: YoloOptions,
+}
+
+/// How a model's class names map to the suite's classes: `model=suite` relabels, `model=-` drops
+/// the class. Names not listed map to the suite class of the same name.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ClassMap {
+    entries: Vec<(String, Option<Class>)>,
+}
+
+impl ClassMap {
+    /// Parses `cordon=trunk,post=pole,grass=-` (spaces allowed; an empty text is the empty map).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut entries: Vec<(String, Option<Class>)> = Vec::new();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let (m, to) = part.split_once('=').ok_or_else(|| format!("`{part}`: expected model=suite or model=-"))?;
+            let (m, to) = (m.trim(), to.trim());
+            if m.is_empty() {
+                return Err(format!("`{part}`: empty model class name"));
+            }
+            let c = if to == "-" {
+                None
+            } else {
+                Some(Class::from_name(to).ok_or_else(|| {
+                    format!("`{part}`: `{to}` is not a suite class (one of {}, or - to drop)", Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", "))
+                })?)
+            };
+            if entries.iter().any(|(n, _)| n == m) {
+                return Err(format!("`{m}` is mapped twice"));
+            }
+            entries.push((m.to_string(), c));
+        }
+        Ok(Self { entries })
+    }
+
+    /// The mapping of model class `name`: `Some(Some(c))` relabelled, `Some(None)` dropped,
+    /// `None` not listed.
+    pub fn get(&self, name: &str) -> Option<Option<Class>> {
+        self.entries.iter().find(|(n, _)| n == name).map(|(_, c)| *c)
+    }
+
+    /// Whether nothing is mapped.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The map in the `--class-map` syntax (stored with the predictions' provenance).
+    pub fn to_text(&self) -> String {
+        self.entries.iter().map(|(n, c)| format!("{n}={}", c.map_or("-", |c| c.name()))).collect::<Vec<_>>().join(",")
+    }
+
+    /// Model class names (in the map) that `names` does not have.
+    fn unknown<'a>(&'a self, names: &[(usize, String)]) -> Vec<&'a str> {
+        self.entries.iter().map(|(n, _)| n.as_str()).filter(|n| !names.iter().any(|(_, m)| m == n)).collect()
+    }
 }
 
 /// Parses ultralytics' `names` metadata: a Python dict literal `{0: 'building', 1: 'pipe'}`
@@ -111,13 +170,23 @@ pub fn parse_names(text: &str) -> Result<Vec<(usize, String)>, String> {
 }
 
 impl YoloSeg {
-    /// Loads a YOLO-seg ONNX file.
+    /// Loads a YOLO-seg ONNX file whose class names are the suite's.
     pub fn load(path: &Path) -> Result<Self, OnnxError> {
         Self::from_model(OnnxModel::load(path)?)
     }
 
+    /// Loads a YOLO-seg ONNX file, mapping its class names through `map`.
+    pub fn load_with_map(path: &Path, map: &ClassMap) -> Result<Self, OnnxError> {
+        Self::from_model_with_map(OnnxModel::load(path)?, map)
+    }
+
     /// Wraps a loaded model, checking its tensors and class names.
     pub fn from_model(model: OnnxModel) -> Result<Self, OnnxError> {
+        Self::from_model_with_map(model, &ClassMap::default())
+    }
+
+    /// Wraps a loaded model, checking its tensors, mapping its class names through `map`.
+    pub fn from_model_with_map(model: OnnxModel, map: &ClassMap) -> Result<Self, OnnxError> {
         let label = model.label().to_string();
         let [inp] = model.inputs() else {
             return Err(OnnxError::Input {
@@ -148,18 +217,8 @@ impl YoloSeg {
             msg: "missing (an ultralytics export stores the class names there)".into(),
         })?;
         let parsed = parse_names(names_text).map_err(|msg| OnnxError::Metadata { model: label.clone(), key: "names".into(), msg })?;
-        let mut names = Vec::with_capacity(parsed.len());
-        for (i, n) in &parsed {
-            let c = Class::from_name(n).ok_or_else(|| OnnxError::Metadata {
-                model: label.clone(),
-                key: "names".into(),
-                msg: format!(
-                    "class {i} `{n}` is not one of the suite's classes ({})",
-                    Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
-                ),
-            })?;
-            names.push(c);
-        }
+        let names = map_classes(&parsed, map).map_err(|msg| OnnxError::Metadata { model: label.clone(), key: "names".into(), msg })?;
+        let model_names = parsed.iter().map(|(_, n)| n.clone()).collect();
         let nc = names.len();
         let outs = model.outputs();
         if outs.len() != 2 {
@@ -202,7 +261,7 @@ impl YoloSeg {
                 });
             }
         }
-        Ok(Self { model, input, imgsz: (h, w), names, nm, options: YoloOptions::default() })
+        Ok(Self { model, input, imgsz: (h, w), names, model_names, nm, options: YoloOptions::default() })
     }
 
     /// Sets the options.
@@ -211,9 +270,14 @@ impl YoloSeg {
         self
     }
 
-    /// Class of each model class index.
-    pub fn class_names(&self) -> &[Class] {
+    /// Suite class of each model class index (`None`: dropped by the class map).
+    pub fn class_names(&self) -> &[Option<Class>] {
         &self.names
+    }
+
+    /// The model's own class names, by class index.
+    pub fn model_class_names(&self) -> &[String] {
+        &self.model_names
     }
 
     /// Letterbox size `(height, width)`.
@@ -276,20 +340,59 @@ impl YoloSeg {
         let n = dshape[2];
         // `classes` names suite classes; NMS works on the model's own class indices.
         let allowed: Option<Vec<usize>> =
-            self.options.classes.as_ref().map(|cs| (0..nc).filter(|&k| cs.contains(&self.names[k])).collect());
+            self.options.classes.as_ref().map(|cs| (0..nc).filter(|&k| self.names[k].is_some_and(|c| cs.contains(&c))).collect());
         let kept = nms(&ddata, n, nc, self.nm, &self.options, allowed.as_deref());
         let (mh, mw) = (pshape[2], pshape[3]);
         let mut out = Vec::with_capacity(kept.len());
         for cand in kept {
+            // Dropped by the class map: after NMS, so the kept detections are the model's own.
+            let Some(class) = self.names[cand.class] else { continue };
             let Some(lb_mask) = letterbox_mask(&pdata, self.nm, mh, mw, &cand.coeffs, cand.bbox, h, w) else {
                 continue;
             };
             let mask = lb.unletterbox_mask(&lb_mask, h, w);
             let bbox = lb.scale_box(cand.bbox);
-            out.push(Detection { class: self.names[cand.class], class_index: cand.class, score: cand.score, bbox, mask });
+            out.push(Detection { class, class_index: cand.class, score: cand.score, bbox, mask });
         }
         Ok(out)
     }
+}
+
+/// The suite class of each model class (see [`ClassMap`]); the error names every model class
+/// that is neither a suite class nor mapped, and map entries the model does not have.
+fn map_classes(parsed: &[(usize, String)], map: &ClassMap) -> Result<Vec<Option<Class>>, String> {
+    let unknown = map.unknown(parsed);
+    if !unknown.is_empty() {
+        return Err(format!(
+            "the class map names {} but the model's classes are {}",
+            unknown.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", "),
+            parsed.iter().map(|(i, n)| format!("{i} `{n}`")).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    let mut out = Vec::with_capacity(parsed.len());
+    let mut unmapped = Vec::new();
+    for (i, n) in parsed {
+        match map.get(n) {
+            Some(c) => out.push(c),
+            None => match Class::from_name(n) {
+                Some(c) => out.push(Some(c)),
+                None => {
+                    unmapped.push(format!("{i} `{n}`"));
+                    out.push(None);
+                }
+            },
+        }
+    }
+    if !unmapped.is_empty() {
+        let suggestion: Vec<String> = parsed.iter().filter(|(_, n)| map.get(n).is_none() && Class::from_name(n).is_none()).map(|(_, n)| format!("{n}=<class or ->")).collect();
+        return Err(format!(
+            "class {} not one of the suite's classes ({}); map them with --class-map {}",
+            unmapped.join(", ") + if unmapped.len() > 1 { " are" } else { " is" },
+            Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", "),
+            suggestion.join(",")
+        ));
+    }
+    Ok(out)
 }
 
 fn imgsz_from_metadata(model: &OnnxModel) -> Result<(usize, usize), OnnxError> {
@@ -579,36 +682,57 @@ fn letterbox_mask(protos: &[f32], nm: usize, mh: usize, mw: usize, coeffs: &[f32
     any.then_some(out)
 }
 
-/// OpenCV's `cv::resize(..., INTER_LINEAR)` for 8-bit RGB: half-pixel centres, 11-bit fixed-point
-/// weights, round-to-nearest; edge taps clamped as OpenCV does.
+/// OpenCV's `cv::resize(..., INTER_LINEAR)` for 8-bit RGB, bit for bit (as in the
+/// opencv-python wheels on x86-64; checked by `tools/check_letterbox_resize.py`).
+///
+/// What makes it exact, following OpenCV's `resize.cpp`:
+/// - source coordinate `fx = (float)((dx + 0.5) * scale - 0.5)` with `scale = 1 / (dw / sw)` in
+///   double, `sx = floor(fx)`; edge columns clamped with `fx = 0`, edge rows clipped with their
+///   weights kept (both taps on the edge row);
+/// - the two weights are rounded separately, `cvRound((1 - fx) * 2048)` and `cvRound(fx * 2048)`
+///   (11-bit fixed point, `INTER_RESIZE_COEF_BITS`, round half to even);
+/// - the horizontal pass is exact in `i32`; the vertical pass is OpenCV's SIMD kernel
+///   (`VResizeLinearVec_32s8u`, 128-bit lanes): `((((S0 >> 4) * b0) >> 16) + (((S1 >> 4) * b1) >> 16)
+///   + 2) >> 2` on 16-bit lanes, and only the last 0..=7 values of a row take the scalar
+///   `(S0 b0 + S1 b1 + 2^21) >> 22`. The two round differently, which is the +-1 the old version
+///   (scalar everywhere) showed on 8-10 % of values at non-integer scales.
+/// - an exact 2x downscale in both axes is OpenCV's `INTER_AREA` fast path, which gives the
+///   same values as this kernel (`(a + b + c + d + 2) >> 2`).
 pub fn resize_linear_u8(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<u8> {
     const BITS: i32 = 11;
-    const ONE: i32 = 1 << BITS;
-    let taps = |s: usize, d: usize| -> Vec<(usize, usize, i32, i32)> {
-        let scale = s as f64 / d as f64;
+    const ONE: f32 = (1 << BITS) as f32;
+    // Columns: an edge tap is clamped with its weight (fx = 0). Rows: only the row indices are
+    // clipped, the weights stay those of the unclamped fy (OpenCV's ResizeGeneric_Invoker), which
+    // matters because the vertical kernel truncates each product.
+    let taps = |s: usize, d: usize, rows: bool| -> Vec<(usize, usize, i32, i32)> {
+        let scale = 1.0 / (d as f64 / s as f64);
+        let last = s as i64 - 1;
         (0..d)
             .map(|i| {
                 let f = ((i as f64 + 0.5) * scale - 0.5) as f32;
                 let mut x = f.floor() as i64;
                 let mut frac = f - x as f32;
-                if x < 0 {
-                    x = 0;
-                    frac = 0.0;
-                }
-                if x >= s as i64 - 1 {
-                    x = s as i64 - 1;
-                    frac = 0.0;
-                }
-                let a1 = (frac * ONE as f32).round() as i32;
-                let a0 = ONE - a1;
-                let x0 = x as usize;
-                let x1 = (x0 + 1).min(s - 1);
+                let (x0, x1) = if rows {
+                    (x.clamp(0, last) as usize, (x + 1).clamp(0, last) as usize)
+                } else {
+                    if x < 0 {
+                        x = 0;
+                        frac = 0.0;
+                    }
+                    if x >= last {
+                        x = last;
+                        frac = 0.0;
+                    }
+                    (x as usize, (x as usize + 1).min(s - 1))
+                };
+                let a0 = ((1.0f32 - frac) * ONE).round_ties_even() as i32;
+                let a1 = (frac * ONE).round_ties_even() as i32;
                 (x0, x1, a0, a1)
             })
             .collect()
     };
-    let xt = taps(sw, dw);
-    let yt = taps(sh, dh);
+    let xt = taps(sw, dw, false);
+    let yt = taps(sh, dh, true);
     // Horizontal pass per source row on demand (rows are reused between neighbouring dst rows).
     let hrow = |y: usize| -> Vec<i32> {
         let row = &src[y * sw * 3..(y + 1) * sw * 3];
@@ -620,7 +744,9 @@ pub fn resize_linear_u8(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) 
         }
         out
     };
-    let mut dst = vec![0u8; dw * dh * 3];
+    let width = dw * 3;
+    let simd_end = simd_prefix(width);
+    let mut dst = vec![0u8; width * dh];
     let mut cache: Option<(usize, Vec<i32>, usize, Vec<i32>)> = None;
     for (j, &(y0, y1, b0, b1)) in yt.iter().enumerate() {
         let (r0, r1) = match cache.take() {
@@ -631,8 +757,16 @@ pub fn resize_linear_u8(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) 
             }
             _ => (hrow(y0), hrow(y1)),
         };
-        let out = &mut dst[j * dw * 3..(j + 1) * dw * 3];
-        for k in 0..dw * 3 {
+        let out = &mut dst[j * width..(j + 1) * width];
+        let (b0s, b1s) = (b0 as i16 as i32, b1 as i16 as i32);
+        for k in 0..simd_end {
+            // 16-bit lanes: pack with saturation, high half of the product, saturating add.
+            let s0 = (r0[k] >> 4).clamp(i16::MIN as i32, i16::MAX as i32);
+            let s1 = (r1[k] >> 4).clamp(i16::MIN as i32, i16::MAX as i32);
+            let sum = (((s0 * b0s) >> 16) + ((s1 * b1s) >> 16)).clamp(i16::MIN as i32, i16::MAX as i32);
+            out[k] = ((sum + 2) >> 2).clamp(0, 255) as u8;
+        }
+        for k in simd_end..width {
             let v = (r0[k] as i64 * b0 as i64 + r1[k] as i64 * b1 as i64 + (1i64 << (2 * BITS - 1))) >> (2 * BITS);
             out[k] = v.clamp(0, 255) as u8;
         }
@@ -641,9 +775,40 @@ pub fn resize_linear_u8(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) 
     dst
 }
 
+/// How many values of a `width`-value row OpenCV's 128-bit vertical kernel writes: 16 at a time
+/// while `x <= width - 16`, then 8 at a time while `x <= width - 8`; the scalar code does the rest
+/// (measured against opencv-python: the last 8 values of a 1080-value row are vector ones).
+fn simd_prefix(width: usize) -> usize {
+    let mut x = 0;
+    while x + 16 <= width {
+        x += 16;
+    }
+    while x + 8 <= width {
+        x += 8;
+    }
+    x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn class_map_relabels_drops_and_names_what_is_unmapped() {
+        let parsed = parse_names("{0: 'cordon', 1: 'trunk', 2: 'grass', 3: 'post'}").expect("names");
+        let e = map_classes(&parsed, &ClassMap::default()).unwrap_err();
+        assert!(e.contains("0 `cordon`") && e.contains("2 `grass`") && e.contains("3 `post`") && !e.contains("1 `trunk`"), "{e}");
+        assert!(e.contains("--class-map cordon=<class or ->,grass=<class or ->,post=<class or ->"), "{e}");
+        let map = ClassMap::parse("cordon = trunk, grass=-,post=pole").expect("map");
+        assert_eq!(map_classes(&parsed, &map).expect("mapped"), vec![Some(Class::Trunk), Some(Class::Trunk), None, Some(Class::Pole)]);
+        assert_eq!(map.to_text(), "cordon=trunk,grass=-,post=pole");
+        let e = map_classes(&parsed, &ClassMap::parse("cordon=trunk,grass=-,post=pole,wire=pipe").expect("map")).unwrap_err();
+        assert!(e.contains("`wire`"), "{e}");
+        assert!(ClassMap::parse("cordon=tree").unwrap_err().contains("`tree` is not a suite class"));
+        assert!(ClassMap::parse("cordon").is_err());
+        assert!(ClassMap::parse("a=trunk,a=pole").is_err());
+        assert!(ClassMap::parse("").expect("empty").is_empty());
+    }
 
     #[test]
     fn names_parse_python_dicts() {

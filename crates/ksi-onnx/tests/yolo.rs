@@ -77,6 +77,26 @@ fn yolo_rejects_unexpected_models() {
     assert!(e.to_string().contains("/no/such/yolo.onnx"), "{e}");
 }
 
+#[test]
+fn a_foreign_class_model_through_a_class_map_gives_the_same_detections() {
+    use ksi_onnx::yolo::ClassMap;
+    let img = RgbImage::new(128, 64);
+    let suite = YoloSeg::from_model(OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "s").unwrap()).unwrap();
+    let bytes = constant_yolo("{0: 'cordon', 1: 'shed'}", &anchors(), 4, 2);
+    // Unmapped: both foreign names in the error, with the flag to use.
+    let e = YoloSeg::from_model(OnnxModel::from_bytes(&bytes, "f.onnx").unwrap()).unwrap_err().to_string();
+    assert!(e.contains("0 `cordon`") && e.contains("1 `shed`") && e.contains("--class-map"), "{e}");
+    let map = ClassMap::parse("cordon=trunk,shed=building").unwrap();
+    let foreign = YoloSeg::from_model_with_map(OnnxModel::from_bytes(&bytes, "f.onnx").unwrap(), &map).unwrap();
+    assert_eq!(foreign.model_class_names(), &["cordon".to_string(), "shed".to_string()]);
+    assert_eq!(foreign.predict(&img).unwrap(), suite.predict(&img).unwrap(), "relabelled, otherwise the model's own detections");
+    // `shed=-` drops that class after NMS: the trunk detections stay exactly the same.
+    let drop = YoloSeg::from_model_with_map(OnnxModel::from_bytes(&bytes, "f.onnx").unwrap(), &ClassMap::parse("cordon=trunk,shed=-").unwrap()).unwrap();
+    let kept: Vec<_> = suite.predict(&img).unwrap().into_iter().filter(|d| d.class == Class::Trunk).collect();
+    assert!(!kept.is_empty());
+    assert_eq!(drop.predict(&img).unwrap(), kept);
+}
+
 fn session_with(img: &RgbImage, dir: &Path) -> Session {
     let (w, h) = img.dimensions();
     std::fs::create_dir_all(dir.join("images")).unwrap();
@@ -123,6 +143,19 @@ fn segment_session_merges_without_clobbering_human_work() {
     assert_eq!((r.kept, r.replaced), (2, 2));
     assert_eq!(session.read_annotations(0).unwrap().unwrap().instances.len(), 4);
 
+    // Issue 18 item 1: a person corrects prediction #8's class (the annotator makes an edited
+    // prediction `manual`); re-running keeps it and does not add the model's version again.
+    let mut edited = session.read_annotations(0).unwrap().unwrap();
+    let k = edited.instances.iter().position(|i| i.id == 8).unwrap();
+    edited.instances[k].source = Source::Manual;
+    edited.instances[k].class = Class::Pole;
+    session.write_annotations(0, &edited).unwrap();
+    let r = segment_session(tmp.path(), &yolo, MergeMode::Merge, false).unwrap();
+    assert_eq!((r.kept, r.replaced, r.duplicates, r.predicted), (3, 1, 1, 1), "{r:?}");
+    let again = session.read_annotations(0).unwrap().unwrap();
+    assert_eq!(again.instances.len(), 4);
+    assert!(again.instances.iter().any(|i| i.id == 8 && i.class == Class::Pole && i.source == Source::Manual));
+
     let r = segment_session(tmp.path(), &yolo, MergeMode::Overwrite, false).unwrap();
     assert_eq!(r.replaced, 4);
     let over = session.read_annotations(0).unwrap().unwrap();
@@ -155,7 +188,7 @@ fn segment_session_rejects_annotations_of_the_wrong_size() {
 #[test]
 fn fixture_matches_ultralytics_predictions() {
     let yolo = YoloSeg::load(&fixture("model.onnx")).unwrap();
-    assert_eq!(yolo.class_names(), &Class::ALL);
+    assert_eq!(yolo.class_names(), &Class::ALL.map(Some));
     let img = ksi_core::image_io::read_rgb(&fixture("image.png")).unwrap();
     let expected: serde_json::Value = serde_json::from_slice(&std::fs::read(fixture("expected.json")).unwrap()).unwrap();
     let want = expected["detections"].as_array().unwrap();
@@ -201,7 +234,7 @@ fn fixture_matches_ultralytics_predictions() {
 fn hand_built_model_gives_the_derived_detections() {
     let m = OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "const-yolo").unwrap();
     let yolo = YoloSeg::from_model(m).unwrap();
-    assert_eq!(yolo.class_names(), &[Class::Trunk, Class::Building]);
+    assert_eq!(yolo.class_names(), &[Some(Class::Trunk), Some(Class::Building)]);
     // 128x64 into 64x64: gain 0.5, content 64x32, 16 rows of padding on top.
     let got = yolo.predict(&RgbImage::new(128, 64)).unwrap();
     assert_eq!(got.len(), 2, "{got:?}");

@@ -120,7 +120,8 @@ pub struct ForwardStep {
 /// document with unsaved edits) over the next `steps` frames, chaining each step from the previous
 /// propagated result, and merges the results into the frames' annotation files: existing
 /// instances stay untouched, a propagated instance is added (new id, `source: propagated`,
-/// review pending) unless the frame already has its track id. Rejected frames are skipped (the
+/// review pending) unless the frame already has the same object (its track id, or a mask IoU >=
+/// [`crate::merge::SAME_OBJECT_IOU`]). Rejected frames are skipped (the
 /// chain goes on through them). Files are written atomically; `progress(done, total)` is called
 /// after each step.
 pub fn propagate_forward(
@@ -155,10 +156,10 @@ pub fn propagate_forward(
         if target.status == ImageStatus::Rejected {
             step.skipped_rejected = true;
         } else {
-            let tracks: std::collections::HashSet<u64> = target.instances.iter().filter_map(|i| i.track_id).collect();
             let mut id = target.instances.iter().map(|i| i.id).max().unwrap_or(0);
             for inst in &next.instances {
-                if inst.track_id.is_some_and(|t| tracks.contains(&t)) {
+                // Already there: same track id, or an untracked copy of the same object.
+                if crate::merge::same_object(&target, inst, crate::merge::SAME_OBJECT_IOU).is_some() {
                     step.kept_existing += 1;
                     continue;
                 }

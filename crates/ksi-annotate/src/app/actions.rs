@@ -69,6 +69,23 @@ pub enum Action {
     Export,
     /// Open another session of the dataset folder.
     OpenSession(usize),
+    /// Another program changed the open frame's file while it had unsaved edits: resolve.
+    Resolve(Resolution),
+    /// Select the previous instance.
+    SelectPrev,
+    /// Convert the selected polygon instance to a raster mask (for the brush).
+    ToRaster(u32),
+}
+
+/// How to resolve a write by another program to the open frame's file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Resolution {
+    /// Three-way merge ([`ksi_annotate_core::merge::merge_external`]).
+    Merge,
+    /// Take the file on disk (my edits stay in the undo history).
+    Theirs,
+    /// Keep my version and write it over the file.
+    Mine,
 }
 
 impl AnnotatorApp {
@@ -115,13 +132,25 @@ impl AnnotatorApp {
                 }
             }
             Action::Select(id) => self.selected = id,
-            Action::SelectNext => {
+            Action::SelectNext | Action::SelectPrev => {
                 let order = self.doc.draw_order();
+                let n = order.len().max(1);
+                let step = if a == Action::SelectNext { 1 } else { n - 1 };
                 self.selected = match self.selected.and_then(|s| order.iter().position(|&i| i == s)) {
-                    Some(k) => order.get((k + 1) % order.len().max(1)).copied(),
-                    None => order.first().copied(),
+                    Some(k) => order.get((k + step) % n).copied(),
+                    None if a == Action::SelectNext => order.first().copied(),
+                    None => order.last().copied(),
                 };
+                if let Some(id) = self.selected {
+                    self.message = format!("selected #{id}");
+                }
             }
+            Action::ToRaster(id) => {
+                if self.doc.to_raster(id).map_err(|e| e.to_string())? {
+                    self.message = format!("#{id} converted from polygons to a raster mask (Ctrl+Z undoes)");
+                }
+            }
+            Action::Resolve(r) => self.resolve_external(r)?,
             Action::Delete(id) => {
                 e(self.doc.delete_instance(id))?;
                 if self.selected == Some(id) {
@@ -168,11 +197,46 @@ impl AnnotatorApp {
             | Action::NextUnreviewed
             | Action::Goto(_)
             | Action::OpenSession(_) => self.apply_nav(a)?,
-            Action::Fit => self.fit_pending = true,
+            Action::Fit => {
+                self.fit_pending = true;
+                self.view_touched = false;
+            }
             Action::Help => self.show_help = !self.show_help,
             Action::Export => self.start_export()?,
         }
         Ok(())
+    }
+
+    /// Resolves a write by another program to the open frame's file (see [`Resolution`]).
+    fn resolve_external(&mut self, r: Resolution) -> Result<(), String> {
+        self.doc.end_group();
+        let (w, h) = (self.doc.annotations().width, self.doc.annotations().height);
+        let theirs = match self.session.read_annotations(self.frame).map_err(|e| e.to_string())? {
+            Some(t) if (t.width, t.height) != (w, h) => return Err(format!("frame {}: the file on disk is {}x{}, not {w}x{h}", self.frame, t.width, t.height)),
+            Some(t) => t,
+            None => ImageAnnotations::new(self.doc.annotations().image.clone(), w, h),
+        };
+        match r {
+            Resolution::Merge => {
+                let (merged, rep) = ksi_annotate_core::merge::merge_external(&self.base, self.doc.annotations(), &theirs);
+                self.doc.replace_annotations(&merged).map_err(|e| e.to_string())?;
+                self.message = format!(
+                    "merged: {} instance(s) on disk, {} of my edits applied, {} deletion(s), {} conflict(s) kept as on disk",
+                    rep.theirs, rep.mine_applied, rep.deleted, rep.conflicts
+                );
+            }
+            Resolution::Theirs => {
+                self.doc.replace_annotations(&theirs).map_err(|e| e.to_string())?;
+                self.message = "took the file on disk (Ctrl+Z brings my edits back)".into();
+            }
+            Resolution::Mine => self.message = "kept my version: it replaces the file on disk".into(),
+        }
+        self.base = theirs;
+        self.autosave.release(Instant::now()).map_err(|e| e.to_string())?;
+        self.error = None;
+        self.overlay.clear();
+        self.fix_selection();
+        self.flush()
     }
 
     /// Frame and session navigation.
@@ -189,15 +253,25 @@ impl AnnotatorApp {
             Action::NextUnlabelled => {
                 self.flush()?;
                 match self.find_next(|f| f.unlabelled()) {
-                    Some(f) => self.goto(f)?,
-                    None => self.message = "no unlabelled frame after this one".into(),
+                    Some((f, wrapped)) => {
+                        self.goto(f)?;
+                        if wrapped {
+                            self.message = format!("no unlabelled frame after this one: wrapped to frame {f}");
+                        }
+                    }
+                    None => self.message = "no other unlabelled frame".into(),
                 }
             }
             Action::NextUnreviewed => {
                 self.flush()?;
                 match self.find_next(|f| f.status == Some(ImageStatus::Annotated)) {
-                    Some(f) => self.goto(f)?,
-                    None => self.message = "no unreviewed frame after this one".into(),
+                    Some((f, wrapped)) => {
+                        self.goto(f)?;
+                        if wrapped {
+                            self.message = format!("no unreviewed frame after this one: wrapped to frame {f}");
+                        }
+                    }
+                    None => self.message = "no other unreviewed frame".into(),
                 }
             }
             Action::Goto(f) => self.goto(f)?,
@@ -219,17 +293,20 @@ impl AnnotatorApp {
         Ok(())
     }
 
-    /// Next frame after the current one matching `pred` (on the scanned summaries; scans the
-    /// files if the background scan has not finished).
-    pub(super) fn find_next(&self, pred: impl Fn(&FrameSummary) -> bool) -> Option<usize> {
-        if self.stats_rx.is_some() {
-            let s = &self.session;
-            return (self.frame + 1..s.len()).find(|&i| {
-                let st = nav::frame_status(s, i).ok().flatten();
+    /// Next frame after the current one matching `pred`, wrapping around to the start (on the
+    /// scanned summaries; reads the statuses from the files if the background scan has not
+    /// finished). The flag tells whether it wrapped.
+    pub(super) fn find_next(&self, pred: impl Fn(&FrameSummary) -> bool) -> Option<(usize, bool)> {
+        let n = self.session.len();
+        let matches = |i: usize| {
+            if self.stats_rx.is_some() {
+                let st = nav::frame_status(&self.session, i).ok().flatten();
                 pred(&FrameSummary { status: st, ..Default::default() })
-            });
-        }
-        (self.frame + 1..self.frames.len()).find(|&i| pred(&self.frames[i]))
+            } else {
+                self.frames.get(i).is_some_and(&pred)
+            }
+        };
+        (self.frame + 1..n).find(|&i| matches(i)).map(|i| (i, false)).or_else(|| (0..self.frame).find(|&i| matches(i)).map(|i| (i, true)))
     }
 
     pub(super) fn fix_selection(&mut self) {
@@ -259,21 +336,62 @@ impl AnnotatorApp {
         Ok(())
     }
 
+    /// Starts pre-labelling the open frame on a background thread (the model moves there and
+    /// comes back with the predictions, see [`AnnotatorApp::apply_predictions`]).
     pub(super) fn prelabel(&mut self) -> Result<(), String> {
-        let Some(p) = self.prelabeler.as_mut() else {
+        if self.jobs.iter().any(|j| j.label.starts_with("pre-label")) {
+            return Err("pre-labelling is already running".into());
+        }
+        let Some(mut p) = self.prelabeler.take() else {
             return Err("pre-labelling needs a segmentation model: start with `ksi-annotate --model yolo-seg.onnx <session>`".into());
         };
-        let img = self.session.read_image(self.frame).map_err(|e| e.to_string())?;
-        let preds = p.predict(&img)?;
-        self.doc.begin_group();
-        let mut n = 0;
-        for pr in preds {
-            if self.doc.add_mask_instance(pr.class, Source::Model, Some(pr.score), &pr.mask).is_ok() {
-                n += 1;
-            }
-        }
-        self.doc.end_group();
-        self.message = format!("model added {n} instance(s), pending review");
+        let (session, frame) = (self.session.clone(), self.frame);
+        let progress = Arc::new((AtomicUsize::new(0), AtomicUsize::new(0)));
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let t0 = Instant::now();
+            let r = session.read_image(frame).map_err(|e| e.to_string()).and_then(|img| p.predict(&img));
+            let _ = tx.send(jobs::JobResult::PreLabelled { frame, predictions: r, labeler: p, took: t0.elapsed() });
+        });
+        self.jobs.push(Job { label: format!("pre-labelling frame {frame}"), progress, rx });
         Ok(())
     }
+
+    /// Merges a model's predictions for `frame` into its document (the open one, or a parked
+    /// one): predictions under the confidence slider are left out, untouched earlier predictions
+    /// are replaced, and an object already labelled (mask IoU >= 0.5 with a kept instance) is not
+    /// added again. One undo step.
+    pub(super) fn apply_predictions(&mut self, frame: usize, preds: Vec<crate::prelabel::Prediction>, took: Duration) -> Result<(), String> {
+        let min = self.min_score;
+        let doc = if frame == self.frame {
+            &mut self.doc
+        } else if let Some(p) = self.parked.get_mut(&frame) {
+            &mut p.doc
+        } else {
+            return Err(format!("frame {frame}: left before its predictions arrived; they were dropped"));
+        };
+        doc.end_group();
+        let cur = doc.annotations().clone();
+        let mut fresh = ImageAnnotations::new(cur.image.clone(), cur.width, cur.height);
+        let below = preds.iter().filter(|p| p.score < min).count();
+        for (k, pr) in preds.into_iter().filter(|p| p.score >= min).enumerate() {
+            fresh.instances.push(pr.into_instance(k as u32 + 1));
+        }
+        let (merged, rep) =
+            ksi_onnx::segment::merge_predictions(Some(cur), fresh, ksi_onnx::segment::MergeMode::Merge).map_err(|e| e.to_string())?;
+        doc.replace_annotations(&merged).map_err(|e| e.to_string())?;
+        if frame == self.frame {
+            self.overlay.clear();
+            self.fix_selection();
+        }
+        self.message = format!(
+            "frame {frame}: model added {} instance(s) (pending review), replaced {} untouched, {} already labelled, {below} under score {min:.2} ({:.0} ms)",
+            rep.predicted,
+            rep.replaced,
+            rep.duplicates,
+            took.as_secs_f64() * 1e3
+        );
+        Ok(())
+    }
+
 }

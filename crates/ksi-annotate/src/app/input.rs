@@ -81,9 +81,6 @@ impl AnnotatorApp {
             if key(none, Key::Escape) {
                 actions.push(Action::Escape);
             }
-            if key(none, Key::Tab) {
-                actions.push(Action::SelectNext);
-            }
             let simple = [
                 (Key::C, Action::CopyPrevious),
                 (Key::G, Action::Propagate),
@@ -113,7 +110,9 @@ impl AnnotatorApp {
         let resp = ui.allocate_rect(rect, Sense::click_and_drag());
         resp.widget_info(|| WidgetInfo::labeled(Role::Canvas, true, "Image canvas"));
         let (w, h) = (self.doc.annotations().width, self.doc.annotations().height);
-        if self.fit_pending || self.canvas_rect.size() != rect.size() && self.canvas_rect == Rect::NOTHING {
+        // Refit while the user has not zoomed or panned: the side panels settle their width over
+        // the first passes, and the opening fit must use the canvas that is left.
+        if self.fit_pending || (!self.view_touched && self.canvas_rect.size() != rect.size()) {
             let fit = ScreenFromImage::fit([w as f64, h as f64], [rect.width() as f64, rect.height() as f64]);
             self.view = fit.pan_by([rect.min.x as f64, rect.min.y as f64]);
             self.fit_pending = false;
@@ -162,11 +161,13 @@ impl AnnotatorApp {
         {
             let factor = zoom as f64 * (scroll as f64 * 0.0025).exp();
             self.view = self.view.zoom_about([c.x as f64, c.y as f64], factor);
+            self.view_touched = true;
         }
         // Pan.
         if resp.dragged_by(PointerButton::Middle) || (space && resp.dragged_by(PointerButton::Primary)) {
             let d = resp.drag_delta();
             self.view = self.view.pan_by([d.x as f64, d.y as f64]);
+            self.view_touched = true;
             if resp.dragged_by(PointerButton::Primary) {
                 self.drag = Some(Drag::Pan);
             }
@@ -223,6 +224,14 @@ impl AnnotatorApp {
                     }
                     _ => {
                         let target = self.selected.filter(|id| self.doc.instance(*id).is_some_and(|i| !i.locked));
+                        // The brush paints raster masks: a polygon instance is converted first, as
+                        // its own undo step and with a message (it used to lose its polygons
+                        // silently).
+                        if let Some(id) = target
+                            && self.doc.instance(id).is_some_and(|i| i.rle.is_none() && !i.polygons.is_empty())
+                        {
+                            self.apply(Action::ToRaster(id));
+                        }
                         self.doc.begin_group();
                         let id = match (target, erase) {
                             (Some(id), _) => Some(id),
@@ -355,7 +364,13 @@ impl AnnotatorApp {
                 }
             }
             if clicked {
-                self.selected = hit_at(self, p);
+                // A click just outside the selected polygon, within the edge tolerance, keeps the
+                // selection: it may be the first click of a double-click that inserts a vertex.
+                let hit = hit_at(self, p);
+                let near_edge = sel_inst.as_ref().is_some_and(|(_, i)| !i.polygons.is_empty() && polyops::nearest_edge(i, ip, tol).is_some());
+                if hit.is_some() || !near_edge {
+                    self.selected = hit;
+                }
             }
         }
         let _ = ui;

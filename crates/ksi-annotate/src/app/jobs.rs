@@ -1,10 +1,13 @@
-//! Background jobs (propagation, export): started on a thread, polled every frame.
+//! Background jobs (propagation, export, model pre-labelling): started on a thread, polled every
+//! frame; the window stays responsive meanwhile.
 
 use super::*;
 
 pub(super) enum JobResult {
     Propagated(Result<Vec<ForwardStep>, String>, Vec<(usize, FrameSummary)>),
     Exported(Result<String, String>),
+    /// The model's predictions for `frame`, and the model itself back from the thread.
+    PreLabelled { frame: usize, predictions: Result<Vec<crate::prelabel::Prediction>, String>, labeler: Box<dyn PreLabeler>, took: Duration },
 }
 
 pub(super) struct Job {
@@ -130,6 +133,13 @@ impl AnnotatorApp {
                 Some(JobResult::Propagated(Err(e), _)) => self.error = Some(format!("propagation failed: {e}")),
                 Some(JobResult::Exported(Ok(s))) => self.message = s.lines().next().unwrap_or("exported").to_string(),
                 Some(JobResult::Exported(Err(e))) => self.error = Some(format!("export failed: {e}")),
+                Some(JobResult::PreLabelled { frame, predictions, labeler, took }) => {
+                    self.prelabeler = Some(labeler);
+                    match predictions.and_then(|p| self.apply_predictions(frame, p, took)) {
+                        Ok(()) => {}
+                        Err(e) => self.error = Some(format!("pre-labelling failed: {e}")),
+                    }
+                }
                 None => self.error = Some(format!("{} stopped unexpectedly", job.label)),
             }
         }

@@ -20,7 +20,7 @@ use anyhow::{Context as _, bail};
 use egui::{Color32, Key, Modifiers, PointerButton, Pos2, Rect, Role, Sense, Stroke, TextureHandle, TextureOptions, Ui, WidgetInfo, vec2};
 use ksi_annotate_core::stats::{DatasetStats, FrameSummary, scan};
 use ksi_annotate_core::{
-    Autosave, AutosavePaths, Doc, ForwardStep, PropagateOptions, RecoverySource, SaveState, ScreenFromImage, VertexRef, nav, polyops,
+    Autosave, AutosavePaths, Doc, EditError, ForwardStep, PropagateOptions, RecoverySource, SaveState, ScreenFromImage, VertexRef, nav, polyops,
 };
 use ksi_core::annotation::{ImageStatus, Review, Source};
 use ksi_core::{Class, ImageAnnotations, Mask, Session};
@@ -41,7 +41,7 @@ mod jobs;
 mod panels;
 mod state;
 
-pub use actions::Action;
+pub use actions::{Action, Resolution};
 use jobs::Job;
 
 /// Editing tools.
@@ -82,6 +82,29 @@ enum Drag {
     Brush { id: u32, last: [f64; 2] },
 }
 
+/// A frame left for another one: its document (with its undo history), autosave and merge
+/// base, taken back when the frame is opened again and its file has not been changed by another
+/// program meanwhile.
+struct Parked {
+    doc: Doc,
+    autosave: Autosave,
+    base: ImageAnnotations,
+    entry_revision: u64,
+    unreadable: Option<String>,
+}
+
+/// The class-mapping dialog: a model whose class names are not the suite's, and the user's
+/// choice for each (`None`: drop the class).
+struct ClassDialog {
+    path: PathBuf,
+    names: Vec<String>,
+    choice: Vec<Option<Class>>,
+    why: String,
+}
+
+/// Frames whose documents are kept (the farthest from the open frame is dropped first).
+const PARKED_FRAMES: usize = 32;
+
 /// The annotator application state (one open session, one open frame).
 pub struct AnnotatorApp {
     session: Session,
@@ -90,8 +113,14 @@ pub struct AnnotatorApp {
     frame: usize,
     doc: Doc,
     autosave: Autosave,
-    /// Autosave disabled for this frame (its file exists but cannot be read: never overwrite it).
-    write_blocked: Option<String>,
+    /// The frame's file cannot be read (why): edits go to the journal only, never over it.
+    unreadable: Option<String>,
+    /// The annotations as loaded or last saved (the base of a merge with another program's write).
+    base: ImageAnnotations,
+    /// Frames visited before, with their undo history (see [`Parked`]).
+    parked: HashMap<usize, Parked>,
+    /// Last check of the open frame's file for writes by other programs.
+    disk_checked: Instant,
     entry_revision: u64,
     summary_revision: u64,
     view: ScreenFromImage,
@@ -102,6 +131,12 @@ pub struct AnnotatorApp {
     radius: f64,
     selected: Option<u32>,
     drag: Option<Drag>,
+    /// The user zoomed or panned: keep the view when the canvas is resized.
+    view_touched: bool,
+    /// Pre-label: predictions below this score are not added.
+    min_score: f32,
+    /// Open when the model's classes need a mapping.
+    class_dialog: Option<ClassDialog>,
     loader: Loader,
     textures: HashMap<usize, TextureHandle>,
     requested: Vec<usize>,
@@ -169,7 +204,10 @@ impl AnnotatorApp {
             session_idx,
             frame: 0,
             doc: Doc::new(placeholder),
-            write_blocked: None,
+            unreadable: None,
+            base: ImageAnnotations::new("", 1, 1),
+            parked: HashMap::new(),
+            disk_checked: Instant::now(),
             entry_revision: 0,
             summary_revision: 0,
             view: ScreenFromImage::IDENTITY,
@@ -180,6 +218,9 @@ impl AnnotatorApp {
             radius: 12.0,
             selected: None,
             drag: None,
+            view_touched: false,
+            min_score: 0.25,
+            class_dialog: None,
             loader: Loader::new(),
             textures: HashMap::new(),
             requested: Vec::new(),
@@ -216,6 +257,89 @@ impl AnnotatorApp {
         self
     }
 
+    /// Opens the class-mapping dialog for the model at `path` whose class `names` are not all
+    /// the suite's (`why`: the loading error, naming them). Classes with a suite name are
+    /// preselected; the others start as "drop".
+    pub fn ask_class_map(&mut self, path: &Path, names: Vec<String>, why: String) {
+        let choice = names.iter().map(|n| Class::from_name(n)).collect();
+        self.class_dialog = Some(ClassDialog { path: path.to_path_buf(), names, choice, why });
+    }
+
+    /// Whether the class-mapping dialog is open.
+    pub fn class_dialog_open(&self) -> bool {
+        self.class_dialog.is_some()
+    }
+
+    /// Loads the dialog's model with its current mapping (the dialog's "Load model" button).
+    pub fn load_mapped_model(&mut self) -> Result<(), String> {
+        let Some(d) = &self.class_dialog else { return Err("no model waits for a class map".into()) };
+        let text: Vec<String> = d.names.iter().zip(&d.choice).map(|(n, c)| format!("{n}={}", c.map_or("-", |c| c.name()))).collect();
+        let map = ksi_onnx::yolo::ClassMap::parse(&text.join(",")).map_err(|e| e.to_string())?;
+        let p = crate::prelabel::YoloPreLabeler::load_with_map(&d.path, &map)?;
+        self.message = format!("model loaded with the class map {}", map.to_text());
+        self.prelabeler = Some(Box::new(p));
+        self.class_dialog = None;
+        Ok(())
+    }
+
+    /// The class-mapping dialog (see [`AnnotatorApp::ask_class_map`]).
+    fn class_dialog_window(&mut self, ctx: &egui::Context) {
+        let Some(d) = &mut self.class_dialog else { return };
+        let mut load = false;
+        let mut cancel = false;
+        egui::Window::new("Map the model's classes").collapsible(false).default_width(460.0).show(ctx, |ui| {
+            ui.label(&d.why);
+            ui.separator();
+            egui::Grid::new("ksi-class-map").num_columns(2).show(ui, |ui| {
+                for (k, n) in d.names.iter().enumerate() {
+                    ui.label(n);
+                    let text = d.choice[k].map_or("drop", |c| c.name());
+                    egui::ComboBox::new(("ksi-map", k), format!("suite class for {n}")).selected_text(text).show_ui(ui, |ui| {
+                        ui.selectable_value(&mut d.choice[k], None, "drop");
+                        for c in Class::ALL {
+                            ui.selectable_value(&mut d.choice[k], Some(c), c.name());
+                        }
+                    });
+                    ui.end_row();
+                }
+            });
+            ui.horizontal(|ui| {
+                load = ui.button("Load model").clicked();
+                cancel = ui.button("Cancel").clicked();
+            });
+        });
+        if load && let Err(e) = self.load_mapped_model() {
+            self.error = Some(e);
+        }
+        if cancel {
+            self.class_dialog = None;
+            self.message = "no model: pre-labelling is off".into();
+        }
+    }
+
+    /// Tab / Shift+Tab select the next / previous instance (as in CVAT) instead of moving the
+    /// keyboard focus through the menus; in a text field they keep their usual meaning. Runs
+    /// before any widget is laid out, so egui's focus step is cancelled in the same pass.
+    fn take_tab(&mut self, ctx: &egui::Context, actions: &mut Vec<Action>) {
+        if ctx.text_edit_focused() {
+            return;
+        }
+        // Shift+Tab first: `consume_key(NONE, Tab)` would also take it (extra Shift is ignored).
+        let (next, prev) = ctx.input_mut(|i| {
+            let prev = i.consume_key(Modifiers::SHIFT, Key::Tab);
+            (!prev && i.consume_key(Modifiers::NONE, Key::Tab), prev)
+        });
+        if next || prev {
+            ctx.memory_mut(|m| {
+                m.move_focus(egui::FocusDirection::None);
+                if let Some(id) = m.focused() {
+                    m.surrender_focus(id);
+                }
+            });
+            actions.push(if next { Action::SelectNext } else { Action::SelectPrev });
+        }
+    }
+
     /// Draws the whole window and handles its input.
     pub fn ui(&mut self, ui: &mut Ui) {
         let ctx = ui.ctx().clone();
@@ -230,11 +354,12 @@ impl AnnotatorApp {
         }
         self.poll_jobs();
         let mut actions = Vec::new();
+        self.take_tab(&ctx, &mut actions);
         egui::Panel::top("ksi-menu").show(ui, |ui| self.menu_bar(ui, &mut actions));
-        egui::Panel::bottom("ksi-status").show(ui, |ui| self.status_bar(ui));
+        egui::Panel::bottom("ksi-status").show(ui, |ui| self.status_bar(ui, &mut actions));
         egui::Panel::bottom("ksi-filmstrip").resizable(false).show(ui, |ui| self.filmstrip(ui, &mut actions));
         egui::Panel::left("ksi-tools").resizable(false).default_size(190.0).show(ui, |ui| self.tools_panel(ui, &mut actions));
-        egui::Panel::right("ksi-instances").default_size(380.0).show(ui, |ui| self.instances_panel(ui, &mut actions));
+        egui::Panel::right("ksi-instances").default_size(400.0).size_range(300.0..=480.0).show(ui, |ui| self.instances_panel(ui, &mut actions));
         egui::CentralPanel::no_frame().show(ui, |ui| self.canvas(ui));
         if self.show_help {
             let mut open = true;
@@ -253,6 +378,7 @@ impl AnnotatorApp {
                 self.show_help = false;
             }
         }
+        self.class_dialog_window(&ctx);
         self.keyboard(ui, &mut actions);
         for a in actions {
             self.apply(a);

@@ -140,6 +140,8 @@ impl AnnotatorApp {
             actions.push(Action::AcceptAll);
         }
         ui.separator();
+        let l = ui.label("model min score");
+        ui.add(egui::Slider::new(&mut self.min_score, 0.0..=1.0).fixed_decimals(2)).labelled_by(l.id);
         let r = ui.add_enabled(self.prelabeler.is_some(), egui::Button::new("Pre-label with model (Ctrl+M)"));
         if r.on_disabled_hover_text("Needs a model: start with `ksi-annotate --model yolo-seg.onnx <session>`").clicked() {
             actions.push(Action::PreLabel);
@@ -156,7 +158,7 @@ impl AnnotatorApp {
         order.reverse(); // front first
         let row_h = 24.0;
         let list_h = (ui.available_height() - 260.0).max(120.0);
-        egui::ScrollArea::vertical().id_salt("ksi-instance-list").max_height(list_h).auto_shrink([false, true]).show_rows(
+        egui::ScrollArea::both().id_salt("ksi-instance-list").max_height(list_h).auto_shrink([false, true]).show_rows(
             ui,
             row_h,
             order.len(),
@@ -204,7 +206,10 @@ impl AnnotatorApp {
                             Review::Accepted => "accepted",
                             Review::Rejected => "rejected",
                         };
-                        ui.label(format!("{src}/{rev}"));
+                        match inst.score {
+                            Some(sc) => ui.label(format!("{src} {sc:.2}/{rev}")),
+                            None => ui.label(format!("{src}/{rev}")),
+                        };
                         if inst.review == Review::Pending
                             && matches!(inst.source, Source::Propagated | Source::Model)
                             && ui.small_button("accept").on_hover_text("accept").clicked()
@@ -322,16 +327,28 @@ impl AnnotatorApp {
         });
     }
 
-    pub(super) fn status_bar(&mut self, ui: &mut Ui) {
+    pub(super) fn status_bar(&mut self, ui: &mut Ui, actions: &mut Vec<Action>) {
         ui.horizontal(|ui| {
-            let (text, colour) = match (self.write_blocked.is_some(), self.autosave.state()) {
-                (true, _) => ("not saving (file unreadable)".to_string(), Color32::from_rgb(255, 80, 80)),
+            let (text, colour) = match (self.unreadable.is_some(), self.autosave.state()) {
+                (true, _) => ("not saving (file unreadable; edits in the journal)".to_string(), Color32::from_rgb(255, 80, 80)),
+                (_, SaveState::JournalOnly(_)) => ("NOT SAVED: file changed by another program".to_string(), Color32::from_rgb(255, 80, 80)),
                 (_, SaveState::Clean) => ("saved".to_string(), Color32::from_rgb(110, 200, 110)),
                 (_, SaveState::Dirty) => ("unsaved changes (autosave on)".to_string(), Color32::from_rgb(230, 200, 80)),
                 (_, SaveState::Saving) => ("saving...".to_string(), Color32::from_rgb(230, 200, 80)),
                 (_, SaveState::Failed(_)) => ("SAVE FAILED".to_string(), Color32::from_rgb(255, 80, 80)),
             };
             ui.colored_label(colour, text);
+            if self.external_conflict() {
+                if ui.button("merge theirs + mine").on_hover_text("three-way merge with the file on disk").clicked() {
+                    actions.push(Action::Resolve(Resolution::Merge));
+                }
+                if ui.button("take theirs").on_hover_text("drop my unsaved edits (Ctrl+Z brings them back)").clicked() {
+                    actions.push(Action::Resolve(Resolution::Theirs));
+                }
+                if ui.button("keep mine").on_hover_text("overwrite the other program's write").clicked() {
+                    actions.push(Action::Resolve(Resolution::Mine));
+                }
+            }
             ui.separator();
             ui.label(format!("zoom {:.0}%", self.view.zoom * 100.0));
             if let Some((c, r)) = self.hover_px {

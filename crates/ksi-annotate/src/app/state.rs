@@ -105,60 +105,137 @@ impl AnnotatorApp {
         self.export_yolo = yolo;
     }
 
-    /// Saves the open frame now (end of stroke, flush of the autosave).
+    /// Saves the open frame now (end of stroke, flush of the autosave). Journal-only (the file
+    /// is unreadable, or another program changed it): the journal is written and the error says
+    /// so.
     pub fn flush(&mut self) -> Result<(), String> {
         self.doc.end_group();
-        if let Some(why) = &self.write_blocked {
-            return Err(format!("not saving frame {}: {why}", self.frame));
-        }
         self.autosave.sync_revision(self.doc.revision(), Instant::now());
         if self.autosave.is_clean() {
             return Ok(());
         }
-        let r = self.autosave.flush(Instant::now(), self.doc.annotations()).map_err(|e| format!("save failed: {e}"));
-        match &r {
+        match self.autosave.flush(Instant::now(), self.doc.annotations()) {
             Ok(()) => {
+                self.base = self.doc.annotations().clone();
                 self.frames[self.frame] = FrameSummary::of(self.doc.annotations());
                 self.refresh_stats();
                 if self.error.as_deref().is_some_and(|e| e.starts_with("save failed")) {
                     self.error = None;
                 }
+                Ok(())
             }
-            Err(e) => self.error = Some(e.clone()),
+            Err(e @ EditError::JournalOnly { .. }) => {
+                let msg = format!("frame {}: {e}", self.frame);
+                self.error = Some(msg.clone());
+                Err(msg)
+            }
+            Err(e) => {
+                let msg = format!("save failed: {e}");
+                self.error = Some(msg.clone());
+                Err(msg)
+            }
         }
-        r
+    }
+
+    /// Whether another program changed the open frame's file while it had unsaved edits (the
+    /// status bar offers merge / theirs / mine).
+    pub fn external_conflict(&self) -> bool {
+        self.unreadable.is_none() && self.autosave.held().is_some()
     }
 
     // ------------------------------------------------------------------ frames
 
     pub(super) fn load_frame(&mut self, frame: usize) {
-        let (ann, note, blocked) = load_annotations(&self.session, frame);
-        let image_size = (ann.width, ann.height);
         let old_size = (self.doc.annotations().width, self.doc.annotations().height);
-        self.doc = Doc::new(ann);
-        self.frame = frame;
-        self.autosave = Autosave::new(AutosavePaths::for_frame(&self.session, frame));
         let now = Instant::now();
-        self.autosave.sync_revision(self.doc.revision(), now);
-        self.write_blocked = blocked.clone();
-        if let Some(n) = note {
-            // Recovered from the journal: not on disk as the annotation file yet.
-            self.autosave.edit(now);
-            self.message = n;
+        let parked = self.parked.remove(&frame).filter(|p| p.autosave.held().is_some() || !p.autosave.changed_on_disk());
+        if let Some(p) = parked {
+            self.doc = p.doc;
+            self.autosave = p.autosave;
+            self.base = p.base;
+            self.entry_revision = p.entry_revision;
+            self.unreadable = p.unreadable;
+            self.autosave.sync_revision(self.doc.revision(), now);
+        } else {
+            let (ann, note, unreadable) = load_annotations(&self.session, frame);
+            self.base = ann.clone();
+            self.doc = Doc::new(ann);
+            self.autosave = Autosave::new(AutosavePaths::for_frame(&self.session, frame));
+            if let Err(e) = self.autosave.track_file() {
+                self.error = Some(e.to_string());
+            }
+            self.autosave.sync_revision(self.doc.revision(), now);
+            if let Some(n) = note {
+                // Recovered from the journal: not on disk as the annotation file yet.
+                self.autosave.edit(now);
+                self.message = n;
+            }
+            if let Some(b) = &unreadable {
+                self.autosave.hold(b.clone());
+                self.error = Some(b.clone());
+            }
+            self.unreadable = unreadable;
+            self.entry_revision = self.doc.revision();
         }
-        if let Some(b) = blocked {
-            self.error = Some(b);
-        }
-        self.entry_revision = self.doc.revision();
+        self.frame = frame;
+        self.disk_checked = now;
         self.summary_revision = u64::MAX;
         self.selected = None;
         self.drag = None;
         self.overlay.clear();
-        if image_size != old_size {
+        let size = (self.doc.annotations().width, self.doc.annotations().height);
+        if size != old_size {
             self.fit_pending = true;
         }
         self.scroll_filmstrip = true;
         self.request_images();
+    }
+
+    /// Keeps the open frame's document (and undo history) for when it is opened again.
+    pub(super) fn park_frame(&mut self) {
+        let placeholder = Doc::new(ImageAnnotations::new("", self.doc.annotations().width, self.doc.annotations().height));
+        let paths = AutosavePaths::for_frame(&self.session, self.frame);
+        let p = Parked {
+            doc: std::mem::replace(&mut self.doc, placeholder),
+            autosave: std::mem::replace(&mut self.autosave, Autosave::new(paths)),
+            base: std::mem::replace(&mut self.base, ImageAnnotations::new("", 1, 1)),
+            entry_revision: self.entry_revision,
+            unreadable: self.unreadable.take(),
+        };
+        self.parked.insert(self.frame, p);
+        while self.parked.len() > PARKED_FRAMES {
+            let f = self.frame;
+            let Some(&far) = self.parked.keys().max_by_key(|k| k.abs_diff(f)) else { break };
+            self.parked.remove(&far);
+        }
+    }
+
+    /// The open frame's file changed on disk while the document has no unsaved edits: take the
+    /// new content (one undo step), so that the next save cannot overwrite it.
+    pub(super) fn reload_if_changed(&mut self, now: Instant) {
+        if now.saturating_duration_since(self.disk_checked) < Duration::from_secs(2) {
+            return;
+        }
+        self.disk_checked = now;
+        if !self.autosave.is_clean() || self.doc.in_group() || !self.autosave.changed_on_disk() {
+            return;
+        }
+        // Unreadable or removed: nothing to take; the next save stops (journal-only) and says so.
+        let Ok(Some(theirs)) = self.session.read_annotations(self.frame) else { return };
+        if (theirs.width, theirs.height) != (self.doc.annotations().width, self.doc.annotations().height) {
+            return;
+        }
+        if let Err(e) = self.doc.replace_annotations(&theirs) {
+            self.error = Some(e.to_string());
+            return;
+        }
+        self.base = theirs;
+        self.autosave = Autosave::new(AutosavePaths::for_frame(&self.session, self.frame));
+        let _ = self.autosave.track_file();
+        self.autosave.sync_revision(self.doc.revision(), now);
+        self.overlay.clear();
+        self.fix_selection();
+        self.message = format!("frame {}: reloaded, another program changed its file (Ctrl+Z goes back)", self.frame);
     }
 
     pub(super) fn request_images(&mut self) {
@@ -194,6 +271,7 @@ impl AnnotatorApp {
             return Ok(());
         }
         self.leave_frame()?;
+        self.park_frame();
         self.load_frame(frame);
         Ok(())
     }
@@ -207,10 +285,11 @@ impl AnnotatorApp {
         if self.doc.revision() != self.entry_revision && a.status == ImageStatus::Todo && !a.instances.is_empty() {
             let _ = self.doc.set_status(ImageStatus::Annotated);
         }
-        if self.write_blocked.is_some() {
-            return Ok(());
+        match self.flush() {
+            // Journal-only: the edits are safe in the journal; the frame can be left.
+            Err(_) if self.autosave.held().is_some() => Ok(()),
+            r => r,
         }
-        self.flush()
     }
 
     pub(super) fn start_scan(&mut self) {
@@ -254,9 +333,7 @@ impl AnnotatorApp {
                 self.refresh_stats();
             }
         }
-        if self.write_blocked.is_some() {
-            return;
-        }
+        self.reload_if_changed(now);
         self.autosave.sync_revision(self.doc.revision(), now);
         if !self.doc.in_group()
             && let Some(r) = self.autosave.tick(now, self.doc.annotations())
@@ -267,8 +344,14 @@ impl AnnotatorApp {
                         self.error = None;
                     }
                 }
+                Err(e @ EditError::JournalOnly { .. }) => self.error = Some(format!("frame {}: {e}", self.frame)),
                 Err(e) => self.error = Some(format!("save failed: {e}")),
             }
+        }
+        if let SaveState::JournalOnly(why) = self.autosave.state()
+            && self.error.is_none()
+        {
+            self.error = Some(format!("frame {}: not saved ({why}); the edits are kept in the recovery journal", self.frame));
         }
         if let SaveState::Failed(e) = self.autosave.state()
             && self.error.is_none()
@@ -282,26 +365,25 @@ impl AnnotatorApp {
 }
 
 /// The frame's annotations: the newer of file and journal, or a new empty document. Returns a
-/// note when the journal was taken, and a reason to block writes when the file exists but cannot
-/// be read (so autosave never overwrites it).
+/// note when the journal was taken, and why the file must not be written when it exists but
+/// cannot be read (the edits then go to the journal only, and the journal's content, if any, is
+/// what is shown).
 pub(super) fn load_annotations(session: &Session, frame: usize) -> (ImageAnnotations, Option<String>, Option<String>) {
     let cam = session.camera();
     let empty = || ImageAnnotations::new(session.meta.frames[frame].image.clone(), cam.width, cam.height);
+    let path = session.annotation_path(frame);
+    let unreadable = path.exists().then(|| session.read_annotations(frame)).and_then(|r| match r {
+        Err(e) => Some(e.to_string()),
+        Ok(Some(a)) if (a.width, a.height) != (cam.width, cam.height) => Some(format!("{}: size differs from the camera", path.display())),
+        Ok(_) => None,
+    });
+    let unreadable = unreadable.map(|why| {
+        format!("{why} - not saving over it: fix or remove the file; edits here are kept in the recovery journal only")
+    });
     match ksi_annotate_core::recover_with_source(session, frame) {
-        Some((a, RecoverySource::Journal)) => (a, Some(format!("frame {frame}: recovered unsaved edits from the autosave journal")), None),
-        Some((a, RecoverySource::File)) => (a, None, None),
-        None => {
-            let path = session.annotation_path(frame);
-            if path.exists() {
-                let why = match session.read_annotations(frame) {
-                    Err(e) => e.to_string(),
-                    Ok(_) => format!("{}: size differs from the camera", path.display()),
-                };
-                (empty(), None, Some(format!("{why} - fix or remove the file; edits here are not saved")))
-            } else {
-                (empty(), None, None)
-            }
-        }
+        Some((a, RecoverySource::Journal)) => (a, Some(format!("frame {frame}: recovered unsaved edits from the autosave journal")), unreadable),
+        Some((a, RecoverySource::File)) => (a, None, unreadable),
+        None => (empty(), None, unreadable),
     }
 }
 

@@ -12,9 +12,14 @@ use clap::Parser;
 struct Args {
     /// Session folder (with session.json) or a folder of sessions.
     path: Option<PathBuf>,
-    /// YOLO-seg ONNX model for "Pre-label" (Ctrl+M); its `names` must be the suite's classes.
+    /// YOLO-seg ONNX model for "Pre-label" (Ctrl+M); its `names` must be the suite's classes
+    /// or be mapped with --class-map.
     #[arg(long, value_name = "ONNX")]
     model: Option<PathBuf>,
+    /// Map the model's class names to the suite's: `model=suite,...`; `model=-` drops a class
+    /// (e.g. `cordon=trunk,post=pole,grass=-`).
+    #[arg(long, value_name = "MAP", default_value = "")]
+    class_map: String,
     /// Headless benchmark: frame time of the canvas with N instances on a 1920x1080 frame.
     #[arg(long, value_name = "INSTANCES", num_args = 0..=1, default_missing_value = "200")]
     bench_frame: Option<usize>,
@@ -37,5 +42,5 @@ fn main() -> anyhow::Result<()> {
     let Some(path) = args.path else {
         anyhow::bail!("usage: ksi-annotate <session-or-dataset-dir> (try `ksi sim --quick --out /tmp/w` first)");
     };
-    ksi_annotate::run(&path, args.model.as_deref())
+    ksi_annotate::run(&path, args.model.as_deref(), &args.class_map)
 }

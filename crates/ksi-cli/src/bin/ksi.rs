@@ -118,6 +118,10 @@ enum DataCmd {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// Review states to export: `accepted` (default: rejected and pending model/propagated
+        /// proposals left out, counted), `reviewed` (also only frames with status reviewed) or `all`.
+        #[arg(long, default_value = "accepted")]
+        only: String,
     },
     /// Import a COCO JSON (images beside it or in images/) or a YOLO dataset folder as a session.
     Import {
@@ -424,7 +428,10 @@ fn run(cli: Cli) -> Result<()> {
                     };
                     ksi_record::ingest_cmd(&file, &out, &topics, stride, min_distance)?
                 }
-                DataCmd::Export { format, sessions, out } => ksi_dataset::export_cmd(&format, &sessions, &out)?,
+                DataCmd::Export { format, sessions, out, only } => {
+                    let review = ksi_dataset::ReviewFilter::parse(&only).map_err(|e| anyhow::anyhow!("--only: {e}"))?;
+                    ksi_dataset::export_cmd_with(&format, &sessions, &out, &ksi_dataset::ExportOptions { review, ..Default::default() })?
+                }
                 DataCmd::Import { format, input, out } => ksi_dataset::import_cmd(&format, &input, &out)?,
                 DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,
                 DataCmd::Propagate { session, from, steps } => ksi_annotate_core::propagate_cmd(&session, from, steps)?,

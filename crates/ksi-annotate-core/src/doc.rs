@@ -711,7 +711,10 @@ impl Doc {
     pub fn replace_annotations(&mut self, new: &ImageAnnotations) -> Result<()> {
         self.transact(|ann| {
             if (new.width, new.height) != (ann.width, ann.height) {
-                return Err(EditError::Invalid(format!("annotations are {}x{} but the image is {}x{}", new.width, new.height, ann.width, ann.height)));
+                return Err(EditError::Invalid(format!(
+                    "annotations are {}x{} but the image is {}x{}",
+                    new.width, new.height, ann.width, ann.height
+                )));
             }
             ann.instances = new.instances.clone();
             ann.status = new.status;

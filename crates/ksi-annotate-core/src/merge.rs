@@ -33,10 +33,7 @@ pub fn same_object(ann: &ImageAnnotations, inst: &Instance, min_iou: f64) -> Opt
     {
         return Some(o.id);
     }
-    ann.instances
-        .iter()
-        .find(|o| instance_iou(o, inst, ann.width, ann.height) >= min_iou)
-        .map(|o| o.id)
+    ann.instances.iter().find(|o| instance_iou(o, inst, ann.width, ann.height) >= min_iou).map(|o| o.id)
 }
 
 /// Counts of a [`merge_external`].

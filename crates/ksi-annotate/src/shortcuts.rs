@@ -6,7 +6,10 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ("V", "Select / move tool: click an instance to select, drag it to move; drag a vertex of a selected polygon"),
     ("P", "Polygon tool: click vertices; Enter or click the first vertex closes; Esc cancels"),
     ("H", "Hole tool: draw a polygon that is cut out of the selected instance"),
-    ("B", "Brush tool: paint the selected instance's mask (a new instance when none is selected; a polygon instance is first converted to a mask, its own undo step)"),
+    (
+        "B",
+        "Brush tool: paint the selected instance's mask (a new instance when none is selected; a polygon instance is first converted to a mask, its own undo step)",
+    ),
     ("E", "Eraser tool: erase from the selected instance's mask"),
     ("[ / ]", "Brush radius smaller / larger"),
     ("Backspace", "While drawing: remove the last vertex; otherwise delete the selected instance (like Delete)"),
@@ -22,7 +25,10 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ("C", "Copy the previous frame's instances into this frame (objects already here are skipped)"),
     ("G", "Propagate this frame's instances to the next N frames"),
     ("Y", "Accept the propagated / model instances of this frame"),
-    ("Ctrl+M", "Pre-label the frame with the YOLO-seg model in the background (start with --model FILE.onnx); replaces only untouched predictions, never duplicates"),
+    (
+        "Ctrl+M",
+        "Pre-label the frame with the YOLO-seg model in the background (start with --model FILE.onnx); replaces only untouched predictions, never duplicates",
+    ),
     ("Ctrl+Z", "Undo"),
     ("Ctrl+Shift+Z / Ctrl+Y", "Redo"),
     ("Ctrl+S", "Save now (autosave is on: a few seconds after an edit, on frame change and on exit)"),

@@ -249,7 +249,10 @@ pub(crate) fn gather(sessions: &[&Path], opts: &ExportOptions, summary: &mut Exp
                     summary.skipped_frames += 1;
                     continue;
                 }
-                Some(a) if a.status == ImageStatus::Rejected || (opts.review == ReviewFilter::Reviewed && a.status != ImageStatus::Reviewed) => {
+                Some(a)
+                    if a.status == ImageStatus::Rejected
+                        || (opts.review == ReviewFilter::Reviewed && a.status != ImageStatus::Reviewed) =>
+                {
                     summary.skipped_frames += 1;
                     continue;
                 }

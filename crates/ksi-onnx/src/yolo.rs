@@ -111,7 +111,10 @@ impl ClassMap {
                 None
             } else {
                 Some(Class::from_name(to).ok_or_else(|| {
-                    format!("`{part}`: `{to}` is not a suite class (one of {}, or - to drop)", Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", "))
+                    format!(
+                        "`{part}`: `{to}` is not a suite class (one of {}, or - to drop)",
+                        Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
+                    )
                 })?)
             };
             if entries.iter().any(|(n, _)| n == m) {
@@ -384,7 +387,11 @@ fn map_classes(parsed: &[(usize, String)], map: &ClassMap) -> Result<Vec<Option<
         }
     }
     if !unmapped.is_empty() {
-        let suggestion: Vec<String> = parsed.iter().filter(|(_, n)| map.get(n).is_none() && Class::from_name(n).is_none()).map(|(_, n)| format!("{n}=<class or ->")).collect();
+        let suggestion: Vec<String> = parsed
+            .iter()
+            .filter(|(_, n)| map.get(n).is_none() && Class::from_name(n).is_none())
+            .map(|(_, n)| format!("{n}=<class or ->"))
+            .collect();
         return Err(format!(
             "class {} not one of the suite's classes ({}); map them with --class-map {}",
             unmapped.join(", ") + if unmapped.len() > 1 { " are" } else { " is" },

@@ -81,7 +81,8 @@ fn yolo_rejects_unexpected_models() {
 fn a_foreign_class_model_through_a_class_map_gives_the_same_detections() {
     use ksi_onnx::yolo::ClassMap;
     let img = RgbImage::new(128, 64);
-    let suite = YoloSeg::from_model(OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "s").unwrap()).unwrap();
+    let suite =
+        YoloSeg::from_model(OnnxModel::from_bytes(&constant_yolo("{0: 'trunk', 1: 'building'}", &anchors(), 4, 2), "s").unwrap()).unwrap();
     let bytes = constant_yolo("{0: 'cordon', 1: 'shed'}", &anchors(), 4, 2);
     // Unmapped: both foreign names in the error, with the flag to use.
     let e = YoloSeg::from_model(OnnxModel::from_bytes(&bytes, "f.onnx").unwrap()).unwrap_err().to_string();
@@ -91,7 +92,9 @@ fn a_foreign_class_model_through_a_class_map_gives_the_same_detections() {
     assert_eq!(foreign.model_class_names(), &["cordon".to_string(), "shed".to_string()]);
     assert_eq!(foreign.predict(&img).unwrap(), suite.predict(&img).unwrap(), "relabelled, otherwise the model's own detections");
     // `shed=-` drops that class after NMS: the trunk detections stay exactly the same.
-    let drop = YoloSeg::from_model_with_map(OnnxModel::from_bytes(&bytes, "f.onnx").unwrap(), &ClassMap::parse("cordon=trunk,shed=-").unwrap()).unwrap();
+    let drop =
+        YoloSeg::from_model_with_map(OnnxModel::from_bytes(&bytes, "f.onnx").unwrap(), &ClassMap::parse("cordon=trunk,shed=-").unwrap())
+            .unwrap();
     let kept: Vec<_> = suite.predict(&img).unwrap().into_iter().filter(|d| d.class == Class::Trunk).collect();
     assert!(!kept.is_empty());
     assert_eq!(drop.predict(&img).unwrap(), kept);

@@ -91,7 +91,6 @@ impl Chain {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

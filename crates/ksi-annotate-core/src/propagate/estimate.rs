@@ -268,7 +268,6 @@ pub(crate) fn propagate_instance(
     finish(inst, &mask, &m, motion, width, height, rep)
 }
 
-
 /// The matches around an instance with too few on its mask: those whose frame-t keypoint lies in
 /// its box grown by [`PropagateOptions::context_px`] (x4 per round) once the window holds
 /// enough, nearest first when [`PropagateOptions::context_nearest`] is set.

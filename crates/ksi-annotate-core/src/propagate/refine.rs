@@ -148,7 +148,6 @@ pub(crate) fn refine(mask: &Mask, ga: &GrayImage, gb: &GrayImage, m0: &Affine2, 
     Some([s * m0[0], s * m0[1], s * m0[2] + (1.0 - s) * cx + tx, s * m0[3], s * m0[4], s * m0[5] + (1.0 - s) * cy + ty])
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

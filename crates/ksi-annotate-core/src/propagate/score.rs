@@ -127,4 +127,3 @@ pub fn format_steps(steps: &[StepReport]) -> String {
     }
     s
 }
-

@@ -195,7 +195,6 @@ pub fn propagate_cmd(session: &Path, from: usize, steps: usize) -> Result<String
     Ok(format_steps(&steps))
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

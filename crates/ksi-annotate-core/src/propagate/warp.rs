@@ -56,4 +56,3 @@ pub(crate) fn finish(
     out.z_order = inst.z_order;
     (rep, Some((out, *m)))
 }
-

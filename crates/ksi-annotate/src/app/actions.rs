@@ -97,7 +97,6 @@ impl AnnotatorApp {
         }
     }
 
-
     pub(super) fn apply_inner(&mut self, a: Action) -> Result<(), String> {
         let e = |r: ksi_annotate_core::Result<()>| r.map_err(|e| e.to_string());
         match a {
@@ -191,12 +190,9 @@ impl AnnotatorApp {
             Action::Propagate => self.start_propagation()?,
             Action::PreLabel => self.prelabel()?,
             Action::Status(s) => e(self.doc.set_status(s))?,
-            Action::Next
-            | Action::Prev
-            | Action::NextUnlabelled
-            | Action::NextUnreviewed
-            | Action::Goto(_)
-            | Action::OpenSession(_) => self.apply_nav(a)?,
+            Action::Next | Action::Prev | Action::NextUnlabelled | Action::NextUnreviewed | Action::Goto(_) | Action::OpenSession(_) => {
+                self.apply_nav(a)?
+            }
             Action::Fit => {
                 self.fit_pending = true;
                 self.view_touched = false;
@@ -212,7 +208,9 @@ impl AnnotatorApp {
         self.doc.end_group();
         let (w, h) = (self.doc.annotations().width, self.doc.annotations().height);
         let theirs = match self.session.read_annotations(self.frame).map_err(|e| e.to_string())? {
-            Some(t) if (t.width, t.height) != (w, h) => return Err(format!("frame {}: the file on disk is {}x{}, not {w}x{h}", self.frame, t.width, t.height)),
+            Some(t) if (t.width, t.height) != (w, h) => {
+                return Err(format!("frame {}: the file on disk is {}x{}, not {w}x{h}", self.frame, t.width, t.height));
+            }
             Some(t) => t,
             None => ImageAnnotations::new(self.doc.annotations().image.clone(), w, h),
         };
@@ -361,7 +359,12 @@ impl AnnotatorApp {
     /// one): predictions under the confidence slider are left out, untouched earlier predictions
     /// are replaced, and an object already labelled (mask IoU >= 0.5 with a kept instance) is not
     /// added again. One undo step.
-    pub(super) fn apply_predictions(&mut self, frame: usize, preds: Vec<crate::prelabel::Prediction>, took: Duration) -> Result<(), String> {
+    pub(super) fn apply_predictions(
+        &mut self,
+        frame: usize,
+        preds: Vec<crate::prelabel::Prediction>,
+        took: Duration,
+    ) -> Result<(), String> {
         let min = self.min_score;
         let doc = if frame == self.frame {
             &mut self.doc
@@ -393,5 +396,4 @@ impl AnnotatorApp {
         );
         Ok(())
     }
-
 }

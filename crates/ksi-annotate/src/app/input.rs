@@ -206,7 +206,15 @@ impl AnnotatorApp {
 
     /// Brush and eraser: a press starts a stroke (one undo step) on the selected instance, or on
     /// a new one; every frame paints the capsule from the last pointer position.
-    fn brush_input(&mut self, resp: &egui::Response, primary_down: bool, pointer: Option<Pos2>, w: u32, h: u32, to_img: &dyn Fn(Pos2) -> [f64; 2]) {
+    fn brush_input(
+        &mut self,
+        resp: &egui::Response,
+        primary_down: bool,
+        pointer: Option<Pos2>,
+        w: u32,
+        h: u32,
+        to_img: &dyn Fn(Pos2) -> [f64; 2],
+    ) {
         let erase = self.tool == Tool::Eraser;
         let down = primary_down && (resp.is_pointer_button_down_on() || matches!(self.drag, Some(Drag::Brush { .. })));
         match (down, pointer) {
@@ -367,7 +375,8 @@ impl AnnotatorApp {
                 // A click just outside the selected polygon, within the edge tolerance, keeps the
                 // selection: it may be the first click of a double-click that inserts a vertex.
                 let hit = hit_at(self, p);
-                let near_edge = sel_inst.as_ref().is_some_and(|(_, i)| !i.polygons.is_empty() && polyops::nearest_edge(i, ip, tol).is_some());
+                let near_edge =
+                    sel_inst.as_ref().is_some_and(|(_, i)| !i.polygons.is_empty() && polyops::nearest_edge(i, ip, tol).is_some());
                 if hit.is_some() || !near_edge {
                     self.selected = hit;
                 }

@@ -7,7 +7,12 @@ pub(super) enum JobResult {
     Propagated(Result<Vec<ForwardStep>, String>, Vec<(usize, FrameSummary)>),
     Exported(Result<String, String>),
     /// The model's predictions for `frame`, and the model itself back from the thread.
-    PreLabelled { frame: usize, predictions: Result<Vec<crate::prelabel::Prediction>, String>, labeler: Box<dyn PreLabeler>, took: Duration },
+    PreLabelled {
+        frame: usize,
+        predictions: Result<Vec<crate::prelabel::Prediction>, String>,
+        labeler: Box<dyn PreLabeler>,
+        took: Duration,
+    },
 }
 
 pub(super) struct Job {

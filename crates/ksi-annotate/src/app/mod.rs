@@ -20,7 +20,8 @@ use anyhow::{Context as _, bail};
 use egui::{Color32, Key, Modifiers, PointerButton, Pos2, Rect, Role, Sense, Stroke, TextureHandle, TextureOptions, Ui, WidgetInfo, vec2};
 use ksi_annotate_core::stats::{DatasetStats, FrameSummary, scan};
 use ksi_annotate_core::{
-    Autosave, AutosavePaths, Doc, EditError, ForwardStep, PropagateOptions, RecoverySource, SaveState, ScreenFromImage, VertexRef, nav, polyops,
+    Autosave, AutosavePaths, Doc, EditError, ForwardStep, PropagateOptions, RecoverySource, SaveState, ScreenFromImage, VertexRef, nav,
+    polyops,
 };
 use ksi_core::annotation::{ImageStatus, Review, Source};
 use ksi_core::{Class, ImageAnnotations, Mask, Session};
@@ -359,7 +360,10 @@ impl AnnotatorApp {
         egui::Panel::bottom("ksi-status").show(ui, |ui| self.status_bar(ui, &mut actions));
         egui::Panel::bottom("ksi-filmstrip").resizable(false).show(ui, |ui| self.filmstrip(ui, &mut actions));
         egui::Panel::left("ksi-tools").resizable(false).default_size(190.0).show(ui, |ui| self.tools_panel(ui, &mut actions));
-        egui::Panel::right("ksi-instances").default_size(400.0).size_range(300.0..=480.0).show(ui, |ui| self.instances_panel(ui, &mut actions));
+        egui::Panel::right("ksi-instances")
+            .default_size(400.0)
+            .size_range(300.0..=480.0)
+            .show(ui, |ui| self.instances_panel(ui, &mut actions));
         egui::CentralPanel::no_frame().show(ui, |ui| self.canvas(ui));
         if self.show_help {
             let mut open = true;

@@ -331,7 +331,9 @@ impl AnnotatorApp {
         ui.horizontal(|ui| {
             let (text, colour) = match (self.unreadable.is_some(), self.autosave.state()) {
                 (true, _) => ("not saving (file unreadable; edits in the journal)".to_string(), Color32::from_rgb(255, 80, 80)),
-                (_, SaveState::JournalOnly(_)) => ("NOT SAVED: file changed by another program".to_string(), Color32::from_rgb(255, 80, 80)),
+                (_, SaveState::JournalOnly(_)) => {
+                    ("NOT SAVED: file changed by another program".to_string(), Color32::from_rgb(255, 80, 80))
+                }
                 (_, SaveState::Clean) => ("saved".to_string(), Color32::from_rgb(110, 200, 110)),
                 (_, SaveState::Dirty) => ("unsaved changes (autosave on)".to_string(), Color32::from_rgb(230, 200, 80)),
                 (_, SaveState::Saving) => ("saving...".to_string(), Color32::from_rgb(230, 200, 80)),

@@ -377,11 +377,12 @@ pub(super) fn load_annotations(session: &Session, frame: usize) -> (ImageAnnotat
         Ok(Some(a)) if (a.width, a.height) != (cam.width, cam.height) => Some(format!("{}: size differs from the camera", path.display())),
         Ok(_) => None,
     });
-    let unreadable = unreadable.map(|why| {
-        format!("{why} - not saving over it: fix or remove the file; edits here are kept in the recovery journal only")
-    });
+    let unreadable = unreadable
+        .map(|why| format!("{why} - not saving over it: fix or remove the file; edits here are kept in the recovery journal only"));
     match ksi_annotate_core::recover_with_source(session, frame) {
-        Some((a, RecoverySource::Journal)) => (a, Some(format!("frame {frame}: recovered unsaved edits from the autosave journal")), unreadable),
+        Some((a, RecoverySource::Journal)) => {
+            (a, Some(format!("frame {frame}: recovered unsaved edits from the autosave journal")), unreadable)
+        }
         Some((a, RecoverySource::File)) => (a, None, unreadable),
         None => (empty(), None, unreadable),
     }

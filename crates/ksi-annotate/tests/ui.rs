@@ -528,12 +528,12 @@ fn a_write_by_another_program_is_detected_and_merged() {
     let s = synthetic_session(dir.path(), 1, 320, 240, 2, true).expect("session");
     let mut h = harness(dir.path());
     assert_eq!(h.state().doc().annotations().instances.len(), 2);
-    // My edit: a brush stroke (a new instance), not saved yet.
+    // My edit: a brush stroke (a new instance; the autosave may or may not have written it yet).
     key(&mut h, Modifiers::NONE, Key::Escape);
     key(&mut h, Modifiers::NONE, Key::B);
     let p = screen(&h, [20.0, 220.0]);
     drag(&mut h, &[p, p + vec2(10.0, 0.0)]);
-    // Another program (say `ksi segment`) adds an instance to the file meanwhile.
+    // Another program (say `ksi segment`) adds an instance to the file as it is now.
     let mut theirs = s.read_annotations(0).expect("read").expect("file");
     let mut extra = theirs.instances[0].clone();
     extra.id = 40;
@@ -543,6 +543,9 @@ fn a_write_by_another_program_is_detected_and_merged() {
     theirs.instances.push(extra);
     s.write_annotations(0, &theirs).expect("write");
     let written = std::fs::read(s.annotation_path(0)).expect("read");
+    // Then I edit again (a second dab on my stroke's instance, still selected) and save.
+    let p2 = screen(&h, [34.0, 220.0]);
+    drag(&mut h, &[p2, p2 + vec2(2.0, 0.0)]);
     key(&mut h, Modifiers::COMMAND, Key::S);
     assert!(matches!(h.state().save_state(), SaveState::JournalOnly(_)), "{:?}", h.state().save_state());
     assert_eq!(std::fs::read(s.annotation_path(0)).expect("read"), written, "their write is not overwritten");
@@ -552,7 +555,12 @@ fn a_write_by_another_program_is_detected_and_merged() {
     h.run();
     assert_eq!(h.state().save_state(), &SaveState::Clean, "{:?}", h.state().error());
     let merged = ImageAnnotations::read(&s.annotation_path(0)).expect("merged file");
-    assert_eq!(merged.instances.len(), 4, "theirs 3 + my stroke");
+    assert_eq!(
+        merged.instances.len(),
+        4,
+        "theirs 3 + my stroke: {:?}",
+        merged.instances.iter().map(|i| (i.id, i.class)).collect::<Vec<_>>()
+    );
     assert!(merged.instances.iter().any(|i| i.class == Class::Vehicle));
 }
 

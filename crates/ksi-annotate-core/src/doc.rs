@@ -915,6 +915,8 @@ mod tests {
         d.set_class(7, Class::Pipe).expect("class");
         d.set_track_id(3, Some(99)).expect("track");
         d.z_up(3).expect("z");
+        // Instance 7 is a polygon instance: the brush needs it converted first (issue 18).
+        d.to_raster(7).expect("to raster");
         d.paint(7, [22.0, 10.0], 3.0, true).expect("erase");
         d.begin_group();
         for k in 0..5 {
@@ -926,7 +928,8 @@ mod tests {
         d.set_status(ImageStatus::Reviewed).expect("status");
         d.delete_instance(7).expect("delete");
         let steps = d.undo_len();
-        assert_eq!(steps, 14);
+        // 14 edits plus the explicit raster conversion of #7.
+        assert_eq!(steps, 15);
         let fin = bytes(d.annotations());
         let parsed: ImageAnnotations = serde_json::from_slice(&fin).expect("parse");
         parsed.check(std::path::Path::new("x.json")).expect("consistent");

@@ -198,6 +198,10 @@ struct ExportArgs {
     /// YOLO: a split plan from `ksi data split` (default: the same scene split, computed now).
     #[arg(long)]
     split: Option<PathBuf>,
+    /// Review states to export: `accepted` (default: rejected and pending model/propagated
+    /// proposals left out, counted), `reviewed` (also only frames with status reviewed) or `all`.
+    #[arg(long, default_value = "accepted")]
+    only: String,
 }
 
 impl ExportArgs {
@@ -206,6 +210,7 @@ impl ExportArgs {
             link: ksi_dataset::LinkMode::parse(&self.link)?,
             overwrite: self.overwrite,
             skip_invalid: self.skip_invalid,
+            review: ksi_dataset::ReviewFilter::parse(&self.only).map_err(|e| anyhow::anyhow!("--only: {e}"))?,
             ..ksi_dataset::ExportOptions::default()
         })
     }

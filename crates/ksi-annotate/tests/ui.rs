@@ -17,9 +17,16 @@ use ksi_core::annotation::{ImageStatus, Source};
 use ksi_core::{Class, ImageAnnotations};
 
 fn harness(dir: &Path) -> Harness<'static, AnnotatorApp> {
+    harness_with_step(dir, 0.25)
+}
+
+/// The harness runs one frame per queued event, each `step_dt` seconds of egui time (kittest's
+/// default is 0.25 s): a double-click needs its two releases within egui's 0.3 s.
+fn harness_with_step(dir: &Path, step_dt: f32) -> Harness<'static, AnnotatorApp> {
     let app = AnnotatorApp::open(dir).expect("open");
     let mut h = Harness::builder()
         .with_size(vec2(1500.0, 950.0))
+        .with_step_dt(step_dt)
         // Images are decoded (and neighbours prefetched) on a worker thread, and each decoded
         // image requests a repaint: how many steps the UI needs to settle depends on thread timing.
         .with_max_steps(64)
@@ -47,6 +54,17 @@ fn click_at(h: &mut Harness<'_, AnnotatorApp>, p: Pos2, modifiers: Modifiers) {
         h.event(Event::ModifiersChanged(Modifiers::NONE));
         h.run();
     }
+}
+
+/// Two clicks at one place, queued together (one frame per event: a harness from
+/// [`harness_with_step`] with a short step keeps them within egui's double-click delay).
+fn double_click_at(h: &mut Harness<'_, AnnotatorApp>, p: Pos2) {
+    h.event(Event::PointerMoved(p));
+    for _ in 0..2 {
+        h.event(Event::PointerButton { pos: p, button: PointerButton::Primary, pressed: true, modifiers: Modifiers::NONE });
+        h.event(Event::PointerButton { pos: p, button: PointerButton::Primary, pressed: false, modifiers: Modifiers::NONE });
+    }
+    h.run();
 }
 
 fn drag(h: &mut Harness<'_, AnnotatorApp>, path: &[Pos2]) {
@@ -432,7 +450,7 @@ fn an_unreadable_annotation_file_is_never_overwritten() {
     std::fs::write(&file, b"{ not json").expect("corrupt");
     let mut h = harness(dir.path());
     assert!(h.state().error().is_some_and(|e| e.contains("000000.json")), "{:?}", h.state().error());
-    let _ = h.query_by_label_contains("not saving").expect("the status bar says the frame is not saved");
+    let _ = h.query_by_label_contains("file unreadable; edits in the journal").expect("the status bar says the frame is not saved");
     key(&mut h, Modifiers::NONE, Key::B);
     let p = screen(&h, [100.0, 100.0]);
     drag(&mut h, &[p, p + vec2(5.0, 0.0)]);
@@ -568,7 +586,7 @@ fn a_write_by_another_program_is_detected_and_merged() {
 fn tab_selects_instances_and_double_click_near_an_edge_inserts_a_vertex() {
     let dir = tempfile::tempdir().expect("tmp");
     synthetic_session(dir.path(), 1, 320, 240, 0, false).expect("session");
-    let mut h = harness(dir.path());
+    let mut h = harness_with_step(dir.path(), 1.0 / 60.0);
     for p in [[50.0, 50.0], [150.0, 50.0], [150.0, 150.0], [50.0, 150.0]] {
         let s = screen(&h, p);
         click_at(&mut h, s, Modifiers::NONE);
@@ -593,8 +611,13 @@ fn tab_selects_instances_and_double_click_near_an_edge_inserts_a_vertex() {
     // Double-click 3 screen points outside the top edge of #1 (within the 8 px tolerance).
     let q = screen(&h, [100.0, 50.0]) - vec2(0.0, 3.0);
     click_at(&mut h, q, Modifiers::NONE);
-    assert_eq!(h.state().selected(), Some(a), "the first click of the double-click keeps the selection");
-    click_at(&mut h, q, Modifiers::NONE);
+    assert_eq!(h.state().selected(), Some(a), "a click just outside the edge keeps the selection");
+    assert_eq!(h.state().doc().instance(a).map(|i| i.polygons[0].outer.len()), Some(4), "a single click inserts nothing");
+    // Half a second later (over egui's double-click delay), a double-click.
+    for _ in 0..30 {
+        h.step();
+    }
+    double_click_at(&mut h, q);
     assert_eq!(h.state().selected(), Some(a), "still selected");
     assert_eq!(h.state().doc().instance(a).map(|i| i.polygons[0].outer.len()), Some(5), "a vertex was inserted");
 }

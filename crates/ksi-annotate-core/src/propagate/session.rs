@@ -158,8 +158,13 @@ pub fn propagate_forward(
         } else {
             let mut id = target.instances.iter().map(|i| i.id).max().unwrap_or(0);
             for inst in &next.instances {
-                // Already there: same track id, or an untracked copy of the same object.
-                if crate::merge::same_object(&target, inst, crate::merge::SAME_OBJECT_IOU).is_some() {
+                // Already there: same track id, or an untracked copy of the same object: one that
+                // overlaps the propagated mask, or the unmoved source mask (what "copy previous"
+                // leaves when the object moved by more than the copy's overlap).
+                let source = cur.instances.iter().find(|s| s.id == inst.id);
+                if crate::merge::same_object(&target, inst, crate::merge::SAME_OBJECT_IOU).is_some()
+                    || source.is_some_and(|s| crate::merge::same_object(&target, s, crate::merge::SAME_OBJECT_IOU).is_some())
+                {
                     step.kept_existing += 1;
                     continue;
                 }

@@ -1,5 +1,6 @@
-//! Issue 17 (6, 11): damaged frames inside a recording are found, listed and skipped (or stop
-//! the ingest), and an ingest never mixes into a non-empty folder. The recordings are written
+//! Issue 17 (6, 11): damaged frames inside a recording (a truncated or a *scrambled* JPEG, a
+//! truncated raw image) are found, listed and skipped (or stop the ingest), and an ingest never
+//! mixes into a non-empty folder. The recordings are written
 //! by our MCAP writer from a fresh synthetic (procedural) frame, then one message is damaged by re-writing
 //! the file with the `mcap` crate.
 
@@ -88,11 +89,6 @@ fn rewrite(src: &Path, dst: &Path, topic: &str, k: usize, damage: impl Fn(&[u8])
 }
 
 /// Cuts the JPEG's entropy-coded data in half, as an interrupted copy would.
-///
-/// Measured 17 Dec 2026: zune-jpeg's strict mode reports truncation, but only 35 of 200 *scrambled*
-/// entropy-coded segments (the lenient `image` decode accepts 198/200), so a scrambled frame is
-/// not yet caught reliably (issue 17 item 6 stays open). This test checks the skip / list / stop
-/// mechanics on the damage the decoder does report.
 fn truncate_jpeg(cdr: &[u8]) -> Vec<u8> {
     let mut c: ros::CompressedImage = ros::decode(cdr).expect("decode");
     let n = c.data.len();
@@ -119,6 +115,55 @@ fn a_truncated_jpeg_is_skipped_and_listed_or_stops_the_ingest() {
     let err =
         ingest(&bad, &tmp.path().join("stop"), &IngestOptions { on_bad_frame: BadFrame::Stop, ..Default::default() }).expect_err("stop");
     assert!(err.to_string().contains("message 2") && err.to_string().contains("corrupt JPEG"), "{err}");
+    assert!(!tmp.path().join("stop").exists(), "a stopped ingest leaves no session");
+}
+
+/// XORs 64 bytes of the JPEG's entropy-coded data (the damage of issue 17 item 6), choosing,
+/// among the scrambles of the unit test in `src/ingest/convert.rs`, the first that the `image`
+/// crate's decode and zune-jpeg's strict decode both accept: only the entropy check
+/// (`ksi_record::ingest::check_jpeg`) catches it, as libjpeg does.
+fn scramble_jpeg(cdr: &[u8]) -> Vec<u8> {
+    let mut c: ros::CompressedImage = ros::decode(cdr).expect("decode");
+    let good = c.data.clone();
+    let mut state = 0x1234_5678u32;
+    for k in 0..200 {
+        let mut bad = good.clone();
+        let start = good.len() / 4 + (k * 37) % (good.len() / 2);
+        for b in &mut bad[start..(start + 64).min(good.len() - 2)] {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            *b ^= (state & 0xff) as u8 | 1;
+        }
+        let mut zune = zune_jpeg::JpegDecoder::new_with_options(
+            zune_core::bytestream::ZCursor::new(&bad),
+            zune_core::options::DecoderOptions::default().set_strict_mode(true),
+        );
+        if image::load_from_memory(&bad).is_ok() && zune.decode().is_ok() && ksi_record::ingest::check_jpeg(&bad).is_err() {
+            c.data = bad;
+            return ros::encode(&c).expect("encode");
+        }
+    }
+    panic!("no scramble that only the entropy check reports");
+}
+
+#[test]
+fn a_scrambled_jpeg_is_skipped_and_listed_or_stops_the_ingest() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let good = tmp.path().join("good.mcap");
+    write_mcap(&good, ImageFormat::Jpeg { quality: 90 }, 6);
+    let bad = tmp.path().join("bad.mcap");
+    rewrite(&good, &bad, ksi_record::mcap_writer::topics::COLOR_COMPRESSED, 3, scramble_jpeg);
+    let out = tmp.path().join("s");
+    let s = ingest(&bad, &out, &IngestOptions::default()).expect("ingest skips");
+    assert_eq!((s.frames, s.bad_frames.len()), (5, 1), "{s}");
+    assert!(s.bad_frames[0].contains("message 3") && s.bad_frames[0].contains("corrupt JPEG data at byte"), "{s}");
+    let session = Session::open(&out).expect("open");
+    assert_eq!(session.len(), 5);
+    session.validate(true).expect("the session decodes completely");
+    let err =
+        ingest(&bad, &tmp.path().join("stop"), &IngestOptions { on_bad_frame: BadFrame::Stop, ..Default::default() }).expect_err("stop");
+    assert!(err.to_string().contains("message 3") && err.to_string().contains("corrupt JPEG data at byte"), "{err}");
     assert!(!tmp.path().join("stop").exists(), "a stopped ingest leaves no session");
 }
 

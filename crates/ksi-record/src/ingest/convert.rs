@@ -2,10 +2,15 @@
 //! `CompressedImage` (JPEG / PNG) and image_transport `compressedDepth`.
 //!
 //! In: decoded ROS messages. Out: RGB8 or millimetre buffers, or an error saying what is wrong
-//! with the message. JPEG is decoded by zune-jpeg in **strict** mode: the `image` crate's default
-//! decode conceals corrupt entropy-coded data (it fills the rest of the image and returns Ok),
-//! while strict mode reports it, so a scrambled frame is skipped or stops the ingest instead of
-//! entering a session with wrong pixels.
+//! with the message. A JPEG must pass two checks: [`super::jpeg_check::check_jpeg`], which
+//! Huffman-decodes every block of the entropy-coded data and reports what libjpeg warns about as
+//! "Corrupt JPEG data" (bad Huffman code, premature end of data segment, extraneous bytes before
+//! a marker, a wrong RSTn, a missing EOI), and a zune-jpeg decode in **strict** mode. The `image`
+//! crate's default decode conceals corrupt data (it fills the rest of the image and returns Ok);
+//! zune-jpeg's strict mode alone reported 35 of 200 scrambles of the entropy-coded data, the
+//! check reports them as libjpeg does (see the test below and `tools/check_jpeg_corruption.py`),
+//! so a scrambled frame is skipped or stops the ingest instead of entering a session with wrong
+//! pixels (issue 17 item 6).
 
 use crate::ros;
 
@@ -101,10 +106,11 @@ pub fn compressed_to_rgb(img: &ros::CompressedImage) -> std::result::Result<(u32
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))
 }
 
-/// Decodes a JPEG to (width, height, RGB8) with zune-jpeg in strict mode: bad Huffman codes,
-/// markers inside the entropy-coded data and a premature end of data are errors (the lenient
-/// decoder the `image` crate uses logs them and returns grey or garbled pixels). Headers above
-/// [`ksi_core::image_io::MAX_IMAGE_SIDE`] are refused before decoding.
+/// Decodes a JPEG to (width, height, RGB8), refusing corrupt data: after zune-jpeg reads the
+/// headers (those above [`ksi_core::image_io::MAX_IMAGE_SIDE`] are refused there),
+/// [`check_jpeg`](super::jpeg_check::check_jpeg) validates the entropy-coded data as libjpeg
+/// does (`corrupt JPEG data at byte N: ...`), then zune-jpeg decodes in strict mode. The
+/// lenient decoder the `image` crate uses logs such damage and returns grey or garbled pixels.
 pub fn decode_jpeg_strict(data: &[u8]) -> std::result::Result<(u32, u32, Vec<u8>), String> {
     use zune_core::bytestream::ZCursor;
     use zune_core::colorspace::ColorSpace;
@@ -114,6 +120,7 @@ pub fn decode_jpeg_strict(data: &[u8]) -> std::result::Result<(u32, u32, Vec<u8>
         DecoderOptions::default().set_strict_mode(true).jpeg_set_out_colorspace(ColorSpace::RGB).set_max_width(max).set_max_height(max);
     let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), options);
     dec.decode_headers().map_err(|e| format!("corrupt JPEG header: {e:?}"))?;
+    super::jpeg_check::check_jpeg(data).map_err(|e| e.to_string())?;
     let info = dec.info().ok_or("JPEG without dimensions")?;
     let (w, h) = (usize::from(info.width), usize::from(info.height));
     let rgb = dec.decode().map_err(|e| format!("corrupt JPEG data: {e:?}"))?;
@@ -216,8 +223,9 @@ mod tests {
         let good = test_jpeg();
         let (w, h, rgb) = decode_jpeg_strict(&good).expect("a clean JPEG decodes");
         assert_eq!((w, h, rgb.len()), (160, 90, 160 * 90 * 3));
-        // 200 scrambles of 64 bytes in the entropy-coded data, at varying offsets.
-        let (mut strict_caught, mut lenient_ok) = (0, 0);
+        // 200 scrambles of 64 bytes in the entropy-coded data, at varying offsets (the same
+        // scrambles tests/jpeg_check.rs writes for the OpenCV cross-check).
+        let (mut caught, mut checker_caught, mut zune_caught, mut lenient_ok) = (0, 0, 0, 0);
         let mut state = 0x1234_5678u32;
         for k in 0..200 {
             let mut bad = good.clone();
@@ -228,23 +236,37 @@ mod tests {
                 state ^= state << 5;
                 *b ^= (state & 0xff) as u8 | 1;
             }
-            strict_caught += usize::from(decode_jpeg_strict(&bad).is_err());
+            caught += usize::from(decode_jpeg_strict(&bad).is_err());
+            checker_caught += usize::from(super::super::jpeg_check::check_jpeg(&bad).is_err());
+            zune_caught += usize::from(zune_strict_only(&bad).is_err());
             lenient_ok += usize::from(image::load_from_memory(&bad).is_ok());
         }
         eprintln!(
-            "scrambled JPEGs: strict zune-jpeg reports {strict_caught}/200, the image crate's default decode accepts {lenient_ok}/200"
+            "scrambled JPEGs: decode_jpeg_strict reports {caught}/200 (entropy check {checker_caught}, zune-jpeg strict alone \
+             {zune_caught}), the image crate's default decode accepts {lenient_ok}/200"
         );
-        // Measured 17 Dec 2026: strict 35/200, lenient accepts 198/200. The issue asks for a
-        // decoder that reports (nearly) every scramble; zune-jpeg's strict mode does not, so
-        // issue 17 item 6 stays open. What holds: strict mode reports scrambles the lenient
-        // decoder conceals, and every truncation.
+        // Measured 17 Dec 2026: zune-jpeg strict alone 35/200, the lenient decode accepts 198/200.
+        // With the entropy check (issue 17 item 6): 200/200, as OpenCV (libjpeg-turbo) reports
+        // 200/200 (tests/jpeg_check.rs runs tools/check_jpeg_corruption.py on these files).
         assert!(lenient_ok >= 150, "the lenient decoder is expected to conceal most: {lenient_ok}/200");
-        assert!(
-            strict_caught > 200 - lenient_ok,
-            "strict decoding must report more than the lenient decoder rejects: {strict_caught}/200 vs {}",
-            200 - lenient_ok
-        );
-        // Truncation is reported too.
+        assert!(zune_caught < 100, "zune-jpeg strict alone was measured at 35/200: {zune_caught}");
+        assert!(caught >= SCRAMBLE_FLOOR, "decode_jpeg_strict must report (nearly) every scramble: {caught}/200");
+        assert!(checker_caught >= SCRAMBLE_FLOOR, "the entropy check alone: {checker_caught}/200");
+        // Truncation is reported too, by both.
         assert!(decode_jpeg_strict(&good[..good.len() / 2]).is_err());
+        assert!(super::super::jpeg_check::check_jpeg(&good[..good.len() / 2]).is_err());
+        assert!(zune_strict_only(&good[..good.len() / 2]).is_err());
+    }
+
+    /// Scrambles of the 200 that decode_jpeg_strict must report (measured 200; the margin is for
+    /// a change of the `image` crate's encoder output).
+    const SCRAMBLE_FLOOR: usize = 195;
+
+    /// zune-jpeg's strict decode without the entropy check, for the comparison.
+    fn zune_strict_only(data: &[u8]) -> std::result::Result<(), String> {
+        use zune_core::bytestream::ZCursor;
+        use zune_core::options::DecoderOptions;
+        let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), DecoderOptions::default().set_strict_mode(true));
+        dec.decode().map(|_| ()).map_err(|e| format!("{e:?}"))
     }
 }

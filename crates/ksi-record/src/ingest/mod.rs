@@ -29,7 +29,7 @@
 //!
 //! Stages, one module each: [`recording`] (open MCAP / bag, walk messages), [`info`] (`ksi data
 //! info`), [`scan`] (pass 1), [`tf`] (mounting), [`select`] (trajectory, camera, frame selection,
-//! depth matching), [`convert`] (pixels), [`write`] (pass 2 and session files).
+//! depth matching), [`convert`] (pixels; JPEG entropy data checked by [`jpeg_check`]), [`write`] (pass 2 and session files).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -41,6 +41,7 @@ use crate::mcap_writer::topics;
 
 pub mod convert;
 pub mod info;
+pub mod jpeg_check;
 pub(crate) mod recording;
 pub(crate) mod scan;
 pub(crate) mod select;
@@ -49,6 +50,7 @@ pub(crate) mod write;
 
 pub use convert::{compressed_depth_to_mm, compressed_to_rgb, decode_jpeg_strict, depth_image_to_mm, image_to_rgb};
 pub use info::{RecordingInfo, TopicInfo, info, info_cmd};
+pub use jpeg_check::{Corruption, JpegCorruption, JpegReport, check_jpeg};
 pub use recording::RecordingFormat;
 
 /// BLT (Bacchus Long Term) colour topic.

@@ -106,13 +106,14 @@ fn valid_jpegs_from_jpeg_encoder_with_subsampling_and_restarts_never_fail() {
                     let what = format!("jpeg-encoder {w}x{h} q{quality} {sampling:?} DRI {restart_interval} opt {optimize} {colour:?}");
                     if optimize {
                         // Optimised tables: one scan per component. zune-jpeg 0.5.15 refuses
-                        // (or panics on) some of these valid files (OpenCV decodes them without
+                        // (or panics on, caught) some of these valid files (OpenCV decodes them without
                         // a warning), so only the entropy check is asserted here.
                         let r = check_jpeg(&jpg).unwrap_or_else(|e| panic!("false alarm on a valid JPEG ({what}): {e}"));
                         assert_eq!((r.mcus, r.restarts), expected_mcus_and_restarts(&r, 0), "{what}: {r:?}");
                         multi_scan += usize::from(r.scans > 1);
-                        let zune = std::panic::catch_unwind(|| decode_jpeg_strict(&jpg).is_ok());
-                        if !matches!(zune, Ok(true)) {
+                        // decode_jpeg_strict turns a decoder panic into this frame's error: it
+                        // must never panic itself (this test would fail if it did).
+                        if decode_jpeg_strict(&jpg).is_err() {
                             zune_refused.push(what);
                         }
                     } else {

@@ -123,7 +123,11 @@ pub fn decode_jpeg_strict(data: &[u8]) -> std::result::Result<(u32, u32, Vec<u8>
     super::jpeg_check::check_jpeg(data).map_err(|e| e.to_string())?;
     let info = dec.info().ok_or("JPEG without dimensions")?;
     let (w, h) = (usize::from(info.width), usize::from(info.height));
-    let rgb = dec.decode().map_err(|e| format!("corrupt JPEG data: {e:?}"))?;
+    // zune-jpeg 0.5 was seen to panic (idct/avx2.rs) on some valid multi-scan 4-component files:
+    // a decoder panic is this frame's error, never the ingest's crash.
+    let rgb = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dec.decode()))
+        .map_err(|_| "the JPEG decoder panicked on this frame (zune-jpeg); OpenCV may decode it".to_string())?
+        .map_err(|e| format!("corrupt JPEG data: {e:?}"))?;
     if rgb.len() != w * h * 3 {
         return Err(format!("JPEG decoded to {} bytes for {w}x{h} RGB", rgb.len()));
     }

@@ -35,7 +35,6 @@ pub use autosave::{Autosave, AutosavePaths, FileStamp, RecoverySource, SaveState
 pub use doc::{Doc, RingRef, VertexRef};
 pub use error::{EditError, Result};
 pub use propagate::{
-    ForwardStep, PropagateOptions, PropagateReport, StepReport, propagate, propagate_cmd, propagate_forward, propagate_session,
-    propagate_session_write,
+    ChainStep, ForwardStep, PropagateOptions, PropagateReport, propagate, propagate_forward, propagate_session, propagate_session_write,
 };
 pub use transform::{ImageFromScreen, ScreenFromImage};

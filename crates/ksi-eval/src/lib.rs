@@ -7,6 +7,7 @@
 //!
 //! - The matching-accuracy experiment of the paper ([`eval_matching`], [`eval_baselines`]).
 //! - Relative pose ([`pose`]), embedding stability ([`embedding_stability`]).
+//! - Label propagation scored against GT ([`propagation`], `ksi data propagate`).
 //! - Localisation scored against GT ([`loc`]), the world description ([`world`]), the HTML
 //!   report ([`html`]) and the figures ([`plot`], plotters).
 //!
@@ -41,6 +42,7 @@ pub mod loc;
 pub mod pairing;
 pub mod plot;
 pub mod pose;
+pub mod propagation;
 mod report;
 mod run;
 mod score;

@@ -34,16 +34,15 @@
 //! Baker 2004): a step's error is no longer baked into the next step's template.
 //!
 //! [`propagate_session`] chains the steps over a session (each step starts from the previous
-//! *propagated* result, not from ground truth) and scores every step against the session's own
-//! annotations of the target frame where they exist (synthetic GT), matching instances by
-//! `track_id`. Nothing is written into the session; [`propagate_session_write`] writes the
-//! propagated files into a separate folder.
+//! *propagated* result, not from ground truth). Nothing is written into the session;
+//! [`propagate_session_write`] writes the propagated files into a separate folder. Scoring the
+//! steps against the session's own annotations (synthetic GT, by `track_id`) and the
+//! `ksi data propagate` table are the evaluation layer's (`ksi_eval::propagation`).
 //!
 //! Stages, one module each: [`estimate`] (matches on a mask -> map, the single-pair entry
 //! points), [`warp`] (map -> warped mask and instance), [`refine`] (photometric NCC refinement),
-//! [`chain`] (anchored chains over several frames), [`session`] (sessions: scoring runs, the
-//! annotator's forward merge, the CLI command) and [`score`] (scoring against GT and the report
-//! table; kept apart so it can move to the evaluation layer). The 2-D RANSAC lives in
+//! [`chain`] (anchored chains over several frames) and [`session`] (sessions: chains and the
+//! annotator's forward merge). The 2-D RANSAC lives in
 //! [`ksi_geom::affine2d`].
 
 use image::{GrayImage, RgbImage};
@@ -54,13 +53,11 @@ use ksi_match::MatchOptions;
 pub mod chain;
 pub mod estimate;
 pub mod refine;
-pub mod score;
 pub mod session;
 pub mod warp;
 
 pub use estimate::{propagate, propagate_features, propagate_frames};
-pub use score::{LARGE_AREA, StepReport, format_steps};
-pub use session::{ForwardStep, propagate_cmd, propagate_forward, propagate_session, propagate_session_write};
+pub use session::{ChainStep, ForwardStep, propagate_forward, propagate_session, propagate_session_write};
 
 /// Options of [`propagate`].
 #[derive(Debug, Clone, Copy)]

@@ -1,7 +1,7 @@
-//! Propagation over a session: scored chains ([`propagate_session`], optionally written to a
-//! separate folder), the annotator's forward merge into the frames' files
-//! ([`propagate_forward`]) and the `ksi data propagate` command. Takes a session and a start
-//! frame; gives per-step reports (and files).
+//! Propagation over a session: chains ([`propagate_session`], optionally written to a separate
+//! folder) and the annotator's forward merge into the frames' files ([`propagate_forward`]).
+//! Takes a session and a start frame; gives the per-step results (and files). Scoring against
+//! the session's own annotations and the `ksi data propagate` table are `ksi_eval::propagation`'s.
 
 use std::path::Path;
 
@@ -13,11 +13,27 @@ use rayon::prelude::*;
 
 use super::chain::Chain;
 use super::estimate::gray_features;
-use super::score::{StepReport, format_steps, score};
-use super::{PropagateOptions, gray};
+use super::{PropagateOptions, PropagateReport, gray};
 use crate::error::{EditError, Result};
 
-fn run_session(session: &Session, from: usize, steps: usize, opts: &PropagateOptions) -> Result<Vec<(StepReport, ImageAnnotations)>> {
+/// One step of a propagation chain over a session ([`propagate_session`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainStep {
+    /// Step number, 1-based.
+    pub step: usize,
+    /// Target frame index.
+    pub frame: usize,
+    /// The propagated annotations of the target frame (instances keep their ids and track ids).
+    pub annotations: ImageAnnotations,
+    /// Details of the step's propagation.
+    pub report: PropagateReport,
+}
+
+/// Propagates the annotations of frame `from` over the next `steps` frames (fewer if the session
+/// ends), each step from the previous propagated result. Writes nothing; scoring the steps
+/// against the session's own annotations is the evaluation layer's
+/// (`ksi_eval::propagation`).
+pub fn propagate_session(session: &Session, from: usize, steps: usize, opts: &PropagateOptions) -> Result<Vec<ChainStep>> {
     let n = session.len();
     if from >= n {
         return Err(EditError::Invalid(format!("frame {from} is out of range (the session has {n} frames)")));
@@ -41,37 +57,10 @@ fn run_session(session: &Session, from: usize, steps: usize, opts: &PropagateOpt
         let (fa, fb) = (&feats[k], &feats[k + 1]);
         let (mut next, report) = chain.step(&fa.0, &fa.1, &cur, &fb.0, &fb.1, opts)?;
         next.image = session.meta.frames[frame].image.clone();
-        let gt = session.read_annotations(frame)?;
-        let (mean_iou, gt_missing, recall, recall_iou50, mean_iou_large, large) = match &gt {
-            Some(g) => score(&next, g)?,
-            None => (None, 0, None, None, None, (0, None)),
-        };
-        let step = StepReport {
-            step: k + 1,
-            frame,
-            propagated: report.propagated,
-            dropped: report.dropped(),
-            has_gt: gt.is_some(),
-            mean_iou,
-            gt_instances: gt.as_ref().map_or(0, |g| g.instances.len()),
-            gt_missing,
-            recall,
-            recall_iou50,
-            mean_iou_large,
-            large,
-            report,
-        };
-        out.push((step, next.clone()));
+        out.push(ChainStep { step: k + 1, frame, annotations: next.clone(), report });
         cur = next;
     }
     Ok(out)
-}
-
-/// Propagates the annotations of frame `from` over the next `steps` frames (fewer if the session
-/// ends), each step from the previous propagated result, and scores each step against the
-/// session's annotations of the target frame where present. Writes nothing.
-pub fn propagate_session(session: &Session, from: usize, steps: usize, opts: &PropagateOptions) -> Result<Vec<StepReport>> {
-    Ok(run_session(session, from, steps, opts)?.into_iter().map(|(s, _)| s).collect())
 }
 
 /// [`propagate_session`], also writing each propagated frame's annotations as
@@ -82,7 +71,7 @@ pub fn propagate_session_write(
     steps: usize,
     out_dir: &Path,
     opts: &PropagateOptions,
-) -> Result<Vec<StepReport>> {
+) -> Result<Vec<ChainStep>> {
     let gt_dir = session.root().join("annotations");
     std::fs::create_dir_all(out_dir).map_err(|e| EditError::Invalid(format!("{}: {e}", out_dir.display())))?;
     if let (Ok(a), Ok(b)) = (std::fs::canonicalize(out_dir), std::fs::canonicalize(&gt_dir))
@@ -90,15 +79,13 @@ pub fn propagate_session_write(
     {
         return Err(EditError::Invalid(format!("{} is the session's annotation folder; choose a separate folder", out_dir.display())));
     }
-    let steps = run_session(session, from, steps, opts)?;
-    let mut reports = Vec::with_capacity(steps.len());
-    for (s, ann) in steps {
+    let steps = propagate_session(session, from, steps, opts)?;
+    for s in &steps {
         let path = out_dir.join(format!("{}.json", session.meta.frames[s.frame].stem()));
-        ann.check(&path)?;
-        ann.write(&path)?;
-        reports.push(s);
+        s.annotations.check(&path)?;
+        s.annotations.write(&path)?;
     }
-    Ok(reports)
+    Ok(steps)
 }
 
 /// One target frame of [`propagate_forward`].
@@ -192,14 +179,6 @@ pub fn propagate_forward(
     Ok(out)
 }
 
-/// Opens the session at `session`, propagates from frame `from` for `steps` frames with the
-/// default options and returns the table (step, propagated, dropped, mean IoU vs GT, recall).
-pub fn propagate_cmd(session: &Path, from: usize, steps: usize) -> Result<String> {
-    let s = Session::open(session)?;
-    let steps = propagate_session(&s, from, steps, &PropagateOptions::default())?;
-    Ok(format_steps(&steps))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,26 +200,15 @@ mod tests {
         let out = dir.path().join("propagated");
         let steps = propagate_session_write(&session, 0, 1, &out, &PropagateOptions::default()).expect("propagate");
         assert_eq!(steps.len(), 1);
-        for s in &steps {
-            assert!(s.has_gt);
-            for v in [s.mean_iou, s.recall, s.recall_iou50].into_iter().flatten() {
-                assert!((0.0..=1.0).contains(&v), "{s:?}");
-            }
-        }
-        // Most GT instances are carried (the tiny far ones by their context), and the large ones
-        // land on their object (without the context fallback recall was under 0.1).
-        let s0 = &steps[0];
-        assert!(s0.recall.expect("recall") > 0.7, "recall {:?}", s0.recall);
-        assert!(s0.large.0 > 0 && s0.large.1.expect("large recall") >= 0.5, "large {:?}, IoU {:?}", s0.large, s0.mean_iou_large);
-        assert!(s0.mean_iou_large.expect("large IoU") > 0.5, "large IoU {:?}", s0.mean_iou_large);
+        assert_eq!((steps[0].step, steps[0].frame), (1, 1));
+        assert!(steps[0].report.propagated > 0, "{:?}", steps[0].report);
         // GT untouched, propagated file written separately and valid.
         assert_eq!(std::fs::read(session.annotation_path(1)).expect("gt"), before);
         let stem = session.meta.frames[1].stem();
         let p = ImageAnnotations::read(&out.join(format!("{stem}.json"))).expect("read propagated");
-        assert_eq!(p.instances.len(), steps[0].propagated);
+        assert_eq!(p.instances.len(), steps[0].report.propagated);
+        assert_eq!(p, steps[0].annotations);
         assert!(p.instances.iter().all(|i| i.source == Source::Propagated));
-        let table = format_steps(&steps);
-        assert!(table.contains("mean IoU"), "{table}");
         assert!(propagate_session_write(&session, 0, 1, &root.join("annotations"), &PropagateOptions::default()).is_err());
     }
 }

@@ -574,7 +574,7 @@ fn run(cli: Cli) -> Result<()> {
                 DataCmd::Export(a) => ksi_dataset::export_cmd(&a.format, &a.sessions, &a.out, &a.options()?, a.split.as_deref())?,
                 DataCmd::Import { format, input, out, images } => ksi_dataset::import_cmd(&format, &input, &out, images.as_deref())?,
                 DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,
-                DataCmd::Propagate { session, from, steps } => ksi_annotate_core::propagate_cmd(&session, from, steps)?,
+                DataCmd::Propagate { session, from, steps } => ksi_eval::propagation::propagate_cmd(&session, from, steps)?,
                 DataCmd::Stats { sessions, png } => ksi_dataset::stats_cmd_png(&sessions, png.as_deref())?,
                 DataCmd::Split(a) => ksi_dataset::split_cmd(&a.sessions, &a.out, &a.options()?)?,
                 DataCmd::Dups { sessions } => ksi_dataset::dups_cmd(&sessions)?,

@@ -8,12 +8,13 @@
 //! turns off the anchoring to the first frame in the chain.
 //! `KSI_SPACING` (metres, default 0.5) and `KSI_QUICK=1` (the quick world) choose the world.
 //!
-//! `cargo run --release -p ksi-annotate-core --example propagate_march [out_dir]`
+//! `cargo run --release -p ksi-eval --example propagate_march [out_dir]`
 
 use std::time::Instant;
 
-use ksi_annotate_core::propagate::{PropagateOptions, format_steps, propagate_session};
+use ksi_annotate_core::propagate::PropagateOptions;
 use ksi_core::Session;
+use ksi_eval::propagation::{format_steps, propagate_scored};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tmp = tempfile::tempdir()?;
@@ -38,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return debug(&session, &opts);
     }
     let t = Instant::now();
-    let steps = propagate_session(&session, 0, 10, &opts)?;
+    let steps = propagate_scored(&session, 0, 10, &opts)?;
     eprintln!("propagated {} steps in {:.1} s", steps.len(), t.elapsed().as_secs_f64());
     print!("{}", format_steps(&steps));
     for k in [1usize, 5, 10] {

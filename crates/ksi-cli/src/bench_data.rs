@@ -138,8 +138,7 @@ fn cpu_seconds() -> f64 {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { 0.0 } else { v[v.len() / 2] }
+    ksi_core::stats::median(&mut v).unwrap_or(0.0)
 }
 
 /// Runs `f` `runs` times; returns the median (wall s, CPU s).

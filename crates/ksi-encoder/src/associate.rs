@@ -65,8 +65,8 @@ pub fn shifted_iou(a: &CroppedMask, dx: i64, dy: i64, b: &CroppedMask) -> f64 {
 }
 
 fn median(v: &mut [f32]) -> f32 {
-    v.sort_by(f32::total_cmp);
-    v[v.len() / 2]
+    let mut w: Vec<f64> = v.iter().map(|&x| f64::from(x)).collect();
+    ksi_core::stats::median(&mut w).unwrap_or(0.0) as f32
 }
 
 /// Links `(instance of A, instance of B)` between two consecutive frames.

@@ -30,7 +30,6 @@ use std::time::Instant;
 
 use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use indicatif::{ProgressBar, ProgressStyle};
 use ksi_core::annotation::Review;
 use ksi_core::{CroppedMask, Pose, Session};
 use ksi_features::{Features, SiftOptions, sift};
@@ -301,16 +300,6 @@ fn shared_tracks(a: &IdentityFrame, b: &IdentityFrame) -> Vec<(usize, usize)> {
     out
 }
 
-fn progress(show: bool, len: usize, what: &str) -> ProgressBar {
-    let pb = if show { ProgressBar::new(len as u64) } else { ProgressBar::hidden() };
-    pb.set_style(
-        ProgressStyle::with_template(&format!("{what} [{{bar:30}}] {{pos}}/{{len}} {{elapsed_precise}} eta {{eta}} {{msg}}"))
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    pb
-}
-
 /// Median L2 distance of SIFT mutual-ratio (0.8) matches of L2-normalised descriptors (the
 /// space the fusion works in) over the first `pairs` consecutive frame pairs of `session`.
 pub fn descriptor_match_median(session: &Session, pairs: usize) -> Result<Option<f64>> {
@@ -342,7 +331,7 @@ pub fn collect_identity(sessions: &[PathBuf], opts: &IdentityDataOptions) -> Res
     let opened = crate::data::open_sessions(sessions)?;
     let with_features = opts.tracks == TrackSource::Association;
     let total_frames: usize = opened.iter().map(|s| if opts.max_frames > 0 { s.len().min(opts.max_frames) } else { s.len() }).sum();
-    let pb = progress(opts.progress, total_frames, "instances");
+    let pb = ksi_core::progress::bar(opts.progress, total_frames, "frames", "instances");
     let mut loaded: Vec<Vec<LoadedFrame>> = Vec::new();
     for s in &opened {
         let n = if opts.max_frames > 0 { s.len().min(opts.max_frames) } else { s.len() };
@@ -668,7 +657,7 @@ pub fn train_identity(data: &IdentitySet, opts: &IdentityOptions) -> Result<(Aut
     let params = ParamsAdamW { lr: opts.lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 };
     let mut adam = AdamW::new(model.encoder_vars(), params)?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4944_454E);
-    let pb = progress(opts.progress, opts.steps, "identity");
+    let pb = ksi_core::progress::bar(opts.progress, opts.steps, "steps", "identity");
     let mut report = IdentityReport { instances: data.instances(), pairs: data.pairs.len(), ..IdentityReport::default() };
     let mut order: Vec<usize> = (0..data.pairs.len()).collect();
     let mut cursor = order.len();

@@ -80,8 +80,7 @@ fn l2(a: &[f32], b: &[f32]) -> f64 {
 }
 
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+    ksi_core::stats::median(v).unwrap_or(f64::NAN)
 }
 
 fn view_angle_ok(a: &Pose, b: &Pose) -> bool {

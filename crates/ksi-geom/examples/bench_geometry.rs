@@ -73,11 +73,7 @@ fn pose(r: &[[f64; 3]; 3], t: &[f64; 3]) -> Isometry3<f64> {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    ksi_core::stats::median(&mut v).unwrap_or(f64::NAN)
 }
 
 fn best_time<T>(repeat: usize, mut f: impl FnMut() -> T) -> (f64, T) {

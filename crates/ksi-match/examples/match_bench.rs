@@ -1,22 +1,13 @@
 //! Times mutual-nearest-neighbour matching (float and binary) and KSI assignment + fusion:
 //! `cargo run --release -p ksi-match --example match_bench`.
 
-use std::time::Instant;
-
 use ksi_match::{MatchOptions, match_binary, match_float};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn median(reps: usize, mut f: impl FnMut()) -> f64 {
-    let mut t: Vec<f64> = (0..reps)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+/// Median wall time of `reps` runs, milliseconds.
+fn median(reps: usize, f: impl FnMut()) -> f64 {
+    ksi_semantic::bench::median(reps, f).as_secs_f64() * 1e3
 }
 
 fn main() {

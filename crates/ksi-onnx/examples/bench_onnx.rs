@@ -21,8 +21,7 @@ use ksi_onnx::extractor::{ExtractorOptions, OnnxExtractor};
 use ksi_onnx::yolo::YoloSeg;
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
+    ksi_core::stats::median(&mut v).unwrap_or(f64::NAN)
 }
 
 fn time<F: FnMut() -> Result<(), ksi_onnx::OnnxError>>(runs: usize, mut f: F) -> Result<(f64, f64), ksi_onnx::OnnxError> {

@@ -60,8 +60,7 @@ pub fn cpu_ms() -> Option<f64> {
 }
 
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+    ksi_core::stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// Median wall and CPU ms of `runs` calls after one warm-up, and the last result.

@@ -106,14 +106,6 @@ fn ms(d: std::time::Duration) -> f64 {
 }
 
 /// Median wall time of `reps` (at least 1) runs of `f`.
-pub fn median(reps: usize, mut f: impl FnMut()) -> std::time::Duration {
-    let mut t: Vec<_> = (0..reps.max(1))
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed()
-        })
-        .collect();
-    t.sort();
-    t[t.len() / 2]
+pub fn median(reps: usize, f: impl FnMut()) -> std::time::Duration {
+    std::time::Duration::from_secs_f64(ksi_core::stats::median_time(reps, f))
 }

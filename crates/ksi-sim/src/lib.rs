@@ -25,7 +25,6 @@ pub mod world_file;
 
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
 use ksi_core::annotation::{ImageAnnotations, ImageStatus, Instance, Review, Source};
 use ksi_core::session::{Frame, SessionMeta, SessionSource};
 use ksi_core::{Camera, Class, Pose, Session, image_io};
@@ -277,13 +276,7 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     if manifest.exists() {
         std::fs::remove_file(&manifest).map_err(|e| SimError::Output { path: manifest.clone(), message: e.to_string() })?;
     }
-    let bar = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} frames {elapsed} (eta {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(month.name().to_string());
+    let bar = ksi_core::progress::bar(progress, frames.len(), "frames", month.name());
     let ext = &config.image_format;
     let mut mcap = if config.mcap {
         let opts = ksi_record::McapOptions {

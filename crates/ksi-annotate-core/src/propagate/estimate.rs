@@ -72,9 +72,7 @@ pub(crate) fn check_source_size(gray_a: &GrayImage, ann_a: &ImageAnnotations) ->
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
+    ksi_core::stats::median(&mut v).unwrap_or(0.0)
 }
 
 /// Indices of the matches whose frame-t keypoint lies within `radius` of a mask pixel centre.

@@ -93,19 +93,6 @@ pub fn stats_cmd(sessions: &[PathBuf]) -> Result<String> {
     Ok(crate::stats::summary(&refs(sessions))?.to_string())
 }
 
-/// `ksi data stats SESSIONS... [--png FILE]`: the table, and the grouped bar chart when `png`
-/// is given (the text then names the file).
-pub fn stats_cmd_png(sessions: &[PathBuf], png: Option<&Path>) -> Result<String> {
-    let st = crate::stats::summary(&refs(sessions))?;
-    let mut text = st.to_string();
-    if let Some(p) = png {
-        crate::plot::stats_png(&st, p)?;
-        let (w, h) = crate::plot::stats_png_size(&st);
-        text.push_str(&format!("\nwrote {} ({w}x{h})", p.display()));
-    }
-    Ok(text)
-}
-
 /// `ksi data split SESSIONS... --out PLAN.json [--seed N] [--ratios TRAIN,VAL,TEST] ...`: the
 /// scene split plan ([`crate::split()`]), written atomically; returns its report. Export with it
 /// by `ksi data export --split PLAN.json` ([`crate::SplitPlan::read`] + [`crate::SplitPlan::rule`]).

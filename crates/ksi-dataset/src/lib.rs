@@ -4,7 +4,7 @@
 //! ([`export_coco`]) and ultralytics YOLO-seg ([`export_yolo`]) datasets, each with a strict
 //! validator ([`validate_coco`], [`validate_yolo`]); back in: [`import_coco`] and [`import_yolo`]
 //! write a new session folder. [`summary`] counts images, instances and pixel area per class and
-//! month, [`stats_png`] plots it. [`split`] makes leak-free scene-level train/val/test plans,
+//! month (`ksi_eval::plot::stats_png` draws it). [`split`] makes leak-free scene-level train/val/test plans,
 //! [`near_duplicates`] finds near-duplicate frames (poses or image hashes). The `*_cmd` functions in [`cli`] return printable text for `ksi data ...`.
 
 // Range checks are written `!(a < b)` on purpose: a NaN takes the rejecting branch.
@@ -21,19 +21,17 @@ pub mod error;
 pub mod fuzzing;
 mod output;
 pub mod panoptic;
-pub mod plot;
 pub mod report;
 pub mod split;
 pub mod stats;
 pub mod yolo;
 
-pub use cli::{dups_cmd, export_cmd, import_cmd, split_cmd, stats_cmd, stats_cmd_png, validate_cmd};
+pub use cli::{dups_cmd, export_cmd, import_cmd, split_cmd, stats_cmd, validate_cmd};
 pub use coco::{ImportOptions, export_coco, import_coco, validate_coco};
 pub use common::{ExportOptions, ExportSummary, ImportSummary, LinkMode, ReviewFilter};
 pub use dups::{DupReason, FrameRef, NearDupOptions, dhash, near_duplicates};
 pub use error::{DatasetError, Result};
 pub use panoptic::{export_panoptic, validate_panoptic};
-pub use plot::{stats_png, stats_png_size};
 pub use report::{Problem, Report};
 pub use split::{PlanFrame, PlanIndex, Scene, SplitBy, SplitOptions, SplitPlan, split};
 pub use stats::{Stats, summary};

@@ -1,10 +1,11 @@
-//! Scene-level splits, near-duplicate detection and the stats chart on a small synthetic world.
+//! Scene-level splits and near-duplicate detection on a small synthetic world (the stats chart is
+//! ksi-eval's, tested there).
 
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use ksi_core::{Class, Session};
+use ksi_core::Session;
 use ksi_dataset::*;
 
 struct World {
@@ -168,32 +169,4 @@ fn near_duplicates_by_hash_and_pose() {
     let p = near_duplicates(&[&w.march], &loose).expect("loose");
     assert_eq!(p.len(), n * (n - 1) / 2);
     assert!(dups_cmd(std::slice::from_ref(&w.no_poses)).expect("cmd").contains("image hash: 0 of 64"));
-}
-
-#[test]
-fn stats_png_size_and_colours() {
-    let w = world();
-    let st = summary(&sessions(w)).expect("stats");
-    let tmp = tempfile::tempdir().expect("tmp");
-    let p = tmp.path().join("stats.png");
-    let text = stats_cmd_png(&[w.march.clone(), w.september.clone()], Some(&p)).expect("cmd");
-    assert!(text.contains("wrote"));
-    stats_png(&st, &p).expect("png");
-    let img = image::open(&p).expect("decode").to_rgb8();
-    assert_eq!(img.dimensions(), stats_png_size(&st));
-    let months = st.images.len() as u32;
-    assert_eq!(img.width(), 48 + months * (6 * 12 + 24) + 96);
-    let colours: HashMap<[u8; 3], usize> = img.pixels().fold(HashMap::new(), |mut m, p| {
-        *m.entry(p.0).or_default() += 1;
-        m
-    });
-    for c in Class::ALL {
-        let legend_only = st.class_total(c).instances == 0;
-        let n = colours.get(&c.colour()).copied().unwrap_or(0);
-        // The legend swatch is 8x8; classes with instances also have bars.
-        assert!(n >= 64, "{c:?} colour missing");
-        if !legend_only {
-            assert!(n > 64, "{c:?} has instances but no bar");
-        }
-    }
 }

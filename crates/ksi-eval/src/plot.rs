@@ -1,7 +1,7 @@
 //! The PNG figures of the evaluation, drawn with plotters (bitmap backend, text with the
 //! Ubuntu font that egui ships in `epaint_default_fonts`, so no system font is needed):
 //! instance accuracy against the baseline, the localisation report's top view, recall curve
-//! and example match. Takes reports and runs; gives `image::RgbImage`s ([`save_png`] writes one
+//! and example match, and the dataset's instances per class and month (`ksi data stats --png`). Takes reports and runs; gives `image::RgbImage`s ([`save_png`] writes one
 //! atomically).
 
 use std::path::Path;
@@ -61,6 +61,79 @@ fn palette(k: usize) -> RGBColor {
         [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75), (227, 119, 194), (127, 127, 127)];
     let c = C[k % C.len()];
     RGBColor(c.0, c.1, c.2)
+}
+
+/// The caption of [`stats_png`].
+pub const STATS_CAPTION: &str = "instances per class (bars in the class colours) and month (groups) of the given sessions";
+
+/// Instances per class and month of a dataset ([`ksi_dataset::Stats`]): one group of six bars
+/// (the suite's classes, in their colours, legend at the top right) per month, `560 + 90 x months`
+/// by 380 pixels.
+pub fn stats_png(st: &ksi_dataset::Stats) -> Result<RgbImage> {
+    let months: Vec<String> = {
+        let set: std::collections::BTreeSet<String> = st.images.keys().cloned().chain(st.cells.keys().map(|(_, m)| m.clone())).collect();
+        set.into_iter().collect()
+    };
+    let n = months.len().max(1);
+    let count = |c: Class, m: &str| st.cells.get(&(c, m.to_string())).map_or(0, |s| s.instances);
+    let ymax = months.iter().flat_map(|m| Class::ALL.map(|c| count(c, m))).max().unwrap_or(0).max(1) as f64 * 1.4;
+    let (w, h) = (560 + 90 * n as u32, 380u32);
+    let bar = 0.8 / Class::ALL.len() as f64;
+    render(w, h, |root| {
+        root.fill(&WHITE).map_err(plot_err)?;
+        let mut chart = ChartBuilder::on(root)
+            .caption("Instances per class and month", (FONT, 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..n as f64, 0.0..ymax)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n * 2 + 1)
+            .x_label_formatter(&|x| {
+                let k = x.floor() as usize;
+                if (x - k as f64 - 0.5).abs() < 1e-6 { months.get(k).cloned().unwrap_or_default() } else { String::new() }
+            })
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .x_desc("month")
+            .y_desc("instances")
+            .label_style((FONT, 13))
+            .draw()
+            .map_err(plot_err)?;
+        for (ci, c) in Class::ALL.into_iter().enumerate() {
+            let [r, g, b] = c.colour();
+            let col = RGBColor(r, g, b);
+            let x0 = |m: usize| m as f64 + 0.1 + ci as f64 * bar;
+            chart
+                .draw_series(
+                    months
+                        .iter()
+                        .enumerate()
+                        .map(|(m, name)| Rectangle::new([(x0(m), 0.0), (x0(m) + bar * 0.9, count(c, name) as f64)], col.filled())),
+                )
+                .map_err(plot_err)?
+                .label(c.name())
+                .legend(move |(a, b)| Rectangle::new([(a, b - 5), (a + 10, b + 5)], col.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(plot_err)?;
+        Ok(())
+    })
+}
+
+/// Writes [`stats_png`] of `st` to `path` (atomically); returns its size.
+pub fn write_stats_png(st: &ksi_dataset::Stats, path: &Path) -> Result<(u32, u32)> {
+    let img = stats_png(st)?;
+    save_png(&img, path)?;
+    Ok(img.dimensions())
 }
 
 /// Instance accuracy (a) and (a') against the baseline: one panel per configuration, one
@@ -311,5 +384,46 @@ mod tests {
     fn an_empty_baseline_report_is_an_error_not_a_blank_plot() {
         let r = BaselineReport { rule: BaselineRule::default(), reports: vec![] };
         assert!(baseline_curve_png(&r).is_err());
+    }
+}
+
+#[cfg(test)]
+mod stats_chart_tests {
+    use std::collections::HashMap;
+
+    use ksi_dataset::stats::ClassStats;
+
+    use super::*;
+
+    #[test]
+    fn stats_chart_has_a_bar_per_counted_class_and_a_legend_swatch_per_class() {
+        let mut st = ksi_dataset::Stats::default();
+        for (c, m, n) in
+            [(Class::Trunk, "march", 40), (Class::Trunk, "september", 30), (Class::Pole, "march", 12), (Class::Pipe, "september", 2)]
+        {
+            st.cells.insert((c, m.to_string()), ClassStats { images: 1, instances: n, pixels: 100 });
+        }
+        st.images.insert("march".into(), 3);
+        st.images.insert("september".into(), 3);
+        let img = stats_png(&st).expect("chart");
+        assert_eq!(img.dimensions(), (560 + 90 * 2, 380));
+        let mut colours: HashMap<[u8; 3], usize> = HashMap::new();
+        for p in img.pixels() {
+            *colours.entry(p.0).or_default() += 1;
+        }
+        let px = |c: Class| colours.get(&c.colour()).copied().unwrap_or(0);
+        // The legend swatch is 11 x 11 pixels; a counted class also has bars, taller for more.
+        for c in Class::ALL {
+            assert!(px(c) >= 100, "{c:?}: legend swatch missing ({} px)", px(c));
+        }
+        for c in [Class::Building, Class::Robot, Class::Vehicle] {
+            assert!(px(c) < 200, "{c:?} has no instances but {} px", px(c));
+        }
+        assert!(px(Class::Trunk) > px(Class::Pole) && px(Class::Pole) > px(Class::Pipe) && px(Class::Pipe) > px(Class::Vehicle));
+        // The same chart written to a file.
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("stats.png");
+        assert_eq!(write_stats_png(&st, &p).expect("write"), img.dimensions());
+        assert_eq!(image::open(&p).expect("decode").to_rgb8(), img);
     }
 }

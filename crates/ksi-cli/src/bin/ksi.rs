@@ -575,7 +575,15 @@ fn run(cli: Cli) -> Result<()> {
                 DataCmd::Import { format, input, out, images } => ksi_dataset::import_cmd(&format, &input, &out, images.as_deref())?,
                 DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,
                 DataCmd::Propagate { session, from, steps } => ksi_eval::propagation::propagate_cmd(&session, from, steps)?,
-                DataCmd::Stats { sessions, png } => ksi_dataset::stats_cmd_png(&sessions, png.as_deref())?,
+                DataCmd::Stats { sessions, png } => {
+                    let st = ksi_dataset::summary(&sessions.iter().map(PathBuf::as_path).collect::<Vec<_>>())?;
+                    let mut text = st.to_string();
+                    if let Some(p) = png {
+                        let (w, h) = ksi_eval::plot::write_stats_png(&st, &p)?;
+                        text.push_str(&format!("\nwrote {} ({w}x{h}): {}", p.display(), ksi_eval::plot::STATS_CAPTION));
+                    }
+                    text
+                }
                 DataCmd::Split(a) => ksi_dataset::split_cmd(&a.sessions, &a.out, &a.options()?)?,
                 DataCmd::Dups { sessions } => ksi_dataset::dups_cmd(&sessions)?,
             };

@@ -1,7 +1,7 @@
--- KSI map database, schema version 3 (v2 added `vocabulary` and `global_descriptors`; v3 the build
+-- KSI map database, schema version 4 (v2 added `vocabulary` and `global_descriptors`; v3 the build
 -- stages' tables `build`, `keypoint_info`, `pairs`, `matches` and `tracks`, replacing the string
--- metadata keys `build_state`, `build_options` and `feature_options`; older files are refused with
--- a message asking to rebuild the map).
+-- metadata keys `build_state`, `build_options` and `feature_options`; v4 `place_descriptors`, the
+-- other retrieval descriptors; older files are refused with a message asking to rebuild the map).
 --
 -- One SQLite file per reference map (`ksi-map build march/` -> `march.map.db`), written and read
 -- by the `ksi-mapdb` crate, which executes this file verbatim when it creates a map.
@@ -16,7 +16,7 @@
 -- is the centre of the top-left pixel). All blobs are little-endian and row-major.
 
 PRAGMA application_id = 1263749453; -- 0x4B53494D, "KSIM"
-PRAGMA user_version = 3;
+PRAGMA user_version = 4;
 
 -- Key/value metadata. Keys written by ksi-mapdb:
 --   schema_version   "3"
@@ -127,6 +127,18 @@ CREATE TABLE global_descriptors (
     image_id INTEGER PRIMARY KEY REFERENCES images(id) ON DELETE CASCADE,
     dim      INTEGER NOT NULL CHECK (dim > 0),
     data     BLOB    NOT NULL CHECK (length(data) = 4 * dim)
+);
+
+-- Other whole-image retrieval descriptors (v4), one row per image and kind: `vlad` (VLAD over the
+-- plain descriptors with the vocabulary's words, written by the vocabulary stage) and `layout`
+-- (the semantic layout of the stable classes from the image's masks, written by the extract
+-- stage). f32 little-endian, L2-normalised.
+CREATE TABLE place_descriptors (
+    image_id INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
+    kind     TEXT    NOT NULL CHECK (kind IN ('vlad', 'layout')),
+    dim      INTEGER NOT NULL CHECK (dim > 0),
+    data     BLOB    NOT NULL CHECK (length(data) = 4 * dim),
+    PRIMARY KEY (image_id, kind)
 );
 
 -- ---------------------------------------------------------------- build stages (v3)

@@ -250,6 +250,11 @@ pub struct QueryArgs {
     /// `gps` (synthetic: GT centre + noise, for reproducing older tables).
     #[arg(long, default_value = "none")]
     pub prior: String,
+    /// Ranking of the map images without a prior (and for a GNSS dropout): `bow` (bag of words,
+    /// the baseline), `vlad` (VLAD over the same words) or `layout` (where the trunks, posts,
+    /// buildings and pipes are in the view, from the masks).
+    #[arg(long, default_value = "bow")]
+    pub retrieval: String,
     /// Standard deviation of the synthetic GPS noise per horizontal axis, metres.
     #[arg(long, default_value_t = 1.0)]
     pub gps_sigma: f64,
@@ -369,12 +374,17 @@ fn has_annotations(session: &ksi_core::Session) -> bool {
 }
 
 /// Label of a configuration in the tables.
-pub fn config_label(ksi: bool, prior: Prior) -> String {
+pub fn config_label(ksi: bool, prior: Prior, retrieval: ksi_mapper::Retrieval) -> String {
+    let by = match retrieval {
+        ksi_mapper::Retrieval::Bow => "BoW",
+        ksi_mapper::Retrieval::Vlad => "VLAD",
+        ksi_mapper::Retrieval::Layout => "layout",
+    };
     format!(
         "{}{}",
         if ksi { "KSI" } else { "plain" },
         match prior {
-            Prior::None => ", BoW retrieval".to_string(),
+            Prior::None => format!(", {by} retrieval"),
             Prior::Gps { sigma_m, .. } => format!(", GPS prior {sigma_m} m"),
             Prior::Gnss => ", session GNSS prior".to_string(),
         }
@@ -444,6 +454,7 @@ impl QueryArgs {
     /// Runs the queries; returns the text to print.
     pub fn run(&self) -> Result<String> {
         let prior = self.prior()?;
+        let retrieval = ksi_mapper::Retrieval::parse(&self.retrieval).map_err(|e| anyhow::anyhow!("--retrieval {e}"))?;
         if self.top_k == 0 {
             bail!("--top-k 0: at least one map image must be retrieved");
         }
@@ -463,6 +474,7 @@ impl QueryArgs {
             let mut o = QueryOptions {
                 ksi,
                 prior,
+                retrieval,
                 top_k: self.top_k,
                 max_keypoints: self.max_keypoints,
                 matcher,
@@ -584,7 +596,7 @@ impl QueryArgs {
                 }
                 rows
             };
-            let mut rows = rows_of(config_label(main_ksi, prior), &single, odometry.is_some().then_some(results.as_slice()));
+            let mut rows = rows_of(config_label(main_ksi, prior, retrieval), &single, odometry.is_some().then_some(results.as_slice()));
             if self.compare {
                 let other_map = {
                     let db = MapDb::open_read_only(&self.map).with_context(ctx)?;
@@ -595,7 +607,7 @@ impl QueryArgs {
                     Some(o) => Some(ksi_mapper::localise_sequence(&other, o, &other_map, &seq_opts).with_context(ctx)?),
                     None => None,
                 };
-                let mut both = rows_of(config_label(!main_ksi, prior), &other, other_seq.as_deref());
+                let mut both = rows_of(config_label(!main_ksi, prior, retrieval), &other, other_seq.as_deref());
                 if main_ksi {
                     both.extend(rows);
                     rows = both;

@@ -13,7 +13,7 @@ use crate::error::{MapError, Result};
 use crate::types::*;
 
 /// Schema version this crate reads and writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 3;
+pub const SCHEMA_VERSION: i64 = 4;
 /// `PRAGMA application_id` of a KSI map: "KSIM".
 pub const APPLICATION_ID: i64 = 0x4B53_494D;
 /// The schema, as in `schemas/map.sql`.
@@ -744,6 +744,72 @@ impl MapDb {
             ));
         }
         Ok(Some(Vocabulary { k, dim, centres: decode_f32(&c), idf: decode_f32(&idf) }))
+    }
+
+    /// Stores (replacing) image `id`'s retrieval descriptor of `kind` (`vlad` or `layout`).
+    pub fn set_place_descriptor(&self, id: ImageId, kind: &str, v: &[f32]) -> Result<()> {
+        if v.is_empty() {
+            return Err(MapError::invalid(&self.path, format!("{kind} descriptor of image {id}: empty")));
+        }
+        let blob: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.conn
+            .execute(
+                "INSERT OR REPLACE INTO place_descriptors(image_id, kind, dim, data) VALUES (?1, ?2, ?3, ?4)",
+                params![id.0, kind, v.len() as i64, blob],
+            )
+            .map_err(|err| match &err {
+                rusqlite::Error::SqliteFailure(f, _) if f.code == rusqlite::ErrorCode::ConstraintViolation => {
+                    MapError::invalid(&self.path, format!("{kind} descriptor of image {id}: no such image, or an unknown kind"))
+                }
+                _ => MapError::sqlite(&self.path, "place descriptors", err),
+            })?;
+        Ok(())
+    }
+
+    /// Stores the `kind` descriptors of many images in one transaction, replacing all of that kind.
+    pub fn set_place_descriptors(&mut self, kind: &str, rows: &[(ImageId, Vec<f32>)]) -> Result<()> {
+        let path = self.path.clone();
+        let tx = self.conn.transaction().map_err(|e| MapError::sqlite(&path, "begin", e))?;
+        tx.execute("DELETE FROM place_descriptors WHERE kind = ?1", [kind])
+            .map_err(|e| MapError::sqlite(&path, "clear place descriptors", e))?;
+        {
+            let mut st = tx
+                .prepare("INSERT INTO place_descriptors(image_id, kind, dim, data) VALUES (?1, ?2, ?3, ?4)")
+                .map_err(|e| MapError::sqlite(&path, "place descriptors", e))?;
+            for (id, v) in rows {
+                let blob: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+                st.execute(params![id.0, kind, v.len() as i64, blob]).map_err(|err| match &err {
+                    rusqlite::Error::SqliteFailure(f, _) if f.code == rusqlite::ErrorCode::ConstraintViolation => {
+                        MapError::invalid(&path, format!("{kind} descriptor of image {id}: no such image, empty, or an unknown kind"))
+                    }
+                    _ => MapError::sqlite(&path, "place descriptors", err),
+                })?;
+            }
+        }
+        tx.commit().map_err(|e| MapError::sqlite(&path, "commit the place descriptors", e))
+    }
+
+    /// Every image's `kind` retrieval descriptor, by image id (images without one are absent).
+    pub fn place_descriptors(&self, kind: &str) -> Result<Vec<(ImageId, Vec<f32>)>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT image_id, dim, data FROM place_descriptors WHERE kind = ?1 ORDER BY image_id")
+            .map_err(self.err("place descriptors"))?;
+        let rows: Vec<(i64, i64, Vec<u8>)> = st
+            .query_map([kind], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+            .and_then(|rows| rows.collect())
+            .map_err(self.err("place descriptors"))?;
+        rows.into_iter()
+            .map(|(id, dim, data)| {
+                if data.len() != 4 * dim as usize {
+                    return Err(MapError::corrupt(
+                        &self.path,
+                        format!("{kind} descriptor of image {id}: {} bytes for dim {dim}", data.len()),
+                    ));
+                }
+                Ok((ImageId(id), decode_f32(&data)))
+            })
+            .collect()
     }
 
     /// Every image's global descriptor, by image id.

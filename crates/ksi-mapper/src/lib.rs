@@ -24,6 +24,7 @@
 mod build;
 mod masks;
 mod pairs;
+pub mod place;
 mod query;
 mod sequence;
 pub mod stages;
@@ -34,13 +35,14 @@ pub use build::{BuildOptions, BuildStats, build_map};
 pub use ksi_extract::{ExtractOptions, Extractor, FeatureKind, ImageFeatures, KsiOptions, Matcher, MatcherKind, SiftSettings};
 pub use masks::{AnnotationMasks, MaskSource, NoMasks};
 pub use pairs::{PairOptions, pairs_from_poses};
+pub use place::{Retrieval, layout_descriptor};
 pub use query::{
     Hypothesis, LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_each, localise_frame,
     localise_session, localise_with, localised_poses, query_log,
 };
 pub use sequence::{SequenceNote, SequenceOptions, localise_sequence};
 pub use tracks::UnionFind;
-pub use vocab::{VocabOptions, global_descriptor, learn_vocabulary};
+pub use vocab::{VocabOptions, global_descriptor, learn_vocabulary, vlad};
 
 /// Errors of the mapper and localiser; each names the input at fault.
 #[derive(Debug, thiserror::Error)]

@@ -38,7 +38,8 @@ use serde::{Deserialize, Serialize};
 
 use ksi_extract::{ExtractOptions, MatchSide, Matcher, MatcherKind};
 
-use crate::vocab::global_descriptor;
+use crate::place::{Retrieval, layout_descriptor, rank};
+use crate::vocab::{global_descriptor, vlad};
 use crate::{Extractor, FeatureKind, MaskSource, Result, SiftSettings, input};
 
 /// Where retrieval starts from.
@@ -65,6 +66,8 @@ pub struct QueryOptions {
     pub ksi: bool,
     /// Retrieval prior.
     pub prior: Prior,
+    /// How map images are ranked without a prior (and for a GNSS dropout).
+    pub retrieval: Retrieval,
     /// Map images retrieved per query.
     pub top_k: usize,
     /// Keypoints per query image.
@@ -98,6 +101,7 @@ impl Default for QueryOptions {
         Self {
             ksi: false,
             prior: Prior::None,
+            retrieval: Retrieval::Bow,
             top_k: 5,
             max_keypoints: 2000,
             matching: MatchOptions { ratio: 0.8, mutual: true, max_distance: None },
@@ -273,6 +277,9 @@ pub struct LocalisedMap {
     pub labels: Vec<(Option<Class>, Option<u64>)>,
     vocab: Option<ksi_mapdb::Vocabulary>,
     globals: Vec<Vec<f32>>,
+    /// Per image its VLAD and layout descriptors (empty where the map has none).
+    vlads: Vec<Vec<f32>>,
+    layouts: Vec<Vec<f32>>,
     /// Horizontal image centres (a GNSS prior's height is its least certain axis).
     tree: ImmutableKdTree<f64, 2>,
     /// Trunk instances: (track id, per-axis median of their points).
@@ -348,12 +355,18 @@ impl LocalisedMap {
             });
         }
         let vocab = db.vocabulary()?;
-        let mut globals = vec![Vec::new(); images.len()];
-        for (id, g) in db.global_descriptors()? {
-            if let Some(&k) = id_to_index.get(&id) {
-                globals[k] = g;
+        let by_image = |rows: Vec<(ksi_mapdb::ImageId, Vec<f32>)>| {
+            let mut out = vec![Vec::new(); images.len()];
+            for (id, g) in rows {
+                if let Some(&k) = id_to_index.get(&id) {
+                    out[k] = g;
+                }
             }
-        }
+            out
+        };
+        let globals = by_image(db.global_descriptors()?);
+        let vlads = by_image(db.place_descriptors("vlad")?);
+        let layouts = by_image(db.place_descriptors("layout")?);
         let centres: Vec<[f64; 2]> = images.iter().map(|m| [m.pose.translation.vector.x, m.pose.translation.vector.y]).collect();
         let tree = ImmutableKdTree::new_from_slice(&centres).map_err(|e| input(format!("{path}: k-d tree of image centres: {e:?}")))?;
         // A trunk's position is the per-axis median of its points: a mean is dragged by the few
@@ -384,6 +397,8 @@ impl LocalisedMap {
             points: points.into_iter().map(|p| p.record.xyz).collect(),
             vocab,
             globals,
+            vlads,
+            layouts,
             tree,
             trunks,
             feature,
@@ -409,7 +424,16 @@ impl LocalisedMap {
         &self.trunks
     }
 
-    fn retrieve(&self, plain: &Descriptors, prior: Option<Point3<f64>>, top_k: usize) -> Result<Vec<usize>> {
+    /// The top-k map images for a query: by the prior's horizontal distance when there is one,
+    /// else by the `retrieval` descriptor (the query's masks are needed for the layout).
+    fn retrieve(
+        &self,
+        plain: &Descriptors,
+        ann: Option<&ksi_core::ImageAnnotations>,
+        prior: Option<Point3<f64>>,
+        retrieval: Retrieval,
+        top_k: usize,
+    ) -> Result<Vec<usize>> {
         let k = top_k.clamp(1, self.images.len());
         if let Some(c) = prior {
             let n = NonZeroUsize::new(k).unwrap_or(NonZeroUsize::MIN);
@@ -422,13 +446,31 @@ impl LocalisedMap {
                 .map(|r| r.item as usize)
                 .collect());
         }
-        let vocab =
-            self.vocab.as_ref().ok_or_else(|| input("the map has no vocabulary; rebuild it, or give a pose prior (--prior gps)"))?;
-        let g = global_descriptor(vocab, plain);
-        let mut sims: Vec<(f32, usize)> =
-            self.globals.iter().enumerate().map(|(i, h)| (h.iter().zip(&g).map(|(a, b)| a * b).sum::<f32>(), i)).collect();
-        sims.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        Ok(sims.into_iter().take(k).map(|s| s.1).collect())
+        let no = |what: &str| {
+            input(format!("the map has no {what} descriptors; rebuild it (ksi-map build), or give a pose prior (--prior gnss)"))
+        };
+        Ok(match retrieval {
+            Retrieval::Bow => {
+                let vocab = self.vocab.as_ref().ok_or_else(|| no("bag-of-words"))?;
+                rank(&self.globals, &global_descriptor(vocab, plain), k)
+            }
+            Retrieval::Vlad => {
+                let vocab = self.vocab.as_ref().ok_or_else(|| no("VLAD"))?;
+                if self.vlads.iter().all(Vec::is_empty) {
+                    return Err(no("VLAD"));
+                }
+                rank(&self.vlads, &vlad(vocab, plain), k)
+            }
+            Retrieval::Layout => {
+                if self.layouts.iter().all(Vec::is_empty) {
+                    return Err(no("layout (it was built without masks)"));
+                }
+                let ann = ann.ok_or_else(|| {
+                    input("--retrieval layout needs the query's masks (the session's annotations, or `ksi segment` first)")
+                })?;
+                rank(&self.layouts, &layout_descriptor(ann)?, k)
+            }
+        })
     }
 
     /// Nearest trunk instance to a position: (track id, horizontal distance).
@@ -613,7 +655,7 @@ impl<'a> Localiser<'a> {
         let f = self.extractor.extract(&rgb, ann.as_ref(), &frame.image)?;
         let desc = f.descriptors(self.opts.ksi).ok_or_else(|| input("internal: enriched descriptors missing"))?;
         stages.features = lap();
-        let retrieved = self.map.retrieve(&f.plain, prior, self.opts.top_k)?;
+        let retrieved = self.map.retrieve(&f.plain, ann.as_ref(), prior, self.opts.retrieval, self.opts.top_k)?;
         stages.retrieval = lap();
         // One PnP per place: correspondences of a place's images only.
         let places = self.places(&retrieved);

@@ -11,7 +11,11 @@
 //!   the known poses (guided MNN by default, or the [`Matcher`] choice);
 //! - [`tracks`]: verified matches -> union-find tracks, one observation per image;
 //! - [`triangulate`]: tracks + poses -> labelled, coloured 3D points;
-//! - [`vocabulary`]: plain descriptors -> bag-of-words vocabulary and global descriptors.
+//! - [`vocabulary`]: plain descriptors -> bag-of-words vocabulary and global descriptors, and
+//!   each image's VLAD over the same words.
+//!
+//! The extract stage also stores each image's semantic layout descriptor (from its masks, see
+//! [`crate::place`]).
 
 use std::collections::HashMap;
 
@@ -58,8 +62,16 @@ pub fn extract(
     let mut out = ExtractSummary::default();
     let existing: Vec<Option<ImageId>> = (0..n).map(|i| db.image_id(&session.meta.frames[i].image)).collect::<Result<_, _>>()?;
     let todo: Vec<usize> = (0..n).filter(|&i| existing[i].is_none()).collect();
+    let with_layout: std::collections::HashSet<ImageId> = db.place_descriptors("layout")?.into_iter().map(|(id, _)| id).collect();
     for &i in (0..n).filter(|&i| existing[i].is_some()).collect::<Vec<_>>().iter() {
         let id = existing[i].ok_or_else(|| input("internal: resumed image without id"))?;
+        if !with_layout.contains(&id) {
+            // Killed between an image and its layout descriptor: compute it now.
+            let rgb = session.read_image(i)?;
+            if let Some(a) = masks.masks(session, i, &rgb)? {
+                db.set_place_descriptor(id, "layout", &crate::place::layout_descriptor(&a)?)?;
+            }
+        }
         if db.keypoint_info(id)?.is_none() {
             // Killed between an image and its labels in an older build: recompute them.
             let kps = db.keypoints(id)?;
@@ -72,7 +84,8 @@ pub fn extract(
     }
     let chunk = (rayon::current_num_threads() * 2).max(2);
     for group in todo.chunks(chunk) {
-        let done: Vec<Result<(usize, ksi_extract::ImageFeatures, Vec<KeypointInfo>)>> = group
+        type Extracted = (usize, ksi_extract::ImageFeatures, Vec<KeypointInfo>, Option<Vec<f32>>);
+        let done: Vec<Result<Extracted>> = group
             .par_iter()
             .map(|&i| {
                 let name = &session.meta.frames[i].image;
@@ -89,15 +102,19 @@ pub fn extract(
                         rgb: colour_at(&rgb, k.x as f64, k.y as f64),
                     })
                     .collect();
-                Ok((i, f, info))
+                let layout = ann.as_ref().map(crate::place::layout_descriptor).transpose()?;
+                Ok((i, f, info, layout))
             })
             .collect();
         for r in done {
-            let (i, f, info) = r?;
+            let (i, f, info, layout) = r?;
             let frame = &session.meta.frames[i];
             let rec =
                 ImageRecord { name: frame.image.clone(), stamp: frame.timestamp, camera, world_from_camera: poses[i].world_from_camera };
-            db.add_image_with_info(&rec, &f.keypoints, &f.plain, f.enriched.as_ref(), Some(info.as_slice()))?;
+            let id = db.add_image_with_info(&rec, &f.keypoints, &f.plain, f.enriched.as_ref(), Some(info.as_slice()))?;
+            if let Some(l) = layout {
+                db.set_place_descriptor(id, "layout", &l)?;
+            }
             pb.inc(1);
         }
     }
@@ -380,6 +397,8 @@ pub fn vocabulary(db: &mut MapDb, opts: &VocabOptions) -> Result<()> {
     }
     let (vocab, globals) = learn_vocabulary(&plain.iter().map(|(_, d)| d).collect::<Vec<_>>(), opts)?;
     let globals: Vec<(ImageId, Vec<f32>)> = plain.iter().map(|(id, _)| *id).zip(globals).collect();
+    let vlads: Vec<(ImageId, Vec<f32>)> = plain.par_iter().map(|(id, d)| (*id, crate::vocab::vlad(&vocab, d))).collect();
     db.set_vocabulary(&vocab, &globals)?;
+    db.set_place_descriptors("vlad", &vlads)?;
     Ok(())
 }

@@ -1,5 +1,8 @@
 //! Bag-of-visual-words retrieval: a k-means vocabulary learned from the map's plain descriptors
-//! and each image's L2-normalised tf-idf histogram as its global descriptor.
+//! and each image's L2-normalised tf-idf histogram as its global descriptor; and VLAD over the
+//! same words ([`vlad`]: per word the sum of the residuals of the descriptors assigned to it,
+//! signed square root, per-word and global L2 normalisation; Jégou et al. 2010, Arandjelović and
+//! Zisserman 2013), a far richer descriptor of the same features.
 //!
 //! Hand-written (Lloyd's k-means with SGEMM distance tiles from `matrixmultiply`): the k-means
 //! crates either pull in ndarray + BLAS or work on f64 points one at a time. Binary descriptors
@@ -166,6 +169,32 @@ pub fn global_descriptor(vocab: &Vocabulary, d: &Descriptors) -> Vec<f32> {
     weigh(vocab, h)
 }
 
+/// VLAD of one image's plain descriptors over the vocabulary's words: `k x dim` values, L2-normalised
+/// (all zero when the descriptors do not fit the vocabulary).
+pub fn vlad(vocab: &Vocabulary, d: &Descriptors) -> Vec<f32> {
+    let (rows, dim) = as_float_rows(d);
+    let (k, vd) = (vocab.k, vocab.dim);
+    let mut v = vec![0f32; k * vd];
+    if dim != vd || rows.is_empty() {
+        return v;
+    }
+    for (r, w) in assign(&rows, dim, &vocab.centres, k).into_iter().enumerate() {
+        let w = w as usize;
+        let (acc, centre, row) = (&mut v[w * vd..(w + 1) * vd], &vocab.centres[w * vd..(w + 1) * vd], &rows[r * dim..(r + 1) * dim]);
+        for ((a, c), x) in acc.iter_mut().zip(centre).zip(row) {
+            *a += x - c;
+        }
+    }
+    for x in &mut v {
+        *x = x.signum() * x.abs().sqrt();
+    }
+    for block in v.chunks_exact_mut(vd) {
+        ksi_semantic::l2_normalize(block);
+    }
+    ksi_semantic::l2_normalize(&mut v);
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,5 +221,31 @@ mod tests {
         let q = global_descriptor(&vocab, &image(3, &mut rng));
         let sims: Vec<f32> = globals.iter().map(|g| g.iter().zip(&q).map(|(a, b)| a * b).sum()).collect();
         assert!(sims[1] > 0.9 && sims[0] < 0.1 && sims[2] < 0.1, "{sims:?}");
+    }
+
+    #[test]
+    fn vlad_describes_where_descriptors_sit_within_their_words() {
+        use rand::Rng;
+        // Two words; image X's descriptors sit right of both centres, image Y's above them.
+        let vocab = Vocabulary { k: 2, dim: 2, centres: vec![0.0, 0.0, 10.0, 10.0], idf: vec![1.0, 1.0] };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut image = |dx: f32, dy: f32| {
+            let mut v = Vec::new();
+            for k in 0..40 {
+                let c = if k % 2 == 0 { 0.0 } else { 10.0 };
+                v.extend([c + dx + rng.random_range(-0.2f32..0.2), c + dy + rng.random_range(-0.2f32..0.2)]);
+            }
+            Descriptors::float(2, v).expect("rows")
+        };
+        let (x, y, x2) = (vlad(&vocab, &image(1.0, 0.0)), vlad(&vocab, &image(0.0, 1.0)), vlad(&vocab, &image(1.0, 0.0)));
+        let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f32>();
+        assert_eq!(x.len(), 4);
+        assert!((dot(&x, &x) - 1.0).abs() < 1e-5, "unit length");
+        assert!(dot(&x, &x2) > 0.95 && dot(&x, &y) < 0.3, "{} {}", dot(&x, &x2), dot(&x, &y));
+        // Bag of words cannot tell them apart: both fill the two words equally.
+        let (bx, by) = (global_descriptor(&vocab, &image(1.0, 0.0)), global_descriptor(&vocab, &image(0.0, 1.0)));
+        assert!(dot(&bx, &by) > 0.99);
+        // Descriptors of another width give the zero vector, not a panic.
+        assert!(vlad(&vocab, &Descriptors::float(4, vec![0.5; 8]).expect("rows")).iter().all(|&v| v == 0.0));
     }
 }

@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 
 use ksi_core::{Class, Session};
 use ksi_mapdb::MapDb;
-use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus, SiftSettings};
+use ksi_mapper::{AnnotationMasks, BuildOptions, Prior, QueryOptions, QueryStatus, Retrieval, SiftSettings};
 use ksi_sim::{Month, SimConfig};
 
 /// A small world: 320x180, frames 0.5 m apart along the first alley.
@@ -109,21 +109,24 @@ fn september_localises_against_a_march_map_and_failures_are_explicit() {
     let t_err = |r: &ksi_mapper::QueryResult| {
         r.world_from_camera.map(|p| (p.translation.vector - gt[r.frame].world_from_camera.translation.vector).norm())
     };
-    for (ksi, prior, share) in [
-        (false, Prior::Gps { sigma_m: 1.0, seed: 0 }, 6),
-        (true, Prior::Gps { sigma_m: 1.0, seed: 0 }, 6),
+    for (ksi, prior, retrieval, share) in [
+        (false, Prior::Gps { sigma_m: 1.0, seed: 0 }, Retrieval::Bow, 6),
+        (true, Prior::Gps { sigma_m: 1.0, seed: 0 }, Retrieval::Bow, 6),
         // Bag-of-words retrieval across seasons picks the wrong March images more often (the
         // vocabulary is learned on March only); measured 6/12 within 1 m, so ask for 4/12.
-        (false, Prior::None, 3),
-        (true, Prior::None, 3),
+        (false, Prior::None, Retrieval::Bow, 3),
+        (true, Prior::None, Retrieval::Bow, 3),
+        // VLAD over the same words, and the semantic layout from the masks (issue 16 item 1).
+        (true, Prior::None, Retrieval::Vlad, 3),
+        (true, Prior::None, Retrieval::Layout, 3),
     ] {
-        let opts = QueryOptions { ksi, prior, ..QueryOptions::default() };
+        let opts = QueryOptions { ksi, prior, retrieval, ..QueryOptions::default() };
         let results = ksi_mapper::localise_session(&sessions[1], &map, &AnnotationMasks, &opts).expect("query");
         assert_eq!(results.len(), 12);
         let within = results.iter().filter(|r| t_err(r).is_some_and(|e| e < 1.0)).count();
         assert!(
             within * 10 >= results.len() * share,
-            "KSI {ksi}, {prior:?}: {within}/12 within 1 m: {:#?}",
+            "KSI {ksi}, {prior:?}, {retrieval:?}: {within}/12 within 1 m: {:#?}",
             results.iter().map(|r| (t_err(r), &r.reason)).collect::<Vec<_>>()
         );
         // Localised queries are accurate, not just within the recall radius.

@@ -60,6 +60,17 @@ fn extract_stores_every_frame_with_labels_and_keeps_stored_images() {
         labelled += info.iter().filter(|k| k.class.is_some()).count();
     }
     assert!(labelled > 0, "no keypoint lies on an instance");
+    // Each image's semantic layout (retrieval without a prior) is stored beside it.
+    let layouts = db.place_descriptors("layout").expect("layouts");
+    assert_eq!(layouts.len(), 4);
+    let (gc, gr) = ksi_mapper::place::LAYOUT_GRID;
+    for (_, v) in &layouts {
+        assert_eq!(v.len(), ksi_mapper::place::LAYOUT_CLASSES.len() * gc * gr);
+        assert!((dot(v, v) - 1.0).abs() < 1e-4, "unit length");
+    }
+    let a = session.read_annotations(2).expect("read").expect("annotated");
+    let own = ksi_mapper::layout_descriptor(&a).expect("layout");
+    assert_eq!(layouts[2].1, own, "the stored layout is the frame's");
     // Re-running keeps the stored images (the resume path) and extracts only new frames.
     let ex = Extractor::new(ExtractOptions::new(FeatureKind::Sift, 1000)).expect("extractor");
     let poses = session.read_poses().expect("poses").expect("present");
@@ -182,6 +193,20 @@ fn vocabulary_retrieves_each_image_by_its_own_descriptors() {
         let best = globals.iter().max_by(|a, b| dot(&a.1, &q).total_cmp(&dot(&b.1, &q))).expect("some");
         assert_eq!(best.0, *id, "image {id} retrieves itself ({:.3})", dot(g, &q));
     }
+    // VLAD over the same words: k x dim values per image, and each image retrieves itself.
+    let vlads = db.place_descriptors("vlad").expect("vlads");
+    assert_eq!(vlads.len(), 4);
+    for (id, v) in &vlads {
+        assert_eq!(v.len(), vocab.k * vocab.dim);
+        let q = ksi_mapper::vlad(&vocab, &db.descriptors(*id, false).expect("read").expect("plain"));
+        let best = vlads.iter().max_by(|a, b| dot(&a.1, &q).total_cmp(&dot(&b.1, &q))).expect("some");
+        assert_eq!(best.0, *id, "image {id} retrieves itself by VLAD");
+    }
+    // A descriptor of an unknown kind or for a missing image is refused by name.
+    let e = db.set_place_descriptor(ksi_mapdb::ImageId(999), "vlad", &[1.0]).expect_err("no such image").to_string();
+    assert!(e.contains("image 999"), "{e}");
+    let e = db.set_place_descriptor(vlads[0].0, "netvlad", &[1.0]).expect_err("unknown kind").to_string();
+    assert!(e.contains("netvlad"), "{e}");
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {

@@ -97,6 +97,18 @@ fn ksi_map_build_then_ksi_loc_query() {
     assert!(md.contains("| plain, GPS prior 1 m | all | 10 |") && md.contains("| KSI, GPS prior 1 m | all | 10 |"), "{md}");
     assert!(md.contains("R@0.5m") && md.contains("median t (m)"), "{md}");
     assert!(out.contains("retrieved [") && out.contains(&format!("{localised}/10 queries localised")), "{out}");
+    // ksi eval loc scores the finished run from its log: the same KSI row as ksi-loc's table (the
+    // log's stem names the configuration), and a log of another session is refused by name.
+    let log_path = tmp.path().join("sept.jsonl");
+    let (ok, eval_md, err) =
+        run(env!("CARGO_BIN_EXE_ksi"), &[&os("eval"), &os("loc"), september.as_os_str(), &os("--log"), log_path.as_os_str()]);
+    assert!(ok, "{err}");
+    let row = |t: &str, label: &str| {
+        t.lines().find(|l| l.starts_with(&format!("| {label} | all |"))).map(|l| l.split_once(" | all |").map(|p| p.1.to_string()))
+    };
+    assert_eq!(row(&eval_md, "sept"), row(&md, "KSI, GPS prior 1 m"), "{eval_md}\n{md}");
+    let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi"), &[&os("eval"), &os("loc"), march.as_os_str(), &os("--log"), log_path.as_os_str()]);
+    assert!(!ok && err.contains("sept.jsonl") && err.contains("another session"), "{err}");
 
     // ksi eval pose on the same world: trajectories and RPE/APE with and without KSI.
     let pose_dir = tmp.path().join("pose");

@@ -215,6 +215,67 @@ pub fn recall_curve(scores: &[QueryScore], max_m: f64, steps: usize) -> Vec<(f64
         .collect()
 }
 
+/// The results of one finished `ksi-loc query` run, read from its per-query log: the
+/// single-frame answers, and the sequence answers when the run used `--sequence` (`None`
+/// otherwise). Every line must parse; the error names the file and line.
+pub fn read_log(log: &std::path::Path) -> anyhow::Result<(Vec<QueryResult>, Option<Vec<QueryResult>>)> {
+    use anyhow::Context as _;
+    let text = std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+    let (mut single, mut seq, mut any_seq) = (Vec::new(), Vec::new(), false);
+    for (k, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let bad = |e: String| anyhow::anyhow!("{} line {}: {e}", log.display(), k + 1);
+        let written = QueryResult::from_log_line_as_written(line).map_err(bad)?;
+        any_seq |= written.sequence.is_some();
+        single.push(QueryResult::from_log_line(line).map_err(bad)?);
+        seq.push(written);
+    }
+    Ok((single, any_seq.then_some(seq)))
+}
+
+/// `ksi eval loc SESSION LOG...`: the localisation table of finished runs, scored against the
+/// session's GT poses (and its world.json for the lanes and the nearest trunk): per log (its
+/// file stem names the configuration) a row per lane, and the sequence rows of a `--sequence`
+/// run. The Markdown table; with `table`, also written there (and its rows as JSON beside it).
+pub fn eval_loc_cmd(session: &std::path::Path, logs: &[std::path::PathBuf], table: Option<&std::path::Path>) -> anyhow::Result<String> {
+    use anyhow::Context as _;
+    if logs.is_empty() {
+        anyhow::bail!("no logs given: pass the --log files of `ksi-loc query` runs on {}", session.display());
+    }
+    let s = ksi_core::Session::open(session).with_context(|| format!("opening {}", session.display()))?;
+    let gt = s
+        .read_poses()
+        .with_context(|| format!("{}: poses.tum", session.display()))?
+        .ok_or_else(|| anyhow::anyhow!("{}: no poses.tum: scoring needs the session's GT poses", session.display()))?;
+    let world = WorldInfo::find(session)?;
+    let mut rows = Vec::new();
+    for log in logs {
+        let (single, seq) = read_log(log)?;
+        // The frame's image name and time stamp must be the session's (months share image names).
+        let foreign =
+            |r: &&QueryResult| s.meta.frames.get(r.frame).is_none_or(|f| f.image != r.image || (f.timestamp - r.stamp).abs() > 1e-6);
+        if let Some(r) = single.iter().find(foreign) {
+            anyhow::bail!(
+                "{}: frame {} `{}` is not a frame of {} (a log of another session)",
+                log.display(),
+                r.frame,
+                r.image,
+                session.display()
+            );
+        }
+        let label = log.file_stem().map_or_else(|| log.display().to_string(), |n| n.to_string_lossy().into_owned());
+        rows.extend(loc_rows(&label, &single, &score_queries(&single, Some(&gt), world.as_ref())));
+        if let Some(q) = seq {
+            rows.extend(loc_rows(&format!("{label}, sequence"), &q, &score_queries(&q, Some(&gt), world.as_ref())));
+        }
+    }
+    let md = loc_markdown(&rows);
+    if let Some(t) = table {
+        ksi_core::io::write_atomic(t, md.as_bytes()).with_context(|| format!("writing {}", t.display()))?;
+        ksi_core::io::write_json_atomic(&t.with_extension("json"), &rows).with_context(|| format!("writing {}", t.display()))?;
+    }
+    Ok(md)
+}
+
 #[cfg(test)]
 mod tests {
     use nalgebra::{Translation3, UnitQuaternion};

@@ -227,6 +227,19 @@ impl QueryResult {
             r.semantic = n.single_semantic;
             r.inliers = n.single_inliers;
         }
+        r.with_pose_rebuilt()
+    }
+
+    /// A result read back from one line of the per-query log as it was written: a
+    /// sequence-revised line keeps the sequence's answer (its single-frame answer stays in
+    /// [`QueryResult::sequence`]). For scoring a finished run (`ksi eval loc`).
+    pub fn from_log_line_as_written(line: &str) -> std::result::Result<Self, String> {
+        let r: QueryResult = serde_json::from_str(line).map_err(|e| e.to_string())?;
+        r.with_pose_rebuilt()
+    }
+
+    fn with_pose_rebuilt(mut self) -> std::result::Result<Self, String> {
+        let r = &mut self;
         r.world_from_camera = match r.pose {
             Some([tx, ty, tz, qx, qy, qz, qw]) => {
                 let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
@@ -240,7 +253,7 @@ impl QueryResult {
         if (r.status == QueryStatus::Localised) != r.world_from_camera.is_some() {
             return Err(format!("frame {}: status {:?} does not agree with the pose", r.frame, r.status));
         }
-        Ok(r)
+        Ok(self)
     }
 }
 

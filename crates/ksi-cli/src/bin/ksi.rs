@@ -308,6 +308,19 @@ enum EvalCmd {
     },
     /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
     Pose(ksi_cli::pose_cmd::PoseArgs),
+    /// Localisation scored against GT from the per-query logs of finished `ksi-loc query` runs
+    /// (one row per log and lane, plus the sequence rows of a --sequence run): the paper's
+    /// table of several configurations or months from one command.
+    Loc {
+        /// The query session (its poses.tum is the GT; world.json beside it gives the lanes).
+        session: PathBuf,
+        /// Per-query logs (`ksi-loc query --log`); each file's stem names its rows.
+        #[arg(long = "log", required = true)]
+        logs: Vec<PathBuf>,
+        /// Also write the table here (Markdown, and its rows as JSON beside it).
+        #[arg(long)]
+        table: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -617,6 +630,10 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Eval { what: EvalCmd::Pose(a) } => {
             println!("{}", a.run()?);
+            Ok(())
+        }
+        Cmd::Eval { what: EvalCmd::Loc { session, logs, table } } => {
+            println!("{}", ksi_eval::loc::eval_loc_cmd(&session, &logs, table.as_deref())?);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Map(a) } => {

@@ -292,26 +292,35 @@ impl Extractor {
     pub fn local(&self, rgb: &RgbImage, name: &str) -> Result<LocalFeatures> {
         let feat = |e| ExtractError::Features { image: name.to_string(), source: e };
         match (self.opts.kind, &self.learned) {
-            (FeatureKind::Sift, _) => {
-                let gray: GrayImage = rgb.convert();
-                let f = ksi_features::sift(&gray, &self.opts.sift).map_err(feat)?;
-                let raw = Descriptors::float(f.dim.max(1), f.descriptors).map_err(feat)?;
-                // SIFT's budget is approximate (ties and second orientations); keep the
-                // strongest `max_keypoints` so every kind honours the budget.
-                strongest(LocalFeatures { keypoints: f.keypoints, raw }, self.opts.sift.max_keypoints).map_err(feat)
-            }
-            (FeatureKind::Orb, _) => {
-                let gray: GrayImage = rgb.convert();
-                let f = ksi_features::orb(&gray, &self.opts.orb).map_err(feat)?;
-                let raw = Descriptors::binary(f.bytes.max(1), f.descriptors).map_err(feat)?;
-                Ok(LocalFeatures { keypoints: f.keypoints, raw })
-            }
+            (FeatureKind::Sift | FeatureKind::Orb, _) => self.local_gray(&rgb.convert(), name),
             (_, Some(m)) => {
                 let f = m.extract(rgb).map_err(|e| ExtractError::Onnx { image: name.to_string(), source: e })?;
                 let raw = Descriptors::float(f.dim.max(1), f.descriptors).map_err(feat)?;
                 Ok(LocalFeatures { keypoints: f.keypoints, raw })
             }
             (k, None) => Err(input(format!("{name}: features `{k}` need an ONNX model"))),
+        }
+    }
+
+    /// [`Extractor::local`] of a greyscale image, for the detectors that work on grey (SIFT,
+    /// ORB; e.g. the annotator's label propagation, which keeps the grey frames for its
+    /// photometric refinement). A learned kind is an error: its networks read colour.
+    pub fn local_gray(&self, gray: &GrayImage, name: &str) -> Result<LocalFeatures> {
+        let feat = |e| ExtractError::Features { image: name.to_string(), source: e };
+        match self.opts.kind {
+            FeatureKind::Sift => {
+                let f = ksi_features::sift(gray, &self.opts.sift).map_err(feat)?;
+                let raw = Descriptors::float(f.dim.max(1), f.descriptors).map_err(feat)?;
+                // SIFT's budget is approximate (ties and second orientations); keep the
+                // strongest `max_keypoints` so every kind honours the budget.
+                strongest(LocalFeatures { keypoints: f.keypoints, raw }, self.opts.sift.max_keypoints).map_err(feat)
+            }
+            FeatureKind::Orb => {
+                let f = ksi_features::orb(gray, &self.opts.orb).map_err(feat)?;
+                let raw = Descriptors::binary(f.bytes.max(1), f.descriptors).map_err(feat)?;
+                Ok(LocalFeatures { keypoints: f.keypoints, raw })
+            }
+            k => Err(input(format!("{name}: features `{k}` read a colour image, not a grey one"))),
         }
     }
 

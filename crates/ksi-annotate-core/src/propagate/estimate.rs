@@ -7,7 +7,7 @@
 use image::{GrayImage, RgbImage};
 use ksi_core::annotation::ImageStatus;
 use ksi_core::{ImageAnnotations, Instance, Mask};
-use ksi_features::{Features, sift};
+use ksi_features::Features;
 use ksi_geom::affine2d::{Affine2, IDENTITY, ransac_affine, ransac_similarity, singular_values};
 use ksi_match::match_features;
 use rayon::prelude::*;
@@ -39,8 +39,19 @@ pub fn propagate(
     propagate_frames(&fa?, &ga, ann_a, &fb?, &gb, opts)
 }
 
+/// SIFT of a grey frame through the suite's one extractor (`ksi-extract`, no KSI: propagation
+/// matches plain descriptors), with the propagation's SIFT options.
 pub(crate) fn gray_features(g: &GrayImage, opts: &PropagateOptions) -> Result<Features> {
-    sift(g, &opts.sift).map_err(|e| EditError::Invalid(format!("SIFT: {e}")))
+    let err = |e: ksi_extract::ExtractError| EditError::Invalid(format!("SIFT: {e}"));
+    let eo = ksi_extract::ExtractOptions {
+        sift: opts.sift,
+        ..ksi_extract::ExtractOptions::new(ksi_extract::FeatureKind::Sift, opts.sift.max_keypoints)
+    }
+    .with_ksi(false);
+    let f = ksi_extract::Extractor::new(eo).map_err(err)?.local_gray(g, "frame").map_err(err)?;
+    let dim = f.raw.dim();
+    let descriptors = f.raw.as_f32().map(<[f32]>::to_vec).ok_or_else(|| EditError::Invalid("SIFT: descriptors are not float".into()))?;
+    Ok(Features { keypoints: f.keypoints, descriptors, dim })
 }
 
 /// [`propagate`] on precomputed features, with the grayscale images for the photometric

@@ -55,6 +55,22 @@ pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The figures' legend box (series labels) at `pos`.
+fn legend<'a, DB, CT>(chart: &mut ChartContext<'a, DB, CT>, pos: SeriesLabelPosition) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .label_font((FONT, 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(plot_err)
+}
+
 /// Colour of the k-th month (or run) of a figure.
 fn palette(k: usize) -> RGBColor {
     const C: [(u8, u8, u8); 8] =
@@ -117,14 +133,7 @@ pub fn stats_png(st: &ksi_dataset::Stats) -> Result<RgbImage> {
                 .label(c.name())
                 .legend(move |(a, b)| Rectangle::new([(a, b - 5), (a + 10, b + 5)], col.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -187,14 +196,7 @@ pub fn baseline_curve_png(report: &BaselineReport) -> Result<RgbImage> {
                 chart.draw_series(LineSeries::new(a1.clone(), col.stroke_width(1))).map_err(plot_err)?;
                 chart.draw_series(a1.iter().map(|&p| Cross::new(p, 4, col.stroke_width(1)))).map_err(plot_err)?;
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .label_font((FONT, 13))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
     })
@@ -292,14 +294,7 @@ pub fn trajectory_png(input: &ReportInput<'_>) -> Result<RgbImage> {
                 .label(run.label.clone())
                 .legend(move |(a, b)| Circle::new((a + 9, b), 3, col.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     })
 }
@@ -324,14 +319,7 @@ pub fn recall_png(runs: &[Run<'_>]) -> Result<RgbImage> {
                 .label(run.label.clone())
                 .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], col.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         Ok(())
     })
 }

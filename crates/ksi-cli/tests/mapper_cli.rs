@@ -109,6 +109,13 @@ fn ksi_map_build_then_ksi_loc_query() {
     assert_eq!(row(&eval_md, "sept"), row(&md, "KSI, GPS prior 1 m"), "{eval_md}\n{md}");
     let (ok, _, err) = run(env!("CARGO_BIN_EXE_ksi"), &[&os("eval"), &os("loc"), march.as_os_str(), &os("--log"), log_path.as_os_str()]);
     assert!(!ok && err.contains("sept.jsonl") && err.contains("another session"), "{err}");
+    // Given both months, the log is scored against its own (September's) session.
+    let (ok, both_md, err) = run(
+        env!("CARGO_BIN_EXE_ksi"),
+        &[&os("eval"), &os("loc"), march.as_os_str(), september.as_os_str(), &os("--log"), log_path.as_os_str()],
+    );
+    assert!(ok, "{err}");
+    assert_eq!(row(&both_md, "sept"), row(&md, "KSI, GPS prior 1 m"), "{both_md}");
 
     // ksi eval pose on the same world: trajectories and RPE/APE with and without KSI.
     let pose_dir = tmp.path().join("pose");

@@ -232,40 +232,51 @@ pub fn read_log(log: &std::path::Path) -> anyhow::Result<(Vec<QueryResult>, Opti
     Ok((single, any_seq.then_some(seq)))
 }
 
-/// `ksi eval loc SESSION LOG...`: the localisation table of finished runs, scored against the
-/// session's GT poses (and its world.json for the lanes and the nearest trunk): per log (its
-/// file stem names the configuration) a row per lane, and the sequence rows of a `--sequence`
-/// run. The Markdown table; with `table`, also written there (and its rows as JSON beside it).
-pub fn eval_loc_cmd(session: &std::path::Path, logs: &[std::path::PathBuf], table: Option<&std::path::Path>) -> anyhow::Result<String> {
+/// `ksi eval loc SESSION... --log LOG...`: the localisation table of finished runs, scored
+/// against GT. Each log is scored against the session it belongs to (the one whose frame names
+/// and time stamps it matches: months share frame names, not stamps), with that session's
+/// poses.tum and world.json (lanes, nearest trunk): per log (its file stem names the
+/// configuration) a row per lane, and the sequence rows of a `--sequence` run. So several
+/// months and configurations are one table from one command. The Markdown table; with
+/// `table`, also written there (and its rows as JSON beside it).
+pub fn eval_loc_cmd(
+    sessions: &[std::path::PathBuf],
+    logs: &[std::path::PathBuf],
+    table: Option<&std::path::Path>,
+) -> anyhow::Result<String> {
     use anyhow::Context as _;
-    if logs.is_empty() {
-        anyhow::bail!("no logs given: pass the --log files of `ksi-loc query` runs on {}", session.display());
+    if sessions.is_empty() || logs.is_empty() {
+        anyhow::bail!("give the query sessions and the --log files of their `ksi-loc query` runs");
     }
-    let s = ksi_core::Session::open(session).with_context(|| format!("opening {}", session.display()))?;
-    let gt = s
-        .read_poses()
-        .with_context(|| format!("{}: poses.tum", session.display()))?
-        .ok_or_else(|| anyhow::anyhow!("{}: no poses.tum: scoring needs the session's GT poses", session.display()))?;
-    let world = WorldInfo::find(session)?;
+    let mut opened = Vec::with_capacity(sessions.len());
+    for dir in sessions {
+        let s = ksi_core::Session::open(dir).with_context(|| format!("opening {}", dir.display()))?;
+        let gt = s
+            .read_poses()
+            .with_context(|| format!("{}: poses.tum", dir.display()))?
+            .ok_or_else(|| anyhow::anyhow!("{}: no poses.tum: scoring needs the session's GT poses", dir.display()))?;
+        let world = WorldInfo::find(dir)?;
+        opened.push((s, gt, world));
+    }
     let mut rows = Vec::new();
     for log in logs {
         let (single, seq) = read_log(log)?;
         // The frame's image name and time stamp must be the session's (months share image names).
-        let foreign =
-            |r: &&QueryResult| s.meta.frames.get(r.frame).is_none_or(|f| f.image != r.image || (f.timestamp - r.stamp).abs() > 1e-6);
-        if let Some(r) = single.iter().find(foreign) {
+        let fits = |s: &ksi_core::Session| {
+            single.iter().all(|r| s.meta.frames.get(r.frame).is_some_and(|f| f.image == r.image && (f.timestamp - r.stamp).abs() <= 1e-6))
+        };
+        let Some((_, gt, world)) = opened.iter().find(|(s, _, _)| fits(s)) else {
+            let names: Vec<String> = sessions.iter().map(|p| p.display().to_string()).collect();
             anyhow::bail!(
-                "{}: frame {} `{}` is not a frame of {} (a log of another session)",
+                "{}: its frames (names and time stamps) are not those of {} (a log of another session)",
                 log.display(),
-                r.frame,
-                r.image,
-                session.display()
+                names.join(", ")
             );
-        }
+        };
         let label = log.file_stem().map_or_else(|| log.display().to_string(), |n| n.to_string_lossy().into_owned());
-        rows.extend(loc_rows(&label, &single, &score_queries(&single, Some(&gt), world.as_ref())));
+        rows.extend(loc_rows(&label, &single, &score_queries(&single, Some(gt), world.as_ref())));
         if let Some(q) = seq {
-            rows.extend(loc_rows(&format!("{label}, sequence"), &q, &score_queries(&q, Some(&gt), world.as_ref())));
+            rows.extend(loc_rows(&format!("{label}, sequence"), &q, &score_queries(&q, Some(gt), world.as_ref())));
         }
     }
     let md = loc_markdown(&rows);

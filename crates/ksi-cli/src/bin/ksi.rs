@@ -312,8 +312,10 @@ enum EvalCmd {
     /// (one row per log and lane, plus the sequence rows of a --sequence run): the paper's
     /// table of several configurations or months from one command.
     Loc {
-        /// The query session (its poses.tum is the GT; world.json beside it gives the lanes).
-        session: PathBuf,
+        /// The query sessions, e.g. one per month (poses.tum is the GT; world.json beside them
+        /// gives the lanes); each log is scored against the session whose frames it holds.
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
         /// Per-query logs (`ksi-loc query --log`); each file's stem names its rows.
         #[arg(long = "log", required = true)]
         logs: Vec<PathBuf>,
@@ -632,8 +634,8 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}", a.run()?);
             Ok(())
         }
-        Cmd::Eval { what: EvalCmd::Loc { session, logs, table } } => {
-            println!("{}", ksi_eval::loc::eval_loc_cmd(&session, &logs, table.as_deref())?);
+        Cmd::Eval { what: EvalCmd::Loc { sessions, logs, table } } => {
+            println!("{}", ksi_eval::loc::eval_loc_cmd(&sessions, &logs, table.as_deref())?);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Map(a) } => {

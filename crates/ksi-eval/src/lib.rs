@@ -8,6 +8,7 @@
 //! - The matching-accuracy experiment of the paper ([`eval_matching`], [`eval_baselines`]).
 //! - Relative pose ([`pose`]), embedding stability ([`embedding_stability`]).
 //! - Label propagation scored against GT ([`propagation`], `ksi data propagate`).
+//! - Map points scored against GT depth per class ([`map`], `ksi eval map`).
 //! - Localisation scored against GT ([`loc`]), the world description ([`world`]), the HTML
 //!   report ([`html`]) and the figures ([`plot`], plotters).
 //!
@@ -39,6 +40,7 @@
 mod config;
 pub mod html;
 pub mod loc;
+pub mod map;
 pub mod pairing;
 pub mod plot;
 pub mod pose;

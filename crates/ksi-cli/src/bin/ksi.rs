@@ -308,6 +308,19 @@ enum EvalCmd {
     },
     /// Relative pose on consecutive frames, with and without KSI: chained TUM trajectories, RPE/APE (cm).
     Pose(ksi_cli::pose_cmd::PoseArgs),
+    /// Map points scored against the GT depth of the session the map was built from: per
+    /// class the median relative depth error, the share within 10 % and beyond 50 %, and the
+    /// points below the ground.
+    Map {
+        /// The session the map was built from (its depth images are the GT).
+        session: PathBuf,
+        /// The map.
+        #[arg(long)]
+        map: PathBuf,
+        /// Also write the table here (Markdown, and its rows as JSON beside it).
+        #[arg(long)]
+        table: Option<PathBuf>,
+    },
     /// Localisation scored against GT from the per-query logs of finished `ksi-loc query` runs
     /// (one row per log and lane, plus the sequence rows of a --sequence run): the paper's
     /// table of several configurations or months from one command.
@@ -632,6 +645,10 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Eval { what: EvalCmd::Pose(a) } => {
             println!("{}", a.run()?);
+            Ok(())
+        }
+        Cmd::Eval { what: EvalCmd::Map { session, map, table } } => {
+            println!("{}", ksi_eval::map::eval_map_cmd(&session, &map, table.as_deref())?);
             Ok(())
         }
         Cmd::Eval { what: EvalCmd::Loc { sessions, logs, table } } => {

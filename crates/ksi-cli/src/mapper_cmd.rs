@@ -128,6 +128,29 @@ pub struct BuildArgs {
     /// Use at most this many frames (0 = all).
     #[arg(long, default_value_t = 0)]
     pub frames: usize,
+    /// Fewest views that must agree on a map point (reprojection and depth in each); default 3.
+    #[arg(long)]
+    pub min_views: Option<usize>,
+    /// Largest relative depth standard deviation of a map point at 1 px of pixel noise, in its
+    /// least certain view (`inf`: no such filter); default 0.03.
+    #[arg(long)]
+    pub max_depth_std: Option<f64>,
+    /// Largest reprojection error of a map point in each of its views, pixels; default 4.
+    #[arg(long)]
+    pub max_reproj: Option<f64>,
+    /// Smallest angle between a map point's two most separated rays, degrees; default 1.5.
+    #[arg(long)]
+    pub min_angle: Option<f64>,
+    /// Drop map points more than this many metres under the ground below the robot's path
+    /// (from the poses and the session's base_from_camera); default 0.1.
+    #[arg(long, conflicts_with = "no_ground_filter")]
+    pub ground_tolerance: Option<f64>,
+    /// Keep map points below the ground.
+    #[arg(long)]
+    pub no_ground_filter: bool,
+    /// Triangulate the tracks as matched, without completing them by projection search.
+    #[arg(long)]
+    pub no_track_completion: bool,
     /// Write the build statistics (stage times, counts) as JSON here.
     #[arg(long)]
     pub stats: Option<PathBuf>,
@@ -143,7 +166,21 @@ impl BuildArgs {
         if self.k == 0 {
             bail!("--k 0: every image needs at least one neighbour");
         }
+        let d = BuildOptions::default();
+        let t = d.triangulation;
+        let triangulation = ksi_mapper::TriangulationOptions {
+            min_views: self.min_views.unwrap_or(t.min_views),
+            max_depth_std: self.max_depth_std.unwrap_or(t.max_depth_std),
+            min_angle_deg: self.min_angle.unwrap_or(t.min_angle_deg),
+            max_reproj_px: self.max_reproj.unwrap_or(t.max_reproj_px),
+            ..t
+        };
+        let ground_tolerance = if self.no_ground_filter { None } else { self.ground_tolerance.or(d.ground_tolerance) };
+        let completion = if self.no_track_completion { None } else { d.completion };
         Ok(BuildOptions {
+            triangulation,
+            ground_tolerance,
+            completion,
             feature,
             ksi: !self.no_ksi,
             max_keypoints: self.max_keypoints,
@@ -163,7 +200,7 @@ impl BuildArgs {
                 ),
             },
             progress: !self.quiet,
-            ..BuildOptions::default()
+            ..d
         })
     }
 

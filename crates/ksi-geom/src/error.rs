@@ -58,6 +58,14 @@ pub enum GeomError {
         /// Required minimum.
         min_angle_deg: f64,
     },
+    /// A point's depth is too uncertain for the pixel noise (relative standard deviation).
+    #[error("relative depth uncertainty {depth_std:.4} at 1 px is above the maximum {max_depth_std}")]
+    UncertainDepth {
+        /// The point's relative depth standard deviation (worst inlier view).
+        depth_std: f64,
+        /// Allowed maximum.
+        max_depth_std: f64,
+    },
 }
 
 /// Result alias of the crate.

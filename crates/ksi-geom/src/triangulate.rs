@@ -12,6 +12,12 @@
 //!   reprojection error, the depth / reprojection / angle filters, and a small exhaustive
 //!   two-view RANSAC for tracks where some view disagrees (one wrong match in a track would
 //!   otherwise drag the linear estimate away and lose the whole point).
+//! - Multi-view consistency and depth uncertainty: a point needs `min_views` views that agree
+//!   (reprojection within `max_reproj_px` in each, in front of each), and the first-order depth
+//!   uncertainty of the refined point (the inverse Gauss–Newton normal matrix at 1 px pixel
+//!   noise, projected on each inlier view's optical axis) may not exceed `max_depth_std` of the
+//!   depth in any inlier view. The angle filter alone lets a far point seen at 2 deg through
+//!   40 m of depth; the uncertainty says what a pixel of noise does to that depth.
 
 use kornia_algebra::Vec2F64;
 use ksi_core::Camera;
@@ -40,11 +46,17 @@ pub struct TriangulationOptions {
     pub max_reproj_px: f64,
     /// Views that see the point closer than this (metres of z-depth, or behind) are outliers.
     pub min_depth: f64,
+    /// Fewest inlier views of an accepted point (2: any verified pair; 3 and more: the third
+    /// view checks the depth that two views along an epipolar line cannot).
+    pub min_views: usize,
+    /// Largest relative depth standard deviation at 1 px of pixel noise, in the inlier view
+    /// where it is largest (`f64::INFINITY`: no uncertainty filter).
+    pub max_depth_std: f64,
 }
 
 impl Default for TriangulationOptions {
     fn default() -> Self {
-        Self { min_angle_deg: 1.5, max_reproj_px: 4.0, min_depth: 0.05 }
+        Self { min_angle_deg: 1.5, max_reproj_px: 4.0, min_depth: 0.05, min_views: 2, max_depth_std: f64::INFINITY }
     }
 }
 
@@ -57,6 +69,9 @@ pub struct Triangulated {
     pub mean_reproj_px: f64,
     /// Largest angle between two inlier rays, degrees.
     pub max_angle_deg: f64,
+    /// Relative depth standard deviation at 1 px of pixel noise, in the inlier view where it is
+    /// largest.
+    pub depth_std: f64,
     /// Per view (same order as the input): whether it supports the point.
     pub inliers: Vec<bool>,
 }
@@ -77,8 +92,10 @@ const MAX_PAIRS: usize = 190;
 const REFINE_ITERS: usize = 10;
 
 /// Triangulates one track; see the module docs. Errors: fewer than 2 views, non-finite input,
-/// fewer than 2 views surviving the filters ([`GeomError::TooFewInliers`]), or a largest ray
-/// angle below `min_angle_deg` ([`GeomError::SmallAngle`]).
+/// fewer than `min_views` (at least 2) views surviving the filters
+/// ([`GeomError::TooFewInliers`]), a largest ray angle below `min_angle_deg`
+/// ([`GeomError::SmallAngle`]), or a depth uncertainty above `max_depth_std`
+/// ([`GeomError::UncertainDepth`]).
 pub fn triangulate_track(views: &[View<'_>], opts: &TriangulationOptions) -> Result<Triangulated> {
     check_options(opts)?;
     if views.len() < 2 {
@@ -152,9 +169,18 @@ pub fn triangulate_track(views: &[View<'_>], opts: &TriangulationOptions) -> Res
         }
     }
     debug_assert!(count >= 2);
+    let needed = opts.min_views.max(2);
+    if count < needed {
+        return Err(GeomError::TooFewInliers { needed, got: count });
+    }
     let max_angle_deg = max_ray_angle_deg(&prep, &x, &mask);
     if max_angle_deg < opts.min_angle_deg {
         return Err(GeomError::SmallAngle { max_angle_deg, min_angle_deg: opts.min_angle_deg });
+    }
+    let idx: Vec<usize> = (0..prep.len()).filter(|&k| mask[k]).collect();
+    let depth_std = relative_depth_std(&prep, &idx, origin, &x);
+    if !(depth_std <= opts.max_depth_std) {
+        return Err(GeomError::UncertainDepth { depth_std, max_depth_std: opts.max_depth_std });
     }
     let world = Point3::from(x + origin);
     let errs: Vec<f64> = (0..prep.len())
@@ -162,7 +188,7 @@ pub fn triangulate_track(views: &[View<'_>], opts: &TriangulationOptions) -> Res
         .filter_map(|k| crate::cam::reprojection_px(prep[k].camera, &(prep[k].cam_from_world * world), &prep[k].pixel))
         .collect();
     let mean_reproj_px = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
-    Ok(Triangulated { point: world, mean_reproj_px, max_angle_deg, inliers: mask })
+    Ok(Triangulated { point: world, mean_reproj_px, max_angle_deg, depth_std, inliers: mask })
 }
 
 fn check_options(o: &TriangulationOptions) -> Result<()> {
@@ -171,6 +197,12 @@ fn check_options(o: &TriangulationOptions) -> Result<()> {
         if !v.is_finite() || v < 0.0 {
             return Err(bad(name, v));
         }
+    }
+    if o.max_depth_std.is_nan() || o.max_depth_std <= 0.0 {
+        return Err(GeomError::Invalid {
+            name: "max_depth_std",
+            message: format!("{} (must be > 0; infinity: no filter)", o.max_depth_std),
+        });
     }
     Ok(())
 }
@@ -214,6 +246,37 @@ fn solve(prep: &[Prepared<'_>], idx: &[usize], origin: Vector3<f64>) -> Option<V
     Some(x)
 }
 
+/// Pixel-error Jacobian rows (du/dX, dv/dX) of a view with rotation `r` and focal lengths
+/// `fx`, `fy` at the camera-frame point `p`.
+fn pixel_jacobian(r: &Matrix3<f64>, fx: f64, fy: f64, p: &Vector3<f64>) -> (nalgebra::RowVector3<f64>, nalgebra::RowVector3<f64>) {
+    let iz = 1.0 / p.z;
+    // d(u)/dX = fx * [1/z, 0, -x/z^2] * R
+    let ju = (Vector3::new(iz, 0.0, -p.x * iz * iz).transpose() * r) * fx;
+    let jv = (Vector3::new(0.0, iz, -p.y * iz * iz).transpose() * r) * fy;
+    (ju, jv)
+}
+
+/// Largest relative depth standard deviation over the views `idx` of the point `x` (relative to
+/// `origin`) at 1 px of pixel noise: `sqrt(r3' H^-1 r3) / z` with `H` the Gauss–Newton normal
+/// matrix of the pixel reprojection error and `r3` the view's optical axis. Infinite when `H`
+/// is singular or a view sees the point behind it.
+fn relative_depth_std(prep: &[Prepared<'_>], idx: &[usize], origin: Vector3<f64>, x: &Vector3<f64>) -> f64 {
+    let mut h = Matrix3::<f64>::zeros();
+    let mut axes = Vec::with_capacity(idx.len());
+    for &k in idx {
+        let (r, t) = rt_from_origin(&prep[k], origin);
+        let p = r * x + t;
+        if p.z <= 1e-12 {
+            return f64::INFINITY;
+        }
+        let (ju, jv) = pixel_jacobian(&r, prep[k].camera.fx, prep[k].camera.fy, &p);
+        h += ju.transpose() * ju + jv.transpose() * jv;
+        axes.push((r.row(2).transpose(), p.z));
+    }
+    let Some(cov) = h.try_inverse() else { return f64::INFINITY };
+    axes.iter().map(|(a, z)| (a.dot(&(cov * a))).max(0.0).sqrt() / z).fold(0.0, f64::max)
+}
+
 /// Gauss–Newton on the normalised reprojection error weighted by each camera's focal length.
 fn refine(prep: &[Prepared<'_>], idx: &[usize], origin: Vector3<f64>, x: &mut Vector3<f64>) {
     let rts: Vec<(Matrix3<f64>, Vector3<f64>, f64, f64)> = idx
@@ -248,9 +311,7 @@ fn refine(prep: &[Prepared<'_>], idx: &[usize], origin: Vector3<f64>, x: &mut Ve
             let n = prep[k].normalised;
             let iz = 1.0 / p.z;
             let res = [fx * (p.x * iz - n.x), fy * (p.y * iz - n.y)];
-            // d(u)/dX = fx * [1/z, 0, -x/z^2] * R
-            let ju = (Vector3::new(iz, 0.0, -p.x * iz * iz).transpose() * r) * *fx;
-            let jv = (Vector3::new(0.0, iz, -p.y * iz * iz).transpose() * r) * *fy;
+            let (ju, jv) = pixel_jacobian(r, *fx, *fy, &p);
             h += ju.transpose() * ju + jv.transpose() * jv;
             g += ju.transpose() * res[0] + jv.transpose() * res[1];
         }
@@ -371,6 +432,54 @@ mod tests {
         // Baseline 1.5 m at 2-5 m depth, f = 352 px: sigma_z ~ z^2 sigma / (f b) ~ 1-3 cm.
         assert!(median < 0.03, "median error {median} m");
         assert!(median > 1e-4, "noise must show: {median}");
+    }
+
+    #[test]
+    fn depth_std_predicts_the_depth_scatter_at_one_pixel_of_noise() {
+        let cam = Camera::zed2_blt(640, 360);
+        let poses = cameras(4);
+        let p = Point3::new(106.0, 50.5, 1.0);
+        let clean = triangulate_track(&views(&cam, &poses, &p), &TriangulationOptions::default()).expect("clean");
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        // The worst view is the one nearest the point (largest relative error): the first.
+        let z_true = (poses[0].inverse() * p).z;
+        let mut sq = 0.0;
+        let n = 400;
+        for _ in 0..n {
+            let mut v = views(&cam, &poses, &p);
+            for x in &mut v {
+                x.pixel += nalgebra::Vector2::new(gauss(&mut rng), gauss(&mut rng));
+            }
+            let t = triangulate_track(&v, &TriangulationOptions { max_reproj_px: 10.0, ..Default::default() }).expect("noisy");
+            let z = (poses[0].inverse() * t.point).z;
+            sq += ((z - z_true) / z_true).powi(2);
+        }
+        let measured = (sq / n as f64).sqrt();
+        let ratio = clean.depth_std / measured;
+        assert!((0.75..1.33).contains(&ratio), "predicted {} vs measured {measured}", clean.depth_std);
+        // The filter rejects exactly the points above the bound.
+        let tight = TriangulationOptions { max_depth_std: 0.5 * clean.depth_std, ..Default::default() };
+        assert!(matches!(triangulate_track(&views(&cam, &poses, &p), &tight), Err(GeomError::UncertainDepth { .. })));
+        let loose = TriangulationOptions { max_depth_std: 2.0 * clean.depth_std, ..Default::default() };
+        assert!(triangulate_track(&views(&cam, &poses, &p), &loose).is_ok());
+        // A far point seen over the same baseline is much less certain.
+        let far = triangulate_track(&views(&cam, &poses, &Point3::new(130.0, 50.5, 1.0)), &TriangulationOptions::default()).expect("far");
+        assert!(far.depth_std > 3.0 * clean.depth_std, "{} vs {}", far.depth_std, clean.depth_std);
+    }
+
+    #[test]
+    fn min_views_refuses_a_track_with_too_few_agreeing_views() {
+        let cam = Camera::zed2_blt(640, 360);
+        let poses = cameras(3);
+        let p = Point3::new(104.0, 50.6, 1.0);
+        let mut v = views(&cam, &poses, &p);
+        let three = TriangulationOptions { min_views: 3, ..Default::default() };
+        assert!(triangulate_track(&v, &three).is_ok());
+        assert!(matches!(triangulate_track(&v[..2], &three), Err(GeomError::TooFewInliers { needed: 3, got: 2 })));
+        // Three views of which one disagrees: two agree, which is not enough.
+        v[2].pixel += nalgebra::Vector2::new(30.0, 0.0);
+        assert!(matches!(triangulate_track(&v, &three), Err(GeomError::TooFewInliers { needed: 3, got: 2 })));
+        assert!(triangulate_track(&v, &TriangulationOptions::default()).is_ok(), "two views are enough by default");
     }
 
     #[test]

@@ -22,6 +22,7 @@ use ksi_mapdb::{BuildParams, BuildRecord, BuildStage, MapDb, MapMeta};
 use ksi_match::MatchOptions;
 use serde::Serialize;
 
+use crate::ground::Ground;
 use crate::stages::{self, MatchStageOptions};
 use crate::vocab::VocabOptions;
 use crate::{Extractor, FeatureKind, MaskSource, PairOptions, Result, SiftSettings, input};
@@ -64,6 +65,13 @@ pub struct BuildOptions {
     pub guided: bool,
     /// Triangulation filters.
     pub triangulation: TriangulationOptions,
+    /// Drop points more than this many metres below the ground under the robot's path (see
+    /// [`crate::ground`]; sessions without `base_from_camera` have no known ground). `None`:
+    /// no ground filter.
+    pub ground_tolerance: Option<f64>,
+    /// Complete the tracks by projection search before the final triangulation (see
+    /// [`crate::complete`]); `None`: triangulate the tracks as matched.
+    pub completion: Option<crate::CompletionOptions>,
     /// Retrieval vocabulary.
     pub vocab: VocabOptions,
     /// Continue an interrupted build in an existing map file (from the first stage that did
@@ -93,6 +101,8 @@ impl Default for BuildOptions {
             max_epipolar_px: 2.0,
             guided: true,
             triangulation: TriangulationOptions::default(),
+            ground_tolerance: Some(0.1),
+            completion: Some(crate::CompletionOptions::default()),
             vocab: VocabOptions::default(),
             resume: false,
             from: None,
@@ -151,6 +161,8 @@ pub struct BuildStats {
     pub mean_reproj_px: f64,
     /// Points labelled with an instance, per class name.
     pub points_per_class: Vec<(String, usize)>,
+    /// Tracks that gave no point, per reason (when the triangulation stage ran).
+    pub rejected_tracks: Vec<(String, usize)>,
     /// (stage, seconds).
     pub stages: Vec<(String, f64)>,
     /// Total seconds.
@@ -179,6 +191,10 @@ impl std::fmt::Display for BuildStats {
         )?;
         for (c, n) in &self.points_per_class {
             writeln!(f, "  on {c:<10} {n}")?;
+        }
+        if !self.rejected_tracks.is_empty() {
+            let r: Vec<String> = self.rejected_tracks.iter().map(|(why, n)| format!("{n} {why}")).collect();
+            writeln!(f, "tracks rejected {}", r.join(", "))?;
         }
         writeln!(f, "stage times:")?;
         for (s, t) in &self.stages {
@@ -274,9 +290,19 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
             }
             BuildStage::Tracks => stats.tracks = stages::tracks(&mut db)?,
             BuildStage::Triangulate => {
-                let s = stages::triangulate(&mut db, &camera, &opts.triangulation, opts.progress)?;
+                let ground = ground_of(&session, &poses[..n.min(poses.len())], opts.ground_tolerance)?;
+                let g = ground.as_ref().zip(opts.ground_tolerance);
+                let so = stages::TriangulateStageOptions {
+                    triangulation: opts.triangulation,
+                    ground: g,
+                    completion: opts.completion,
+                    enriched: opts.ksi,
+                    progress: opts.progress,
+                };
+                let s = stages::triangulate(&mut db, &camera, &so)?;
                 (stats.points, stats.mean_track_length, stats.mean_reproj_px) = (s.points, s.mean_track_length, s.mean_reproj_px);
                 stats.points_per_class = s.per_class;
+                stats.rejected_tracks = s.rejected;
             }
             BuildStage::Vocabulary => stages::vocabulary(&mut db, &opts.vocab)?,
         }
@@ -290,6 +316,19 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
     stats.db_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     stats.total_s = t_total.elapsed().as_secs_f64();
     Ok(stats)
+}
+
+/// The ground under the session's path, when it is wanted and the session knows its camera's
+/// mounting.
+fn ground_of(session: &Session, poses: &[ksi_core::StampedPose], tolerance: Option<f64>) -> Result<Option<Ground>> {
+    if let Some(t) = tolerance
+        && !(t.is_finite() && t >= 0.0)
+    {
+        return Err(input(format!("ground tolerance {t}: must be finite and >= 0")));
+    }
+    let (Some(_), Some(base_from_camera)) = (tolerance, crate::ground::base_from_camera(&session.meta)) else { return Ok(None) };
+    let poses: Vec<ksi_core::Pose> = poses.iter().map(|p| p.world_from_camera).collect();
+    Ground::from_poses(&poses, &base_from_camera)
 }
 
 /// Creates the map, or opens it to resume / re-run (checking that it was built with the same

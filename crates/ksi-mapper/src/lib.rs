@@ -22,6 +22,8 @@
 //! tree (`kiddo`), triangulation and PnP (`ksi-geom`), SQLite (`ksi-mapdb`).
 
 mod build;
+pub mod complete;
+pub mod ground;
 mod masks;
 mod pairs;
 pub mod place;
@@ -32,13 +34,15 @@ mod tracks;
 mod vocab;
 
 pub use build::{BuildOptions, BuildStats, build_map};
+pub use complete::CompletionOptions;
 pub use ksi_extract::{ExtractOptions, Extractor, FeatureKind, ImageFeatures, KsiOptions, Matcher, MatcherKind, SiftSettings};
+pub use ksi_geom::TriangulationOptions;
 pub use masks::{AnnotationMasks, MaskSource, NoMasks};
 pub use pairs::{PairOptions, pairs_from_poses};
 pub use place::{Retrieval, layout_descriptor};
 pub use query::{
     Hypothesis, LocalisedMap, Prior, QueryOptions, QueryResult, QueryStages, QueryStatus, SemanticAnswer, localise_each, localise_frame,
-    localise_session, localise_with, localised_poses, query_log,
+    localise_session, localise_with, localised_poses, query_log, trunk_positions,
 };
 pub use sequence::{SequenceNote, SequenceOptions, localise_sequence};
 pub use tracks::UnionFind;

@@ -15,7 +15,11 @@
 //! correspondences only. The pose with the most inliers wins; its confidence is `1 - second /
 //! best`, where `second` is the inlier count of the best pose more than
 //! [`QueryOptions::place_radius_m`] from it. When `second >= ambiguity_ratio * best` the query is
-//! `ambiguous`: no pose, both hypotheses in the log (a robot must not act on either).
+//! `ambiguous`: no pose, both hypotheses in the log (a robot must not act on either). When the
+//! top-k images form one place, the best-ranked place beyond it further down the ranking (to
+//! 3 x top-k, at most as many images) is solved too, so a lone place always has a rival: on the
+//! periodic rows retrieval often returns only the wrong repeat, and its 12-20 inliers then went
+//! unchallenged.
 //!
 //! The pose prior `gps` is synthetic: the GT camera centre plus isotropic horizontal Gaussian
 //! noise of `sigma` metres (seeded), standing in for a GNSS fix.
@@ -382,27 +386,7 @@ impl LocalisedMap {
         let layouts = by_image(db.place_descriptors("layout")?);
         let centres: Vec<[f64; 2]> = images.iter().map(|m| [m.pose.translation.vector.x, m.pose.translation.vector.y]).collect();
         let tree = ImmutableKdTree::new_from_slice(&centres).map_err(|e| input(format!("{path}: k-d tree of image centres: {e:?}")))?;
-        // A trunk's position is the per-axis median of its points: a mean is dragged by the few
-        // mistriangulated points far behind or in front (a median 0.5 m on the default world).
-        let mut acc: HashMap<u64, Vec<Point3<f64>>> = HashMap::new();
-        for p in &points {
-            if let (Some(Class::Trunk), Some(t)) = (p.record.class, p.record.track_id) {
-                acc.entry(t).or_default().push(p.record.xyz);
-            }
-        }
-        let med = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        let mut trunks: Vec<(u64, Point3<f64>)> = acc
-            .into_iter()
-            .map(|(t, ps)| {
-                let (mut xs, mut ys, mut zs): (Vec<f64>, Vec<f64>, Vec<f64>) =
-                    (ps.iter().map(|p| p.x).collect(), ps.iter().map(|p| p.y).collect(), ps.iter().map(|p| p.z).collect());
-                (t, Point3::new(med(&mut xs), med(&mut ys), med(&mut zs)))
-            })
-            .collect();
-        trunks.sort_by_key(|t| t.0);
+        let trunks = trunk_positions(points.iter().map(|p| &p.record));
         Ok(Self {
             camera,
             images,
@@ -491,6 +475,38 @@ impl LocalisedMap {
         self.trunks.iter().map(|(t, c)| (*t, ((c.x - p.x).powi(2) + (c.y - p.y).powi(2)).sqrt())).min_by(|a, b| a.1.total_cmp(&b.1))
     }
 }
+
+/// The map's trunk instances: (track id, per-axis median of the points labelled with it that
+/// are seen in at least [`INSTANCE_MIN_VIEWS`] views), by track id; a trunk with no such point
+/// is not placed. A median, not a mean: the few mistriangulated points far behind or in front
+/// drag a mean (a median 0.5 m on the default world). Multi-view points only: two views along
+/// an epipolar line cannot check a match's depth, a third can (seed-23 March map: trunks within
+/// 0.1 m of their GT position 89 % from all points, 97 % from these; a trunk placed by its one
+/// two-view point was 3 m off and named as the nearest at three poses).
+pub fn trunk_positions<'a>(points: impl IntoIterator<Item = &'a ksi_mapdb::Point3dRecord>) -> Vec<(u64, Point3<f64>)> {
+    let mut acc: std::collections::BTreeMap<u64, [Vec<f64>; 3]> = Default::default();
+    for p in points {
+        if let (Some(Class::Trunk), Some(t)) = (p.class, p.track_id)
+            && p.observations.len() >= INSTANCE_MIN_VIEWS
+        {
+            let a = acc.entry(t).or_default();
+            for (v, x) in a.iter_mut().zip([p.xyz.x, p.xyz.y, p.xyz.z]) {
+                v.push(x);
+            }
+        }
+    }
+    acc.into_iter()
+        .filter_map(|(t, [mut xs, mut ys, mut zs])| {
+            Some((t, Point3::new(ksi_core::stats::median(&mut xs)?, ksi_core::stats::median(&mut ys)?, ksi_core::stats::median(&mut zs)?)))
+        })
+        .collect()
+}
+
+/// Fewest views of the points that place an instance (see [`trunk_positions`]).
+pub const INSTANCE_MIN_VIEWS: usize = 3;
+
+/// How far down the retrieval ranking (times `top_k`) a rival place is looked for.
+const RIVAL_DEPTH: usize = 3;
 
 /// Localises frames `0..n` of `session_dir` against the map at `map_path` (scoring against GT
 /// is `ksi-eval`'s).
@@ -668,10 +684,16 @@ impl<'a> Localiser<'a> {
         let f = self.extractor.extract(&rgb, ann.as_ref(), &frame.image)?;
         let desc = f.descriptors(self.opts.ksi).ok_or_else(|| input("internal: enriched descriptors missing"))?;
         stages.features = lap();
-        let retrieved = self.map.retrieve(&f.plain, ann.as_ref(), prior, self.opts.retrieval, self.opts.top_k)?;
+        let ranked = self.map.retrieve(&f.plain, ann.as_ref(), prior, self.opts.retrieval, self.opts.top_k.saturating_mul(RIVAL_DEPTH))?;
+        let retrieved = &ranked[..self.opts.top_k.max(1).min(ranked.len())];
         stages.retrieval = lap();
-        // One PnP per place: correspondences of a place's images only.
-        let places = self.places(&retrieved);
+        // One PnP per place: correspondences of a place's images only; a lone place gets a rival.
+        let mut places = self.places(retrieved);
+        if let [only] = places.as_slice()
+            && let Some(rival) = self.rival_place(only, &ranked[retrieved.len()..])
+        {
+            places.push(rival);
+        }
         let mut tried = Vec::with_capacity(places.len());
         for place in &places {
             let corr = self.correspondences(&f.keypoints, desc, place, &frame.image)?;
@@ -749,6 +771,19 @@ impl<'a> Localiser<'a> {
         let near = self.map.nearest_trunk(&c0);
         r.semantic = Some(SemanticAnswer { trunk_track: near.map(|n| n.0), distance_m: near.map(|n| n.1) });
         Ok(r)
+    }
+
+    /// The best-ranked place among `rest` (retrieval order) that lies beyond `place_radius_m` of
+    /// every image of `place`, with at most as many images: the competitor a lone place is
+    /// tested against, so that a query matching one of two repeating places is not called
+    /// certain only because retrieval returned the other one alone.
+    fn rival_place(&self, place: &[usize], rest: &[usize]) -> Option<Vec<usize>> {
+        let centre = |k: usize| self.map.images[k].pose.translation.vector;
+        let apart: Vec<usize> =
+            rest.iter().copied().filter(|&k| place.iter().all(|&m| (centre(k) - centre(m)).norm() > self.opts.place_radius_m)).collect();
+        let mut first = self.places(&apart).into_iter().next()?;
+        first.truncate(place.len().max(1));
+        Some(first)
     }
 
     /// The retrieved images grouped into places: single-linkage chains of map centres within

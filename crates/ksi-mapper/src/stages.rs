@@ -304,6 +304,9 @@ pub fn tracks(db: &mut MapDb) -> Result<usize> {
 /// What [`triangulate`] stored.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TriangulateSummary {
+    /// Tracks not stored, per reason (`too few agreeing views`, `small angle`, `uncertain
+    /// depth`, `below the ground`, `other`); empty when read back from a map.
+    pub rejected: Vec<(String, usize)>,
     /// Points stored.
     pub points: usize,
     /// Mean track length of the stored points.
@@ -314,20 +317,51 @@ pub struct TriangulateSummary {
     pub per_class: Vec<(String, usize)>,
 }
 
-/// Stage `triangulate`: tracks + known poses -> 3D points (replacing any), each coloured with
-/// the mean of its observations and labelled with their majority instance.
-pub fn triangulate(db: &mut MapDb, camera: &Camera, opts: &TriangulationOptions, progress: bool) -> Result<TriangulateSummary> {
+/// Why a track gave no point.
+fn rejection_reason(e: &ksi_geom::GeomError) -> &'static str {
+    use ksi_geom::GeomError as G;
+    match e {
+        G::TooFewInliers { .. } | G::TooFewPoints { .. } => "too few agreeing views",
+        G::SmallAngle { .. } => "small angle",
+        G::UncertainDepth { .. } => "uncertain depth",
+        _ => "other",
+    }
+}
+
+/// Options of [`triangulate`].
+#[derive(Clone, Copy)]
+pub struct TriangulateStageOptions<'a> {
+    /// The final triangulation's filters.
+    pub triangulation: TriangulationOptions,
+    /// The ground and the tolerance below it (see [`crate::ground`]); `None`: no ground filter.
+    pub ground: Option<(&'a crate::ground::Ground, f64)>,
+    /// Complete the tracks first (see [`crate::complete`]); `None`: the tracks as matched.
+    pub completion: Option<crate::CompletionOptions>,
+    /// The descriptors the pairs were matched with (KSI-enriched or plain), for the completion.
+    pub enriched: bool,
+    /// Progress bar.
+    pub progress: bool,
+}
+
+/// Stage `triangulate`: tracks (completed, see [`crate::complete`]) + known poses -> 3D points
+/// (replacing any), each coloured with the mean of its observations and labelled with their
+/// majority instance; points below the ground are dropped.
+pub fn triangulate(db: &mut MapDb, camera: &Camera, so: &TriangulateStageOptions<'_>) -> Result<TriangulateSummary> {
+    let (opts, ground, progress) = (&so.triangulation, so.ground, so.progress);
     let images = posed(db)?;
     let mut info: HashMap<ImageId, Vec<KeypointInfo>> = HashMap::new();
     for id in images.keys() {
         let i = db.keypoint_info(*id)?.ok_or_else(|| input(format!("{}: image {id} has no keypoint labels", db.path().display())))?;
         info.insert(*id, i);
     }
-    let tracks = db.tracks()?;
+    let mut tracks = db.tracks()?;
+    if let Some(co) = &so.completion {
+        tracks = complete(db, camera, &images, tracks, opts, co, so.enriched)?;
+    }
     let pb = crate::build::bar(progress, tracks.len(), "triangulate");
-    let points: Vec<Point3dRecord> = tracks
+    let outcomes: Vec<std::result::Result<Point3dRecord, &'static str>> = tracks
         .par_iter()
-        .filter_map(|track| {
+        .map(|track| {
             pb.inc(1);
             let views: Option<Vec<View<'_>>> = track
                 .iter()
@@ -336,15 +370,18 @@ pub fn triangulate(db: &mut MapDb, camera: &Camera, opts: &TriangulationOptions,
                     Some(View { camera, world_from_camera: im.pose, pixel: *im.pixels.get(o.keypoint as usize)? })
                 })
                 .collect();
-            let tri = triangulate_track(&views?, opts).ok()?;
+            let tri = triangulate_track(&views.ok_or("other")?, opts).map_err(|e| rejection_reason(&e))?;
+            if ground.is_some_and(|(g, tol)| g.is_below(&tri.point, tol)) {
+                return Err("below the ground");
+            }
             let obs: Vec<Observation> = track.iter().zip(&tri.inliers).filter(|(_, ok)| **ok).map(|(o, _)| *o).collect();
             if obs.len() < 2 {
-                return None;
+                return Err("too few agreeing views");
             }
             let mut rgb = [0u32; 3];
             let mut votes: HashMap<Option<(Class, Option<u64>)>, usize> = HashMap::new();
             for o in &obs {
-                let k = info.get(&o.image)?.get(o.keypoint as usize)?;
+                let k = info.get(&o.image).and_then(|i| i.get(o.keypoint as usize)).ok_or("other")?;
                 for (acc, v) in rgb.iter_mut().zip(k.rgb) {
                     *acc += v as u32;
                 }
@@ -354,7 +391,7 @@ pub fn triangulate(db: &mut MapDb, camera: &Camera, opts: &TriangulationOptions,
             // Majority over the observations (background counts as a vote); ties go to the
             // labelled side with the lower class/track for determinism.
             let label = votes.into_iter().max_by(|a, b| a.1.cmp(&b.1).then_with(|| b.0.cmp(&a.0))).and_then(|(l, _)| l);
-            Some(Point3dRecord {
+            Ok(Point3dRecord {
                 xyz: tri.point,
                 rgb: [(rgb[0] / m) as u8, (rgb[1] / m) as u8, (rgb[2] / m) as u8],
                 error: tri.mean_reproj_px,
@@ -365,9 +402,70 @@ pub fn triangulate(db: &mut MapDb, camera: &Camera, opts: &TriangulationOptions,
         })
         .collect();
     pb.finish_and_clear();
+    let mut rejected: std::collections::BTreeMap<&'static str, usize> = Default::default();
+    let mut points = Vec::with_capacity(outcomes.len());
+    for o in outcomes {
+        match o {
+            Ok(p) => points.push(p),
+            Err(why) => *rejected.entry(why).or_default() += 1,
+        }
+    }
     db.clear_points()?;
     db.add_points(&points)?;
-    Ok(point_summary(&points))
+    let mut summary = point_summary(&points);
+    summary.rejected = rejected.into_iter().map(|(k, n)| (k.to_string(), n)).collect();
+    Ok(summary)
+}
+
+/// The tracks completed by projection search ([`crate::complete`]), from a first two-view
+/// triangulation of each.
+fn complete(
+    db: &MapDb,
+    camera: &Camera,
+    images: &HashMap<ImageId, Posed>,
+    tracks: Vec<Vec<Observation>>,
+    opts: &TriangulationOptions,
+    co: &crate::CompletionOptions,
+    enriched: bool,
+) -> Result<Vec<Vec<Observation>>> {
+    let mut desc: HashMap<ImageId, Descriptors> = HashMap::new();
+    for id in images.keys() {
+        let d = db.descriptors(*id, enriched)?.ok_or_else(|| input(format!("{}: image {id} has no descriptors", db.path().display())))?;
+        desc.insert(*id, d);
+    }
+    let dref: HashMap<ImageId, &Descriptors> = desc.iter().map(|(k, v)| (*k, v)).collect();
+    let Some(max_distance) = crate::complete::match_distance_quantile(&db.matches()?, &dref, co.distance_quantile) else {
+        return Ok(tracks);
+    };
+    let mut neighbours: HashMap<ImageId, Vec<ImageId>> = HashMap::new();
+    for (a, b) in db.pairs()? {
+        neighbours.entry(a).or_default().push(b);
+        neighbours.entry(b).or_default().push(a);
+    }
+    let first = TriangulationOptions { min_views: 2, max_depth_std: f64::INFINITY, ..*opts };
+    let points: Vec<Option<nalgebra::Point3<f64>>> = tracks
+        .par_iter()
+        .map(|track| {
+            let views: Option<Vec<View<'_>>> = track
+                .iter()
+                .map(|o| {
+                    let im = images.get(&o.image)?;
+                    Some(View { camera, world_from_camera: im.pose, pixel: *im.pixels.get(o.keypoint as usize)? })
+                })
+                .collect();
+            triangulate_track(&views?, &first).ok().map(|t| t.point)
+        })
+        .collect();
+    let cimages: HashMap<ImageId, crate::complete::CompletionImage<'_>> = images
+        .iter()
+        .filter_map(|(id, im)| {
+            Some((
+                *id,
+                crate::complete::CompletionImage { cam_from_world: im.pose.inverse(), pixels: &im.pixels, descriptors: desc.get(id)? },
+            ))
+        })
+        .collect();
+    Ok(crate::complete::complete_tracks(&tracks, &points, camera, &cimages, &neighbours, max_distance, co))
 }
 
 /// Counts, means and labels of stored points.

@@ -167,14 +167,26 @@ fn triangulate_stores_labelled_points_and_a_rerun_replaces_them() {
     stages::match_pairs(&mut db, session.camera(), &MatchStageOptions::default()).expect("match");
     stages::tracks(&mut db).expect("tracks");
     let opts = ksi_geom::TriangulationOptions::default();
-    let s = stages::triangulate(&mut db, session.camera(), &opts, false).expect("triangulate");
+    let so = stages::TriangulateStageOptions { triangulation: opts, ground: None, completion: None, enriched: true, progress: false };
+    let s = stages::triangulate(&mut db, session.camera(), &so).expect("triangulate");
     assert!(s.points > 100, "{s:?}");
     assert!(s.per_class.iter().any(|(c, n)| c == "trunk" && *n > 0), "{s:?}");
     assert_eq!(db.points3d().expect("points").len(), s.points);
     assert!(s.mean_reproj_px < opts.max_reproj_px);
-    let again = stages::triangulate(&mut db, session.camera(), &opts, false).expect("rerun");
+    let again = stages::triangulate(&mut db, session.camera(), &so).expect("rerun");
     assert_eq!(again, s, "deterministic");
     assert_eq!(db.points3d().expect("points").len(), s.points, "a re-run replaces, not appends");
+    // Completed tracks: longer on average, and a third view is asked of every point.
+    let strict = ksi_geom::TriangulationOptions { min_views: 3, ..opts };
+    let plain3 =
+        stages::triangulate(&mut db, session.camera(), &stages::TriangulateStageOptions { triangulation: strict, ..so }).expect("3 views");
+    let completed =
+        stages::TriangulateStageOptions { triangulation: strict, completion: Some(ksi_mapper::CompletionOptions::default()), ..so };
+    let done3 = stages::triangulate(&mut db, session.camera(), &completed).expect("completed");
+    assert!(done3.points > plain3.points, "completion keeps more three-view points: {} vs {}", done3.points, plain3.points);
+    assert!(db.points3d().expect("points").iter().all(|p| p.record.observations.len() >= 3));
+    assert_eq!(stages::triangulate(&mut db, session.camera(), &completed).expect("again"), done3, "deterministic");
+    assert!(db.check().expect("check").is_ok(), "no keypoint in two points");
     assert!(db.check().expect("check").is_ok());
 }
 

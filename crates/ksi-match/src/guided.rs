@@ -16,7 +16,7 @@ use nalgebra::{Matrix3, Point2, Vector3};
 use crate::{MatchError, MatchOptions};
 
 /// Distance between row `i` of `a` and row `j` of `b`: L2 for floats, Hamming bits for bytes.
-fn row_distance(a: &Descriptors, i: usize, b: &Descriptors, j: usize) -> f32 {
+pub fn row_distance(a: &Descriptors, i: usize, b: &Descriptors, j: usize) -> f32 {
     match (a.row_f32(i), b.row_f32(j), a.row_u8(i), b.row_u8(j)) {
         (Some(x), Some(y), _, _) => x.iter().zip(y).map(|(p, q)| (p - q) * (p - q)).sum::<f32>().sqrt(),
         (_, _, Some(x), Some(y)) => x.iter().zip(y).map(|(p, q)| (p ^ q).count_ones()).sum::<u32>() as f32,

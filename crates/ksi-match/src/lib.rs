@@ -34,7 +34,7 @@ mod float;
 mod guided;
 mod two_pass;
 
-pub use guided::{GuidedMatches, guided_match};
+pub use guided::{GuidedMatches, guided_match, row_distance};
 pub use two_pass::{match_binary_two_pass, match_float_two_pass};
 
 /// Errors of matching: the inputs do not describe two compatible descriptor matrices.

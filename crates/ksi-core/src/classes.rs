@@ -87,6 +87,71 @@ impl std::str::FromStr for Class {
     }
 }
 
+/// How foreign class names (a model's, a labelme file's labels) map to the suite's classes:
+/// `name=suite` relabels, `name=-` drops the class; names not listed map to the suite class of
+/// the same name. The `--class-map` syntax of `ksi segment`, `ksi-annotate` and
+/// `ksi data import --format labelme`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ClassMap {
+    entries: Vec<(String, Option<Class>)>,
+}
+
+impl ClassMap {
+    /// Parses `cordon=trunk,post=pole,grass=-` (spaces allowed; an empty text is the empty map).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut entries: Vec<(String, Option<Class>)> = Vec::new();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let (m, to) = part.split_once('=').ok_or_else(|| format!("`{part}`: expected model=suite or model=-"))?;
+            let (m, to) = (m.trim(), to.trim());
+            if m.is_empty() {
+                return Err(format!("`{part}`: empty model class name"));
+            }
+            let c = if to == "-" {
+                None
+            } else {
+                Some(Class::from_name(to).ok_or_else(|| {
+                    format!(
+                        "`{part}`: `{to}` is not a suite class (one of {}, or - to drop)",
+                        Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
+                    )
+                })?)
+            };
+            if entries.iter().any(|(n, _)| n == m) {
+                return Err(format!("`{m}` is mapped twice"));
+            }
+            entries.push((m.to_string(), c));
+        }
+        Ok(Self { entries })
+    }
+
+    /// The mapping of model class `name`: `Some(Some(c))` relabelled, `Some(None)` dropped,
+    /// `None` not listed.
+    pub fn get(&self, name: &str) -> Option<Option<Class>> {
+        self.entries.iter().find(|(n, _)| n == name).map(|(_, c)| *c)
+    }
+
+    /// Whether nothing is mapped.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The map in the `--class-map` syntax (stored with the predictions' provenance).
+    pub fn to_text(&self) -> String {
+        self.entries.iter().map(|(n, c)| format!("{n}={}", c.map_or("-", |c| c.name()))).collect::<Vec<_>>().join(",")
+    }
+
+    /// The mapped (foreign) names, in the order given.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.entries.iter().map(|(n, _)| n.as_str())
+    }
+
+    /// The suite class of a foreign `name`: the map's entry, else the suite class of that name
+    /// (case-insensitive). `Some(None)`: dropped by the map; `None`: neither mapped nor a class.
+    pub fn resolve(&self, name: &str) -> Option<Option<Class>> {
+        self.get(name).or_else(|| Class::from_name(name).map(Some))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,5 +165,16 @@ mod tests {
         }
         assert!("tree".parse::<Class>().unwrap_err().contains("unknown class `tree`"));
         assert_eq!(serde_json::to_string(&Class::Trunk).expect("json"), "\"trunk\"");
+    }
+
+    #[test]
+    fn class_map_resolves_mapped_dropped_suite_and_unknown_names() {
+        let m = ClassMap::parse("cordon=trunk, grass=-").expect("map");
+        assert_eq!(m.resolve("cordon"), Some(Some(Class::Trunk)));
+        assert_eq!(m.resolve("grass"), Some(None));
+        assert_eq!(m.resolve("Pole"), Some(Some(Class::Pole)));
+        assert_eq!(m.resolve("wire"), None);
+        assert_eq!(m.to_text(), "cordon=trunk,grass=-");
+        assert_eq!(m.names().collect::<Vec<_>>(), ["cordon", "grass"]);
     }
 }

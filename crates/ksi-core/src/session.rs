@@ -74,7 +74,15 @@ impl Frame {
 }
 
 /// Contents of `session.json`.
+///
+/// A frame may carry its own image size (`width`/`height` in its `frames` entry) when it differs
+/// from the camera's: sessions made from a plain folder of mixed-size images
+/// (`ksi data import --format images`, labelme imports). The camera then only gives the first
+/// image's size and placeholder intrinsics; annotation and dataset export use each frame's own
+/// size ([`SessionMeta::frame_size`]), while geometry (maps, localisation, pose evaluation) needs
+/// one camera and refuses such sessions ([`Session::require_one_size`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "SessionJson", into = "SessionJson")]
 pub struct SessionMeta {
     /// Always `ksi-session`.
     pub format: String,
@@ -83,23 +91,108 @@ pub struct SessionMeta {
     /// Session name.
     pub name: String,
     /// Lower-case month name.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub month: Option<String>,
     /// ISO date `YYYY-MM-DD`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub date: Option<String>,
     /// Intrinsics shared by all frames.
     pub camera: Camera,
     /// Provenance.
     pub source: SessionSource,
     /// Camera extrinsic on the robot `[tx, ty, tz, qx, qy, qz, qw]` (base_from_camera).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub base_from_camera: Option<[f64; 7]>,
     /// Frames in time order.
     pub frames: Vec<Frame>,
     /// Tool-specific data.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub extra: Option<serde_json::Value>,
+    /// Per-frame image size where it differs from the camera's (index = frame index; missing or
+    /// `None` = the camera's size). Set through [`SessionMeta::push_frame_sized`] or
+    /// [`SessionMeta::set_frame_size`].
+    frame_sizes: Vec<Option<[u32; 2]>>,
+}
+
+/// `session.json` as written: [`SessionMeta`] with each frame's own size inside its entry.
+#[derive(Serialize, Deserialize)]
+struct SessionJson {
+    format: String,
+    version: u32,
+    name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    month: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    date: Option<String>,
+    camera: Camera,
+    source: SessionSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    base_from_camera: Option<[f64; 7]>,
+    frames: Vec<FrameJson>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    extra: Option<serde_json::Value>,
+}
+
+/// A `frames` entry: the frame and, for a frame whose image is not the camera's size, its size.
+#[derive(Serialize, Deserialize)]
+struct FrameJson {
+    #[serde(flatten)]
+    frame: Frame,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    width: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    height: Option<u32>,
+}
+
+impl TryFrom<SessionJson> for SessionMeta {
+    type Error = String;
+    fn try_from(j: SessionJson) -> std::result::Result<Self, String> {
+        let mut frames = Vec::with_capacity(j.frames.len());
+        let mut frame_sizes = Vec::with_capacity(j.frames.len());
+        for (k, f) in j.frames.into_iter().enumerate() {
+            frame_sizes.push(match (f.width, f.height) {
+                (Some(w), Some(h)) => Some([w, h]),
+                (None, None) => None,
+                _ => return Err(format!("frames[{k}]: `width` and `height` go together (the frame's own image size)")),
+            });
+            frames.push(f.frame);
+        }
+        Ok(Self {
+            format: j.format,
+            version: j.version,
+            name: j.name,
+            month: j.month,
+            date: j.date,
+            camera: j.camera,
+            source: j.source,
+            base_from_camera: j.base_from_camera,
+            frames,
+            extra: j.extra,
+            frame_sizes,
+        })
+    }
+}
+
+impl From<SessionMeta> for SessionJson {
+    fn from(m: SessionMeta) -> Self {
+        let frames = m
+            .frames
+            .into_iter()
+            .enumerate()
+            .map(|(i, frame)| {
+                let size = m.frame_sizes.get(i).copied().flatten();
+                FrameJson { frame, width: size.map(|s| s[0]), height: size.map(|s| s[1]) }
+            })
+            .collect();
+        Self {
+            format: m.format,
+            version: m.version,
+            name: m.name,
+            month: m.month,
+            date: m.date,
+            camera: m.camera,
+            source: m.source,
+            base_from_camera: m.base_from_camera,
+            frames,
+            extra: m.extra,
+        }
+    }
 }
 
 impl SessionMeta {
@@ -116,7 +209,37 @@ impl SessionMeta {
             base_from_camera: None,
             frames: Vec::new(),
             extra: None,
+            frame_sizes: Vec::new(),
         }
+    }
+
+    /// Image size `(width, height)` of frame `i`: its own if it has one, else the camera's.
+    pub fn frame_size(&self, i: usize) -> (u32, u32) {
+        match self.frame_sizes.get(i).copied().flatten() {
+            Some([w, h]) => (w, h),
+            None => (self.camera.width, self.camera.height),
+        }
+    }
+
+    /// Sets frame `i`'s image size (stored only when it differs from the camera's).
+    pub fn set_frame_size(&mut self, i: usize, width: u32, height: u32) {
+        if self.frame_sizes.len() < self.frames.len() {
+            self.frame_sizes.resize(self.frames.len(), None);
+        }
+        if let Some(s) = self.frame_sizes.get_mut(i) {
+            *s = ((width, height) != (self.camera.width, self.camera.height)).then_some([width, height]);
+        }
+    }
+
+    /// Appends a frame whose image is `width` x `height` (which may differ from the camera's).
+    pub fn push_frame_sized(&mut self, frame: Frame, width: u32, height: u32) {
+        self.frames.push(frame);
+        self.set_frame_size(self.frames.len() - 1, width, height);
+    }
+
+    /// Whether some frame's image size differs from the camera's.
+    pub fn has_mixed_sizes(&self) -> bool {
+        self.frame_sizes.iter().take(self.frames.len()).any(Option::is_some)
     }
 }
 
@@ -187,6 +310,10 @@ impl Session {
     pub fn camera(&self) -> &Camera {
         &self.meta.camera
     }
+    /// Image size `(width, height)` of frame `i` (the camera's unless the frame has its own).
+    pub fn frame_size(&self, i: usize) -> (u32, u32) {
+        self.meta.frame_size(i)
+    }
 
     /// Absolute path of frame `i`'s image.
     pub fn image_path(&self, i: usize) -> PathBuf {
@@ -229,11 +356,11 @@ impl Session {
         self.read_trajectory(&self.odometry_path())
     }
 
-    /// Decodes frame `i`'s image, checking its size against the camera.
+    /// Decodes frame `i`'s image, checking its size against the frame's ([`Session::frame_size`]).
     pub fn read_image(&self, i: usize) -> Result<image::RgbImage> {
         let path = self.image_path(i);
         let img = image_io::read_rgb(&path)?;
-        self.check_size(&path, img.width(), img.height())?;
+        self.check_size(i, &path, img.width(), img.height())?;
         Ok(img)
     }
 
@@ -243,7 +370,7 @@ impl Session {
             return Ok(None);
         };
         let d = image_io::read_depth(&path)?;
-        self.check_size(&path, d.width, d.height)?;
+        self.check_size(i, &path, d.width, d.height)?;
         Ok(Some(d))
     }
 
@@ -254,14 +381,14 @@ impl Session {
             return Ok(None);
         }
         let a = ImageAnnotations::read(&path)?;
-        self.check_size(&path, a.width, a.height)?;
+        self.check_size(i, &path, a.width, a.height)?;
         Ok(Some(a))
     }
 
     /// Writes frame `i`'s annotations atomically.
     pub fn write_annotations(&self, i: usize, a: &ImageAnnotations) -> Result<()> {
         let path = self.annotation_path(i);
-        self.check_size(&path, a.width, a.height)?;
+        self.check_size(i, &path, a.width, a.height)?;
         a.check(&path)?;
         a.write(&path)
     }
@@ -300,15 +427,31 @@ impl Session {
         pose::write_tum(&path, poses)
     }
 
-    fn check_size(&self, path: &Path, w: u32, h: u32) -> Result<()> {
-        let c = &self.meta.camera;
-        if (w, h) != (c.width, c.height) {
-            return Err(CoreError::invalid(path, format!("{w}x{h} but session.json says {}x{}", c.width, c.height)));
+    fn check_size(&self, i: usize, path: &Path, w: u32, h: u32) -> Result<()> {
+        let (fw, fh) = self.frame_size(i);
+        if (w, h) != (fw, fh) {
+            return Err(CoreError::invalid(path, format!("{w}x{h} but session.json says {fw}x{fh}")));
         }
         Ok(())
     }
 
-    /// Checks every file the manifest names: images exist with the camera's size (header only),
+    /// Refuses a session whose frames are not all the camera's size (see [`SessionMeta`]): for
+    /// the stages that need one camera (features, maps, localisation, pose evaluation).
+    pub fn require_one_size(&self) -> Result<()> {
+        if let Some(i) = (0..self.len()).find(|&i| self.frame_size(i) != (self.meta.camera.width, self.meta.camera.height)) {
+            let (w, h) = self.frame_size(i);
+            return Err(CoreError::invalid(
+                self.root.join(SESSION_FILE),
+                format!(
+                    "frame {i} ({}) is {w}x{h} but the camera is {}x{}: a session of mixed image sizes is for annotation and export only",
+                    self.meta.frames[i].image, self.meta.camera.width, self.meta.camera.height
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks every file the manifest names: images exist with the frame's size (header only),
     /// depth images are 16-bit with that size, annotation files validate, poses match frames.
     pub fn validate_files(&self) -> Result<ValidationReport> {
         self.validate(false)
@@ -321,13 +464,13 @@ impl Session {
         for i in 0..self.len() {
             let path = self.image_path(i);
             let (w, h) = image_io::image_size(&path)?;
-            self.check_size(&path, w, h)?;
+            self.check_size(i, &path, w, h)?;
             if decode {
                 self.read_image(i)?;
             }
             if let Some(dp) = self.depth_path(i) {
                 let (w, h) = image_io::image_size(&dp)?;
-                self.check_size(&dp, w, h)?;
+                self.check_size(i, &dp, w, h)?;
                 if decode {
                     self.read_depth(i)?;
                 }

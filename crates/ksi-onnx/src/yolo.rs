@@ -90,62 +90,7 @@ pub struct YoloSeg {
     pub options: YoloOptions,
 }
 
-/// How a model's class names map to the suite's classes: `model=suite` relabels, `model=-` drops
-/// the class. Names not listed map to the suite class of the same name.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct ClassMap {
-    entries: Vec<(String, Option<Class>)>,
-}
-
-impl ClassMap {
-    /// Parses `cordon=trunk,post=pole,grass=-` (spaces allowed; an empty text is the empty map).
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let mut entries: Vec<(String, Option<Class>)> = Vec::new();
-        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-            let (m, to) = part.split_once('=').ok_or_else(|| format!("`{part}`: expected model=suite or model=-"))?;
-            let (m, to) = (m.trim(), to.trim());
-            if m.is_empty() {
-                return Err(format!("`{part}`: empty model class name"));
-            }
-            let c = if to == "-" {
-                None
-            } else {
-                Some(Class::from_name(to).ok_or_else(|| {
-                    format!(
-                        "`{part}`: `{to}` is not a suite class (one of {}, or - to drop)",
-                        Class::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
-                    )
-                })?)
-            };
-            if entries.iter().any(|(n, _)| n == m) {
-                return Err(format!("`{m}` is mapped twice"));
-            }
-            entries.push((m.to_string(), c));
-        }
-        Ok(Self { entries })
-    }
-
-    /// The mapping of model class `name`: `Some(Some(c))` relabelled, `Some(None)` dropped,
-    /// `None` not listed.
-    pub fn get(&self, name: &str) -> Option<Option<Class>> {
-        self.entries.iter().find(|(n, _)| n == name).map(|(_, c)| *c)
-    }
-
-    /// Whether nothing is mapped.
-    pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
-    }
-
-    /// The map in the `--class-map` syntax (stored with the predictions' provenance).
-    pub fn to_text(&self) -> String {
-        self.entries.iter().map(|(n, c)| format!("{n}={}", c.map_or("-", |c| c.name()))).collect::<Vec<_>>().join(",")
-    }
-
-    /// Model class names (in the map) that `names` does not have.
-    fn unknown<'a>(&'a self, names: &[(usize, String)]) -> Vec<&'a str> {
-        self.entries.iter().map(|(n, _)| n.as_str()).filter(|n| !names.iter().any(|(_, m)| m == n)).collect()
-    }
-}
+pub use ksi_core::classes::ClassMap;
 
 /// Parses ultralytics' `names` metadata: a Python dict literal `{0: 'building', 1: 'pipe'}`
 /// (JSON objects are accepted too).
@@ -364,7 +309,7 @@ impl YoloSeg {
 /// The suite class of each model class (see [`ClassMap`]); the error names every model class
 /// that is neither a suite class nor mapped, and map entries the model does not have.
 fn map_classes(parsed: &[(usize, String)], map: &ClassMap) -> Result<Vec<Option<Class>>, String> {
-    let unknown = map.unknown(parsed);
+    let unknown: Vec<&str> = map.names().filter(|n| !parsed.iter().any(|(_, m)| m == n)).collect();
     if !unknown.is_empty() {
         return Err(format!(
             "the class map names {} but the model's classes are {}",

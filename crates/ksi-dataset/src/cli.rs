@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::coco::{self, ImportOptions};
+use crate::labelme::{self, LabelmeImportOptions};
 use crate::common::ExportOptions;
 use crate::error::{DatasetError, Result};
 use crate::panoptic;
@@ -14,7 +15,7 @@ fn refs(sessions: &[PathBuf]) -> Vec<&Path> {
     sessions.iter().map(|p| p.as_path()).collect()
 }
 
-/// `ksi data export --format coco|yolo|panoptic SESSIONS... --out DIR [--split PLAN.json]`:
+/// `ksi data export --format coco|yolo|panoptic|labelme SESSIONS... --out DIR [--split PLAN.json]`:
 /// exports with `opts` (every export checks its input frames, writes beside `out`, validates
 /// and then moves the dataset into place; see [`ExportOptions`]). YOLO uses the plan file when
 /// given, else the scene-aware split with default options. Returns the summary with the
@@ -37,42 +38,57 @@ pub fn export_cmd(format: &str, sessions: &[PathBuf], out: &Path, opts: &ExportO
             yolo::export_yolo(&refs(sessions), out, opts, &rule)?
         }
         "panoptic" | "coco-panoptic" => panoptic::export_panoptic(&refs(sessions), out, opts)?,
+        "labelme" => labelme::export_labelme(&refs(sessions), out, opts)?,
         other => {
-            return Err(DatasetError::Usage(format!("unknown export format `{other}` (expected coco, yolo or panoptic)")));
+            return Err(DatasetError::Usage(format!("unknown export format `{other}` (expected coco, yolo, panoptic or labelme)")));
         }
     };
     Ok(summary.to_string())
 }
 
-/// `ksi data import --format coco|yolo INPUT --out SESSION [--images DIR]`: COCO input is the
-/// JSON file or a folder in the KSI, CVAT, Roboflow or Datumaro layout ([`coco::find_coco`]),
-/// with its images found from the layout unless `images` is given; YOLO input is the dataset
-/// folder with `data.yaml`.
-pub fn import_cmd(format: &str, input: &Path, out_session: &Path, images: Option<&Path>) -> Result<String> {
-    let s = match format.to_ascii_lowercase().as_str() {
+/// `ksi data import --format coco|yolo|labelme|images INPUT --out SESSION [--images DIR]
+/// [--class-map label=class,...]`: COCO input is the JSON file or a folder in the KSI, CVAT,
+/// Roboflow or Datumaro layout ([`coco::find_coco`]), with its images found from the layout
+/// unless `images` is given; YOLO input is the dataset folder with `data.yaml`; labelme input is
+/// the folder of labelme JSON files and images, its labels mapped by `class_map`; `images` is a
+/// plain folder of images (unlabelled frames, mixed sizes allowed).
+pub fn import_cmd_with_map(format: &str, input: &Path, out_session: &Path, images: Option<&Path>, class_map: &str) -> Result<String> {
+    let format = format.to_ascii_lowercase();
+    if images.is_some() && format != "coco" {
+        return Err(DatasetError::Usage(format!(
+            "--images applies to COCO imports; a {format} dataset names its own images"
+        )));
+    }
+    if !class_map.trim().is_empty() && format != "labelme" {
+        return Err(DatasetError::Usage(format!("--class-map applies to labelme imports, not `{format}`")));
+    }
+    let s = match format.as_str() {
         "coco" => {
             let json = coco::find_coco(input)?;
             let dir = images.map_or_else(|| coco::default_images_dir(&json), Path::to_path_buf);
             let opts = ImportOptions { images_dir: Some(dir.clone()), ..ImportOptions::default() };
             coco::import_coco(&json, &dir, out_session, &opts)?
         }
-        "yolo" => {
-            if images.is_some() {
-                return Err(DatasetError::Usage(
-                    "--images applies to COCO imports; a YOLO dataset names its image folders in data.yaml".into(),
-                ));
-            }
-            yolo::import_yolo(input, out_session)?
+        "yolo" => yolo::import_yolo(input, out_session)?,
+        "labelme" => {
+            let class_map = ksi_core::classes::ClassMap::parse(class_map).map_err(|e| DatasetError::Usage(format!("--class-map: {e}")))?;
+            labelme::import_labelme(input, out_session, &LabelmeImportOptions { class_map })?
         }
+        "images" => crate::images::import_images(input, out_session)?,
         other => {
-            return Err(DatasetError::Usage(format!("unknown import format `{other}` (expected coco or yolo)")));
+            return Err(DatasetError::Usage(format!("unknown import format `{other}` (expected coco, yolo, labelme or images)")));
         }
     };
     Ok(s.to_string())
 }
 
-/// `ksi data validate --format coco|yolo PATH`: the validator's report; an error when it found
-/// problems, so the CLI exits non-zero.
+/// [`import_cmd_with_map`] without a class map.
+pub fn import_cmd(format: &str, input: &Path, out_session: &Path, images: Option<&Path>) -> Result<String> {
+    import_cmd_with_map(format, input, out_session, images, "")
+}
+
+/// `ksi data validate --format coco|yolo|panoptic|labelme PATH`: the validator's report; an
+/// error when it found problems, so the CLI exits non-zero.
 pub fn validate_cmd(format: &str, path: &Path) -> Result<String> {
     let r = match format.to_ascii_lowercase().as_str() {
         "coco" => coco::validate_coco(path)?,
@@ -81,8 +97,9 @@ pub fn validate_cmd(format: &str, path: &Path) -> Result<String> {
             let json = if path.is_dir() { path.join(panoptic::PANOPTIC_FILE) } else { path.to_path_buf() };
             panoptic::validate_panoptic(&json)?
         }
+        "labelme" => labelme::validate_labelme(path)?,
         other => {
-            return Err(DatasetError::Usage(format!("unknown dataset format `{other}` (expected coco, yolo or panoptic)")));
+            return Err(DatasetError::Usage(format!("unknown dataset format `{other}` (expected coco, yolo, panoptic or labelme)")));
         }
     };
     if r.is_ok() { Ok(r.to_string()) } else { Err(DatasetError::Usage(r.to_string())) }

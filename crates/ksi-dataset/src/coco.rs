@@ -396,7 +396,7 @@ pub fn import_coco(json: &Path, images_dir: &Path, out_session: &Path, opts: &Im
         if index.insert(im.id, images.len()).is_some() {
             return Err(DatasetError::invalid(json, &rec, format!("duplicate image id {}", im.id)));
         }
-        images.push(ImportImage { src, rel: im.file_name.clone(), width: w, height: h, instances: Vec::new() });
+        images.push(ImportImage { src, rel: im.file_name.clone(), width: w, height: h, instances: Vec::new(), annotated: true, data: None });
     }
     let mut summary = ImportSummary { ignored_categories: ignored, ..Default::default() };
     let mut ids = HashSet::new();
@@ -429,9 +429,9 @@ pub fn import_coco(json: &Path, images_dir: &Path, out_session: &Path, opts: &Im
         }
         let iscrowd = a.iscrowd != 0;
         summary.crowd += usize::from(iscrowd);
-        images[i].instances.push(ImportInstance { class, track_id: a.track_id, mask, iscrowd });
+        images[i].instances.push(ImportInstance { class, track_id: a.track_id, mask, iscrowd, polygons: Vec::new() });
     }
-    common::write_import_session(out_session, &json.display().to_string(), "COCO", images, summary)
+    common::write_import_session(out_session, &json.display().to_string(), "COCO", images, summary, common::Sizes::SessionPerSize)
 }
 
 /// Checks a COCO file against every rule of our exporter, stricter than pycocotools: `info` and

@@ -129,7 +129,7 @@ pub struct ExportSummary {
     pub per_class: [usize; 6],
     /// Instances written as polygons.
     pub polygons: usize,
-    /// Instances written as RLE (COCO only).
+    /// Instances written as RLE (COCO) or as a `mask` shape (labelme).
     pub rle: usize,
     /// Frames left out: no annotation file (unless asked for) or status `rejected`.
     pub skipped_frames: usize,
@@ -157,13 +157,14 @@ impl fmt::Display for ExportSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} export to {}: {} images, {} instances ({} polygon, {} RLE)",
+            "{} export to {}: {} images, {} instances ({} polygon, {} {})",
             self.format,
             self.out.display(),
             self.images,
             self.instances,
             self.polygons,
-            self.rle
+            self.rle,
+            if self.format == "labelme" { "mask" } else { "RLE" }
         )?;
         let per: Vec<String> = Class::ALL.iter().map(|c| format!("{} {}", c.name(), self.per_class[c.index()])).collect();
         writeln!(f, "  per class: {}", per.join(", "))?;
@@ -221,6 +222,11 @@ pub struct ImportSummary {
     pub extra_sessions: Vec<PathBuf>,
     /// Categories that are no KSI class and that no annotation uses (e.g. Roboflow's root).
     pub ignored_categories: Vec<String>,
+    /// Shapes whose label the class map drops (`label=-`).
+    pub dropped_by_class_map: usize,
+    /// Images imported without annotations (unlabelled frames: a plain image folder, or images
+    /// of a labelme folder that have no JSON).
+    pub unannotated: usize,
 }
 
 impl fmt::Display for ImportSummary {
@@ -249,6 +255,12 @@ impl fmt::Display for ImportSummary {
         if !self.ignored_categories.is_empty() {
             write!(f, "\n  ignored unused categories: {}", self.ignored_categories.join(", "))?;
         }
+        if self.dropped_by_class_map > 0 {
+            write!(f, "\n  dropped {} shapes by the class map", self.dropped_by_class_map)?;
+        }
+        if self.unannotated > 0 {
+            write!(f, "\n  {} images without annotations (unlabelled frames)", self.unannotated)?;
+        }
         Ok(())
     }
 }
@@ -262,6 +274,9 @@ pub(crate) struct ExportInstance {
     pub iscrowd: bool,
     /// Drawing order: higher is in front (panoptic export resolves overlaps with it).
     pub z_order: i32,
+    /// The instance's own polygons when they are its mask (no RLE); empty otherwise. The labelme
+    /// export writes these vertices as they are.
+    pub polygons: Vec<ksi_core::mask::Polygon>,
 }
 
 /// One frame ready for export.
@@ -306,10 +321,10 @@ pub(crate) fn sanitize(s: &str) -> String {
 }
 
 /// Checks one input frame before export: the image exists, its header reads, its size is the
-/// camera's and within the size limit; the annotation file (if any) parses and has that size.
-/// `Err` says what is wrong.
+/// frame's (the camera's, or the frame's own in a session of mixed sizes) and within the size
+/// limit; the annotation file (if any) parses and has that size. `Err` says what is wrong.
 fn check_frame(s: &Session, i: usize) -> std::result::Result<Option<ImageAnnotations>, String> {
-    let (w, h) = (s.camera().width, s.camera().height);
+    let (w, h) = s.frame_size(i);
     let path = s.image_path(i);
     let (iw, ih) = ksi_core::image_io::image_size(&path).map_err(|e| e.to_string())?;
     let max = ksi_core::image_io::MAX_IMAGE_SIDE;
@@ -338,9 +353,9 @@ pub(crate) fn gather(sessions: &[&Path], opts: &ExportOptions, summary: &mut Exp
             prefix = format!("{base}-{k}");
             k += 1;
         }
-        let (w, h) = (s.camera().width, s.camera().height);
         for i in 0..s.len() {
             let frame = &s.meta.frames[i];
+            let (w, h) = s.frame_size(i);
             let label = format!("{}/{}", dir.display(), frame.image);
             let ann = match check_frame(&s, i) {
                 Ok(a) => a,
@@ -390,7 +405,15 @@ pub(crate) fn gather(sessions: &[&Path], opts: &ExportOptions, summary: &mut Exp
                     summary.skipped_instances += 1;
                     continue;
                 }
-                out.push(ExportInstance { class: inst.class, track_id: inst.track_id, mask, iscrowd: inst.iscrowd, z_order: inst.z_order });
+                let polygons = if inst.rle.is_none() { inst.polygons.clone() } else { Vec::new() };
+                out.push(ExportInstance {
+                    class: inst.class,
+                    track_id: inst.track_id,
+                    mask,
+                    iscrowd: inst.iscrowd,
+                    z_order: inst.z_order,
+                    polygons,
+                });
             }
             if let Some(m) = bad_mask {
                 invalid.push(format!("{label}: {m}"));
@@ -528,6 +551,9 @@ pub(crate) struct ImportInstance {
     pub mask: Mask,
     /// COCO `iscrowd: 1`.
     pub iscrowd: bool,
+    /// Polygons whose fill is `mask` (labelme polygon shapes): written as the instance's
+    /// polygons instead of RLE. Empty: the mask is written as RLE.
+    pub polygons: Vec<ksi_core::mask::Polygon>,
 }
 
 /// One image of a dataset being imported.
@@ -539,26 +565,42 @@ pub(crate) struct ImportImage {
     pub width: u32,
     pub height: u32,
     pub instances: Vec<ImportInstance>,
+    /// Whether the image comes with annotations (an annotation file is written, status
+    /// `annotated`); `false` for a plain image (no annotation file, the frame is unlabelled).
+    pub annotated: bool,
+    /// The image's bytes when there is no file to copy (labelme's embedded `imageData`).
+    pub data: Option<Vec<u8>>,
 }
 
-/// Writes an imported dataset as session folders: one at `out` for the size of the first image,
-/// and one more beside it (`<out>-<W>x<H>`) per other image size, because a session is one
-/// camera (session.json holds one width and height, and features, maps and masks rely on it).
-/// Each output folder must be new or empty: an import never mixes files into an existing folder.
+/// How an import treats images of different sizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Sizes {
+    /// One session per image size: `out` for the first image's, `<out>-<W>x<H>` for each other
+    /// (COCO and YOLO imports: a session for the mapper is one camera).
+    SessionPerSize,
+    /// One session; frames of another size than the first carry their own size
+    /// (`SessionMeta::frame_size`): plain image folders and labelme folders, for annotation.
+    Mixed,
+}
+
+/// Writes an imported dataset as session folders (see [`Sizes`]). Each output folder must be
+/// new or empty: an import never mixes files into an existing folder.
 pub(crate) fn write_import_session(
     out: &Path,
     uri: &str,
     format: &str,
     images: Vec<ImportImage>,
     mut summary: ImportSummary,
+    sizes: Sizes,
 ) -> Result<ImportSummary> {
     let first = images.first().ok_or_else(|| DatasetError::Usage(format!("{uri}: the dataset has no images")))?;
     let first_size = (first.width, first.height);
     let mut groups: Vec<((u32, u32), Vec<ImportImage>)> = Vec::new();
     for im in images {
-        match groups.iter_mut().find(|(sz, _)| *sz == (im.width, im.height)) {
+        let key = if sizes == Sizes::Mixed { first_size } else { (im.width, im.height) };
+        match groups.iter_mut().find(|(sz, _)| *sz == key) {
             Some((_, g)) => g.push(im),
-            None => groups.push(((im.width, im.height), vec![im])),
+            None => groups.push((key, vec![im])),
         }
     }
     let dirs: Vec<PathBuf> = groups
@@ -587,9 +629,10 @@ pub(crate) fn write_import_session(
     Ok(summary)
 }
 
-/// Writes one imported session of `w` x `h` images (see [`write_import_session`]): images copied
-/// to `images/`, `session.json` (pinhole fx = fy = width, principal point at the centre, since a
-/// dataset carries no intrinsics), one annotation file per image with `source: import`.
+/// Writes one imported session with a `w` x `h` camera (see [`write_import_session`]): images
+/// copied to `images/` (an image of another size keeps its own size in its frame entry),
+/// `session.json` (pinhole fx = fy = width, principal point at the centre, since a dataset
+/// carries no intrinsics), one annotation file per annotated image with `source: import`.
 fn write_one_session(
     out: &Path,
     uri: &str,
@@ -605,7 +648,7 @@ fn write_one_session(
     let name = out.file_name().map(|n| sanitize(&n.to_string_lossy())).unwrap_or_else(|| "import".into());
     let camera = ksi_core::Camera::pinhole(w, h, w as f64, w as f64, w as f64 / 2.0, h as f64 / 2.0);
     let source = SessionSource {
-        kind: "import".into(),
+        kind: if format == "images" { "images".into() } else { "import".into() },
         uri: Some(uri.into()),
         generator: Some(concat!("ksi-dataset ", env!("CARGO_PKG_VERSION")).into()),
         seed: None,
@@ -622,24 +665,41 @@ fn write_one_session(
             .ok_or_else(|| DatasetError::invalid(&im.src, &im.rel, "only PNG and JPEG images can go into a session"))?;
         let stem = unique_stem(&im.rel, &mut used);
         let rel = format!("images/{stem}.{ext}");
-        place_file(&im.src, &out.join(&rel), LinkMode::Copy)?;
-        meta.frames.push(Frame { timestamp: i as f64, image: rel.clone(), depth: None });
-        let mut a = ImageAnnotations::new(rel, w, h);
+        match &im.data {
+            Some(bytes) => {
+                let dst = out.join(&rel);
+                if let Some(d) = dst.parent() {
+                    std::fs::create_dir_all(d).map_err(|e| DatasetError::io(d, e))?;
+                }
+                ksi_core::io::write_atomic(&dst, bytes)?;
+            }
+            None => place_file(&im.src, &out.join(&rel), LinkMode::Copy)?,
+        }
+        meta.push_frame_sized(Frame { timestamp: i as f64, image: rel.clone(), depth: None }, im.width, im.height);
+        if !im.annotated {
+            continue;
+        }
+        let mut a = ImageAnnotations::new(rel, im.width, im.height);
         a.status = ImageStatus::Annotated;
         for (k, x) in im.instances.iter().enumerate() {
             let mut inst = Instance::from_mask(k as u32 + 1, x.class, x.track_id, Source::Import, &x.mask);
             inst.iscrowd = x.iscrowd;
+            if !x.polygons.is_empty() {
+                inst.rle = None;
+                inst.polygons = x.polygons.clone();
+            }
             a.instances.push(inst);
             summary.per_class[x.class.index()] += 1;
             summary.instances += 1;
         }
-        anns.push(a);
+        anns.push((meta.frames.len() - 1, a));
     }
+    let n = meta.frames.len();
     let session = Session::create(out, meta)?;
-    for (i, a) in anns.iter().enumerate() {
-        session.write_annotations(i, a)?;
+    for (i, a) in &anns {
+        session.write_annotations(*i, a)?;
     }
-    summary.images += anns.len();
+    summary.images += n;
     Ok(())
 }
 

@@ -1,9 +1,10 @@
 //! Dataset export and import for KSI sessions.
 //!
 //! In: session folders (see `ksi_core::session`). Out: COCO instance segmentation
-//! ([`export_coco`]) and ultralytics YOLO-seg ([`export_yolo`]) datasets, each with a strict
-//! validator ([`validate_coco`], [`validate_yolo`]); back in: [`import_coco`] and [`import_yolo`]
-//! write a new session folder. [`summary`] counts images, instances and pixel area per class and
+//! ([`export_coco`]), ultralytics YOLO-seg ([`export_yolo`]) and labelme ([`export_labelme`])
+//! datasets, each with a strict validator ([`validate_coco`], [`validate_yolo`],
+//! [`validate_labelme`]); back in: [`import_coco`], [`import_yolo`] and [`import_labelme`]
+//! write a new session folder, and [`import_images`] makes one from a plain image folder. [`summary`] counts images, instances and pixel area per class and
 //! month (`ksi_eval::plot::stats_png` draws it). [`split`] makes leak-free scene-level train/val/test plans,
 //! [`near_duplicates`] finds near-duplicate frames (poses or image hashes). The `*_cmd` functions in [`cli`] return printable text for `ksi data ...`.
 
@@ -17,6 +18,8 @@ pub mod common;
 pub mod contour;
 pub mod dups;
 pub mod error;
+pub mod images;
+pub mod labelme;
 #[doc(hidden)]
 pub mod fuzzing;
 mod output;
@@ -26,11 +29,13 @@ pub mod split;
 pub mod stats;
 pub mod yolo;
 
-pub use cli::{dups_cmd, export_cmd, import_cmd, split_cmd, stats_cmd, validate_cmd};
+pub use cli::{dups_cmd, export_cmd, import_cmd, import_cmd_with_map, split_cmd, stats_cmd, validate_cmd};
 pub use coco::{ImportOptions, export_coco, import_coco, validate_coco};
 pub use common::{ExportOptions, ExportSummary, ImportSummary, LinkMode, ReviewFilter};
 pub use dups::{DupReason, FrameRef, NearDupOptions, dhash, near_duplicates};
 pub use error::{DatasetError, Result};
+pub use images::import_images;
+pub use labelme::{LabelmeImportOptions, export_labelme, import_labelme, validate_labelme};
 pub use panoptic::{export_panoptic, validate_panoptic};
 pub use report::{Problem, Report};
 pub use split::{PlanFrame, PlanIndex, Scene, SplitBy, SplitOptions, SplitPlan, split};

@@ -55,8 +55,8 @@ pub fn summary(sessions: &[&Path]) -> Result<Stats> {
     for dir in sessions {
         let s = Session::open(dir)?;
         let month = s.meta.month.clone().unwrap_or_else(|| "unknown".into());
-        let (w, h) = (s.camera().width, s.camera().height);
         for i in 0..s.len() {
+            let (w, h) = s.frame_size(i);
             let Some(a) = s.read_annotations(i)? else {
                 *st.unannotated.entry(month.clone()).or_default() += 1;
                 continue;

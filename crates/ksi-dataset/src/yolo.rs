@@ -530,14 +530,14 @@ pub fn import_yolo(dataset_dir: &Path, out_session: &Path) -> Result<ImportSumma
                         summary.skipped_empty += 1;
                         continue;
                     }
-                    instances.push(ImportInstance { class, track_id: None, mask, iscrowd: false });
+                    instances.push(ImportInstance { class, track_id: None, mask, iscrowd: false, polygons: Vec::new() });
                 }
             }
-            images.push(ImportImage { src: img, rel: rel_name, width: w, height: h, instances });
+            images.push(ImportImage { src: img, rel: rel_name, width: w, height: h, instances, annotated: true, data: None });
         }
     }
     summary.ignored_categories = y.names.values().filter(|n| Class::from_name(n).is_none()).cloned().collect();
-    common::write_import_session(out_session, &dataset_dir.display().to_string(), "YOLO-seg", images, summary)
+    common::write_import_session(out_session, &dataset_dir.display().to_string(), "YOLO-seg", images, summary, common::Sizes::SessionPerSize)
 }
 
 /// Checks a YOLO-seg dataset against every rule of our exporter, stricter than ultralytics'

@@ -49,7 +49,7 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         tile_width: u32,
     },
-    /// Dataset tooling: COCO / YOLO export, import, validation and statistics.
+    /// Dataset tooling: COCO / YOLO / labelme export, import, validation and statistics.
     Data {
         #[command(subcommand)]
         what: DataCmd,
@@ -114,17 +114,18 @@ enum DataCmd {
         #[arg(long)]
         overwrite: bool,
     },
-    /// Export sessions as a COCO instance-segmentation, COCO panoptic or ultralytics YOLO-seg
-    /// dataset. Input frames are checked first, the dataset is validated before it is put in place,
+    /// Export sessions as a COCO instance-segmentation, COCO panoptic, ultralytics YOLO-seg or
+    /// labelme dataset. Input frames are checked first, the dataset is validated before it is put in place,
     /// and any failure exits non-zero.
     Export(ExportArgs),
-    /// Import a COCO JSON (or a KSI / CVAT / Roboflow / Datumaro export folder) or a YOLO dataset
-    /// folder as a new session.
+    /// Import a COCO JSON (or a KSI / CVAT / Roboflow / Datumaro export folder), a YOLO dataset
+    /// folder, a labelme folder or a plain folder of images as a new session.
     Import {
-        /// `coco` or `yolo`.
+        /// `coco`, `yolo`, `labelme` or `images`.
         #[arg(long)]
         format: String,
-        /// COCO JSON file or export folder, or YOLO dataset folder.
+        /// COCO JSON file or export folder, YOLO dataset folder, labelme folder (JSON files and
+        /// images) or image folder.
         input: PathBuf,
         /// New session folder (must be new or empty).
         #[arg(long)]
@@ -132,10 +133,14 @@ enum DataCmd {
         /// COCO: folder the `file_name`s are relative to (default: found from the layout).
         #[arg(long)]
         images: Option<PathBuf>,
+        /// labelme: map labels that are not suite classes, `label=class,...`; `label=-` drops
+        /// the shapes (e.g. `cordon=trunk,post=pole,grass=-`).
+        #[arg(long, value_name = "MAP", default_value = "")]
+        class_map: String,
     },
     /// Check a COCO JSON, panoptic export or YOLO dataset folder against the rules its consumers apply (stricter).
     Validate {
-        /// `coco`, `panoptic` or `yolo`.
+        /// `coco`, `panoptic`, `yolo` or `labelme`.
         #[arg(long)]
         format: String,
         /// COCO JSON file, panoptic JSON (or its folder) or YOLO dataset folder.
@@ -177,7 +182,7 @@ enum DataCmd {
 /// `ksi data export` options (kept together so review-aware options can join them).
 #[derive(clap::Args)]
 struct ExportArgs {
-    /// `coco`, `panoptic` or `yolo`.
+    /// `coco`, `panoptic`, `yolo` or `labelme`.
     #[arg(long)]
     format: String,
     /// Session folders.
@@ -600,7 +605,9 @@ fn run(cli: Cli) -> Result<()> {
                     ksi_record::ingest_cmd(&file, &out, &opts)?
                 }
                 DataCmd::Export(a) => ksi_dataset::export_cmd(&a.format, &a.sessions, &a.out, &a.options()?, a.split.as_deref())?,
-                DataCmd::Import { format, input, out, images } => ksi_dataset::import_cmd(&format, &input, &out, images.as_deref())?,
+                DataCmd::Import { format, input, out, images, class_map } => {
+                    ksi_dataset::import_cmd_with_map(&format, &input, &out, images.as_deref(), &class_map)?
+                }
                 DataCmd::Validate { format, path } => ksi_dataset::validate_cmd(&format, &path)?,
                 DataCmd::Propagate { session, from, steps } => ksi_eval::propagation::propagate_cmd(&session, from, steps)?,
                 DataCmd::Stats { sessions, png } => {

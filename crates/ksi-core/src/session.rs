@@ -153,6 +153,7 @@ impl TryFrom<SessionJson> for SessionMeta {
             });
             frames.push(f.frame);
         }
+        trim_sizes(&mut frame_sizes);
         Ok(Self {
             format: j.format,
             version: j.version,
@@ -166,6 +167,13 @@ impl TryFrom<SessionJson> for SessionMeta {
             extra: j.extra,
             frame_sizes,
         })
+    }
+}
+
+/// Drops trailing `None`s, so that equal manifests compare equal however they were built.
+fn trim_sizes(sizes: &mut Vec<Option<[u32; 2]>>) {
+    while sizes.last().is_some_and(Option::is_none) {
+        sizes.pop();
     }
 }
 
@@ -223,12 +231,14 @@ impl SessionMeta {
 
     /// Sets frame `i`'s image size (stored only when it differs from the camera's).
     pub fn set_frame_size(&mut self, i: usize, width: u32, height: u32) {
-        if self.frame_sizes.len() < self.frames.len() {
-            self.frame_sizes.resize(self.frames.len(), None);
+        if i >= self.frames.len() {
+            return;
         }
-        if let Some(s) = self.frame_sizes.get_mut(i) {
-            *s = ((width, height) != (self.camera.width, self.camera.height)).then_some([width, height]);
+        if self.frame_sizes.len() <= i {
+            self.frame_sizes.resize(i + 1, None);
         }
+        self.frame_sizes[i] = ((width, height) != (self.camera.width, self.camera.height)).then_some([width, height]);
+        trim_sizes(&mut self.frame_sizes);
     }
 
     /// Appends a frame whose image is `width` x `height` (which may differ from the camera's).
@@ -513,4 +523,29 @@ fn check_meta(meta: &SessionMeta, path: &Path) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod frame_size_tests {
+    use super::*;
+
+    #[test]
+    fn per_frame_sizes_round_trip_through_session_json_and_are_checked() {
+        let src = SessionSource { kind: "images".into(), uri: None, generator: None, seed: None, description: None };
+        let mut meta = SessionMeta::new("m", Camera::pinhole(64, 48, 64.0, 64.0, 32.0, 24.0), src);
+        meta.push_frame_sized(Frame { timestamp: 0.0, image: "images/a.png".into(), depth: None }, 40, 30);
+        meta.push_frame_sized(Frame { timestamp: 1.0, image: "images/b.png".into(), depth: None }, 64, 48);
+        assert_eq!((meta.frame_size(0), meta.frame_size(1)), ((40, 30), (64, 48)));
+        assert!(meta.has_mixed_sizes());
+        let v = serde_json::to_value(&meta).expect("json");
+        assert_eq!((v["frames"][0]["width"].as_u64(), v["frames"][0]["height"].as_u64()), (Some(40), Some(30)));
+        assert!(v["frames"][1].get("width").is_none(), "the camera's size is not repeated");
+        crate::schema::validate(SchemaKind::Session, &v, Path::new("session.json")).expect("schema");
+        let back: SessionMeta = serde_json::from_value(v.clone()).expect("parse");
+        assert_eq!(back, meta);
+        let mut half = v;
+        half["frames"][0].as_object_mut().expect("frame").remove("height");
+        assert!(crate::schema::validate(SchemaKind::Session, &half, Path::new("session.json")).is_err(), "width without height");
+        assert!(serde_json::from_value::<SessionMeta>(half).is_err());
+    }
 }

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use crate::coco::{self, ImportOptions};
-use crate::labelme::{self, LabelmeImportOptions};
 use crate::common::ExportOptions;
 use crate::error::{DatasetError, Result};
+use crate::labelme::{self, LabelmeImportOptions};
 use crate::panoptic;
 use crate::split::{SplitOptions, SplitPlan};
 use crate::yolo::{self, SplitRule};
@@ -55,9 +55,7 @@ pub fn export_cmd(format: &str, sessions: &[PathBuf], out: &Path, opts: &ExportO
 pub fn import_cmd_with_map(format: &str, input: &Path, out_session: &Path, images: Option<&Path>, class_map: &str) -> Result<String> {
     let format = format.to_ascii_lowercase();
     if images.is_some() && format != "coco" {
-        return Err(DatasetError::Usage(format!(
-            "--images applies to COCO imports; a {format} dataset names its own images"
-        )));
+        return Err(DatasetError::Usage(format!("--images applies to COCO imports; a {format} dataset names its own images")));
     }
     if !class_map.trim().is_empty() && format != "labelme" {
         return Err(DatasetError::Usage(format!("--class-map applies to labelme imports, not `{format}`")));

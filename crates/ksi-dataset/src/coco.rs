@@ -396,7 +396,15 @@ pub fn import_coco(json: &Path, images_dir: &Path, out_session: &Path, opts: &Im
         if index.insert(im.id, images.len()).is_some() {
             return Err(DatasetError::invalid(json, &rec, format!("duplicate image id {}", im.id)));
         }
-        images.push(ImportImage { src, rel: im.file_name.clone(), width: w, height: h, instances: Vec::new(), annotated: true, data: None });
+        images.push(ImportImage {
+            src,
+            rel: im.file_name.clone(),
+            width: w,
+            height: h,
+            instances: Vec::new(),
+            annotated: true,
+            data: None,
+        });
     }
     let mut summary = ImportSummary { ignored_categories: ignored, ..Default::default() };
     let mut ids = HashSet::new();

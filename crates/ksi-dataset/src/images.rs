@@ -61,7 +61,11 @@ pub fn session_in_place(dir: &Path) -> Result<ksi_core::Session> {
         let rel = crate::labelme::rel_of(dir, p);
         let ext = p.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
         if !matches!(ext.as_str(), "png" | "PNG" | "jpg" | "JPG" | "jpeg" | "JPEG") {
-            return Err(DatasetError::invalid(p, &rel, "the extension must be png, jpg or jpeg in one case (the session format's rule); rename it or import a copy with `ksi data import --format images`"));
+            return Err(DatasetError::invalid(
+                p,
+                &rel,
+                "the extension must be png, jpg or jpeg in one case (the session format's rule); rename it or import a copy with `ksi data import --format images`",
+            ));
         }
         let stem = Path::new(&rel).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         if let Some(other) = stems.insert(stem.clone(), rel.clone()) {

@@ -20,8 +20,9 @@
 //! Coordinates: labelme points are used in the continuous convention of COCO and of
 //! `ksi_core::mask` ((0, 0) is the top-left corner of the top-left pixel; a pixel is inside when
 //! its centre is), so polygons round-trip pixel-exactly. labelme's own `shapes_to_label` fills
-//! with PIL and draws the outline too, so its raster of the same points has up to one more pixel
-//! along the edges; `labelme2coco` (pycocotools) follows the COCO rule.
+//! polygons with PIL, which samples pixel (c, r) at (c, r) rather than at its centre and draws the
+//! outline too: its raster of the same points is shifted by up to half a pixel and about a pixel
+//! larger (its `mask` shapes are exact); `labelme2coco` (pycocotools) follows the COCO rule.
 //!
 //! Import in: a folder as labelme leaves it (JSON files beside or above their images, found
 //! recursively). Out: a new session (one session, each frame with its own image size). Shape types
@@ -314,7 +315,11 @@ fn resolve_image(root: &Path, json: &Path, image_path: &str) -> Result<Option<Pa
         return Err(DatasetError::invalid(json, "imagePath", "is empty"));
     }
     if rel.starts_with('/') || rel.contains(':') {
-        return Err(DatasetError::invalid(json, "imagePath", format!("`{image_path}` is absolute; labelme paths are relative to the JSON")));
+        return Err(DatasetError::invalid(
+            json,
+            "imagePath",
+            format!("`{image_path}` is absolute; labelme paths are relative to the JSON"),
+        ));
     }
     let p = json.parent().unwrap_or(Path::new(".")).join(&rel);
     if !p.is_file() {
@@ -422,7 +427,11 @@ fn read_one(root: &Path, json: &Path, map: &ClassMap, summary: &mut ImportSummar
         Some(p) => {
             let ext_ok = common::session_ext(&p).is_some();
             if !ext_ok {
-                return Err(DatasetError::invalid(json, "imagePath", format!("`{}`: only PNG and JPEG images can go into a session", lm.image_path)));
+                return Err(DatasetError::invalid(
+                    json,
+                    "imagePath",
+                    format!("`{}`: only PNG and JPEG images can go into a session", lm.image_path),
+                ));
             }
             let size = common::checked_size(&p, "imagePath")?;
             let canon = std::fs::canonicalize(&p).map_err(|e| DatasetError::io(&p, e))?;
@@ -432,7 +441,11 @@ fn read_one(root: &Path, json: &Path, map: &ClassMap, summary: &mut ImportSummar
         None => {
             let Some(b64) = lm.image_data.as_deref().filter(|d| !d.is_empty()) else {
                 let p = json.parent().unwrap_or(Path::new(".")).join(&lm.image_path);
-                return Err(DatasetError::invalid(json, "imagePath", format!("image {} is missing (and the file has no imageData)", p.display())));
+                return Err(DatasetError::invalid(
+                    json,
+                    "imagePath",
+                    format!("image {} is missing (and the file has no imageData)", p.display()),
+                ));
             };
             let bytes = base64::engine::general_purpose::STANDARD
                 .decode(b64.trim())
@@ -531,11 +544,7 @@ fn read_one(root: &Path, json: &Path, map: &ClassMap, summary: &mut ImportSummar
         let track_id = group.and_then(|g| u64::try_from(g).ok());
         instances.push(ImportInstance { class, track_id, mask, iscrowd, polygons });
     }
-    Ok(LabelmeImage {
-        json_rel,
-        canonical,
-        image: ImportImage { src, rel, width: w, height: h, instances, annotated: true, data },
-    })
+    Ok(LabelmeImage { json_rel, canonical, image: ImportImage { src, rel, width: w, height: h, instances, annotated: true, data } })
 }
 
 /// Every labelme file under `root`, decoded (stops at the first bad one).
@@ -574,7 +583,10 @@ fn validate_inner(dir: &Path) -> Result<(Report, Vec<LabelmeImage>)> {
 /// frames in the order of the images' paths.
 pub fn import_labelme(dir: &Path, out_session: &Path, opts: &LabelmeImportOptions) -> Result<ImportSummary> {
     if !dir.is_dir() {
-        return Err(DatasetError::Usage(format!("{}: not a folder (a labelme import takes the folder of JSON files and images)", dir.display())));
+        return Err(DatasetError::Usage(format!(
+            "{}: not a folder (a labelme import takes the folder of JSON files and images)",
+            dir.display()
+        )));
     }
     let mut summary = ImportSummary::default();
     let (_, all_images) = list_files(dir)?;

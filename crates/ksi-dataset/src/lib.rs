@@ -18,10 +18,10 @@ pub mod common;
 pub mod contour;
 pub mod dups;
 pub mod error;
-pub mod images;
-pub mod labelme;
 #[doc(hidden)]
 pub mod fuzzing;
+pub mod images;
+pub mod labelme;
 mod output;
 pub mod panoptic;
 pub mod report;

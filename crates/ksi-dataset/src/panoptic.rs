@@ -341,9 +341,30 @@ mod tests {
     #[test]
     fn front_most_instance_wins_overlaps() {
         let (w, h) = (10, 10);
-        let back = ExportInstance { class: Class::Building, track_id: None, mask: square(w, h, 0, 0, 6), z_order: 0, iscrowd: false, polygons: Vec::new() };
-        let front = ExportInstance { class: Class::Trunk, track_id: Some(3), mask: square(w, h, 4, 4, 4), z_order: 5, iscrowd: false, polygons: Vec::new() };
-        let hidden = ExportInstance { class: Class::Pole, track_id: None, mask: square(w, h, 5, 5, 2), z_order: 1, iscrowd: false, polygons: Vec::new() };
+        let back = ExportInstance {
+            class: Class::Building,
+            track_id: None,
+            mask: square(w, h, 0, 0, 6),
+            z_order: 0,
+            iscrowd: false,
+            polygons: Vec::new(),
+        };
+        let front = ExportInstance {
+            class: Class::Trunk,
+            track_id: Some(3),
+            mask: square(w, h, 4, 4, 4),
+            z_order: 5,
+            iscrowd: false,
+            polygons: Vec::new(),
+        };
+        let hidden = ExportInstance {
+            class: Class::Pole,
+            track_id: None,
+            mask: square(w, h, 5, 5, 2),
+            z_order: 1,
+            iscrowd: false,
+            polygons: Vec::new(),
+        };
         let (ids, stats) = paint(&[front, back, hidden], w, h);
         assert_eq!(ids[5 * 10 + 5], 1, "front (z 5) covers the overlap");
         assert_eq!(ids[0], 2);

@@ -537,7 +537,14 @@ pub fn import_yolo(dataset_dir: &Path, out_session: &Path) -> Result<ImportSumma
         }
     }
     summary.ignored_categories = y.names.values().filter(|n| Class::from_name(n).is_none()).cloned().collect();
-    common::write_import_session(out_session, &dataset_dir.display().to_string(), "YOLO-seg", images, summary, common::Sizes::SessionPerSize)
+    common::write_import_session(
+        out_session,
+        &dataset_dir.display().to_string(),
+        "YOLO-seg",
+        images,
+        summary,
+        common::Sizes::SessionPerSize,
+    )
 }
 
 /// Checks a YOLO-seg dataset against every rule of our exporter, stricter than ultralytics'

@@ -45,7 +45,8 @@ fn mixed_session(dir: &Path) -> PathBuf {
     write_png(&root.join("images/a.png"), 64, 48);
     write_png(&root.join("images/b.png"), 40, 30);
     let cam = Camera::pinhole(64, 48, 64.0, 64.0, 32.0, 24.0);
-    let mut meta = SessionMeta::new("hand", cam, SessionSource { kind: "images".into(), uri: None, generator: None, seed: None, description: None });
+    let mut meta =
+        SessionMeta::new("hand", cam, SessionSource { kind: "images".into(), uri: None, generator: None, seed: None, description: None });
     meta.push_frame_sized(Frame { timestamp: 0.0, image: "images/a.png".into(), depth: None }, 64, 48);
     meta.push_frame_sized(Frame { timestamp: 1.0, image: "images/b.png".into(), depth: None }, 40, 30);
     let s = Session::create(&root, meta).expect("session");
@@ -72,7 +73,10 @@ fn mixed_session(dir: &Path) -> PathBuf {
     }
     a.instances.push(raster_instance(3, Class::Building, None, &blob));
     // A polygon with a hole: one mask shape.
-    let holed = Polygon { outer: vec![[2.0, 26.0], [22.0, 26.0], [22.0, 44.0], [2.0, 44.0]], holes: vec![vec![[8.0, 30.0], [14.0, 30.0], [11.0, 38.0]]] };
+    let holed = Polygon {
+        outer: vec![[2.0, 26.0], [22.0, 26.0], [22.0, 44.0], [2.0, 44.0]],
+        holes: vec![vec![[8.0, 30.0], [14.0, 30.0], [11.0, 38.0]]],
+    };
     a.instances.push(polygon_instance(4, Class::Pipe, Some(9), vec![holed], w, h));
     // Two raster parts without a track id: one mask shape (no group to join them).
     let mut two = Mask::new(w, h);
@@ -132,8 +136,10 @@ fn labelme_round_trip_is_pixel_exact_and_keeps_each_frames_size() {
     let b = json(&out.join("hand_b.json"));
     assert_eq!((b["imageWidth"].as_u64(), b["imageHeight"].as_u64()), (Some(40), Some(30)), "frame b's own size");
     let shapes = a["shapes"].as_array().expect("shapes");
-    let kinds: Vec<(&str, &str, Option<i64>)> =
-        shapes.iter().map(|s| (s["label"].as_str().unwrap_or(""), s["shape_type"].as_str().unwrap_or(""), s["group_id"].as_i64())).collect();
+    let kinds: Vec<(&str, &str, Option<i64>)> = shapes
+        .iter()
+        .map(|s| (s["label"].as_str().unwrap_or(""), s["shape_type"].as_str().unwrap_or(""), s["group_id"].as_i64()))
+        .collect();
     assert_eq!(
         kinds,
         [
@@ -182,7 +188,15 @@ fn labelme_round_trip_is_pixel_exact_and_keeps_each_frames_size() {
 #[test]
 fn labelme_round_trip_of_a_synthetic_session_gives_the_same_masks() {
     let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = ksi_sim::SimConfig { seed: 3, width: 160, height: 90, depth: false, max_frames: 4, months: vec![ksi_sim::Month::March], ..ksi_sim::SimConfig::quick() };
+    let cfg = ksi_sim::SimConfig {
+        seed: 3,
+        width: 160,
+        height: 90,
+        depth: false,
+        max_frames: 4,
+        months: vec![ksi_sim::Month::March],
+        ..ksi_sim::SimConfig::quick()
+    };
     ksi_sim::write_world(&cfg, tmp.path(), false).expect("sim");
     let march = tmp.path().join("march");
     let out = tmp.path().join("lm");
@@ -232,7 +246,9 @@ fn labelme_import_reads_labelmes_own_shapes_groups_and_class_map() {
     std::fs::write(dir.join("one.json"), serde_json::to_vec(&lm).expect("json")).expect("write");
     // An image embedded as imageData whose file is gone, in a sub-folder.
     let mut embedded = Vec::new();
-    image::DynamicImage::ImageRgb8(image::RgbImage::new(12, 8)).write_to(&mut Cursor::new(&mut embedded), image::ImageFormat::Png).expect("png");
+    image::DynamicImage::ImageRgb8(image::RgbImage::new(12, 8))
+        .write_to(&mut Cursor::new(&mut embedded), image::ImageFormat::Png)
+        .expect("png");
     let lm2 = serde_json::json!({
         "version": "5.4.1", "flags": {}, "imagePath": "gone.png", "imageHeight": 8, "imageWidth": 12,
         "imageData": base64::engine::general_purpose::STANDARD.encode(&embedded),
@@ -284,20 +300,33 @@ fn labelme_import_errors_name_the_file_and_the_shape() {
     };
     let file = |shapes: serde_json::Value| serde_json::json!({"imagePath": "x.png", "imageHeight": 10, "imageWidth": 16, "shapes": shapes});
     let tri = serde_json::json!([[1, 1], [5, 1], [5, 5]]);
-    let e = case("unknown", Some((16, 10)), file(serde_json::json!([{"label": "trunk", "points": tri}, {"label": "cordon", "points": tri}])));
+    let e =
+        case("unknown", Some((16, 10)), file(serde_json::json!([{"label": "trunk", "points": tri}, {"label": "cordon", "points": tri}])));
     assert!(e.contains("shapes[1]") && e.contains("`cordon`") && e.contains("--class-map"), "{e}");
-    let e = case("two-points", Some((16, 10)), file(serde_json::json!([{"label": "trunk", "points": [[1, 1], [5, 5]], "shape_type": "polygon"}])));
+    let e = case(
+        "two-points",
+        Some((16, 10)),
+        file(serde_json::json!([{"label": "trunk", "points": [[1, 1], [5, 5]], "shape_type": "polygon"}])),
+    );
     assert!(e.contains("shapes[0]") && e.contains("at least 3"), "{e}");
     let e = case("missing", None, file(serde_json::json!([])));
     assert!(e.contains("missing") && e.contains("x.png"), "{e}");
     let e = case("size", Some((20, 10)), file(serde_json::json!([])));
     assert!(e.contains("20x10") && e.contains("16x10"), "{e}");
     let crop = image::GrayImage::new(3, 3);
-    let e = case("mask", Some((16, 10)), file(serde_json::json!([{"label": "pipe", "points": [[1, 1], [4, 4]], "shape_type": "mask", "mask": b64_png(crop)}])));
+    let e = case(
+        "mask",
+        Some((16, 10)),
+        file(serde_json::json!([{"label": "pipe", "points": [[1, 1], [4, 4]], "shape_type": "mask", "mask": b64_png(crop)}])),
+    );
     assert!(e.contains("shapes[0]") && e.contains("3x3") && e.contains("4x4"), "{e}");
     let e = case("kind", Some((16, 10)), file(serde_json::json!([{"label": "pipe", "points": tri, "shape_type": "blob"}])));
     assert!(e.contains("shapes[0]") && e.contains("`blob`"), "{e}");
-    let e = case("outside", Some((16, 10)), serde_json::json!({"imagePath": "../../etc/x.png", "imageHeight": 10, "imageWidth": 16, "shapes": []}));
+    let e = case(
+        "outside",
+        Some((16, 10)),
+        serde_json::json!({"imagePath": "../../etc/x.png", "imageHeight": 10, "imageWidth": 16, "shapes": []}),
+    );
     assert!(e.contains("imagePath"), "{e}");
     let dir = tmp.path().join("syntax");
     std::fs::create_dir_all(&dir).expect("mkdir");
@@ -305,7 +334,9 @@ fn labelme_import_errors_name_the_file_and_the_shape() {
     let e = import_cmd("labelme", &dir, &tmp.path().join("syntax-out"), None).expect_err("syntax").to_string();
     assert!(e.contains("x.json:2:"), "line and column: {e}");
     assert!(import_cmd_with_map("labelme", &dir, &tmp.path().join("o"), None, "cordon").is_err(), "bad --class-map");
-    assert!(import_cmd_with_map("coco", &dir, &tmp.path().join("o"), None, "a=trunk").expect_err("map on coco").to_string().contains("labelme"));
+    assert!(
+        import_cmd_with_map("coco", &dir, &tmp.path().join("o"), None, "a=trunk").expect_err("map on coco").to_string().contains("labelme")
+    );
 }
 
 #[test]
@@ -348,13 +379,25 @@ fn a_plain_folder_of_mixed_size_images_imports_and_exports_with_each_images_size
     for (i, (w, h)) in [(1usize, (40u32, 30u32)), (2, (50, 70))] {
         let mut a = ImageAnnotations::new(s.meta.frames[i].image.clone(), w, h);
         a.status = ImageStatus::Annotated;
-        a.instances.push(polygon_instance(1, Class::Trunk, Some(1), vec![poly(&[[2.0, 2.0], [20.0, 2.0], [20.0, 20.0], [2.0, 20.0]])], w, h));
+        a.instances.push(polygon_instance(
+            1,
+            Class::Trunk,
+            Some(1),
+            vec![poly(&[[2.0, 2.0], [20.0, 2.0], [20.0, 20.0], [2.0, 20.0]])],
+            w,
+            h,
+        ));
         s.write_annotations(i, &a).expect("write");
     }
     let coco = tmp.path().join("coco");
     export_coco(&[out.as_path()], &coco, &ExportOptions::default()).expect("coco");
     let c = json(&coco.join("annotations.json"));
-    let sizes: Vec<(u64, u64)> = c["images"].as_array().expect("images").iter().map(|i| (i["width"].as_u64().unwrap_or(0), i["height"].as_u64().unwrap_or(0))).collect();
+    let sizes: Vec<(u64, u64)> = c["images"]
+        .as_array()
+        .expect("images")
+        .iter()
+        .map(|i| (i["width"].as_u64().unwrap_or(0), i["height"].as_u64().unwrap_or(0)))
+        .collect();
     assert_eq!(sizes, [(40, 30), (50, 70)], "COCO records each image's own size");
     assert_eq!(c["annotations"][1]["area"].as_f64(), Some(324.0));
     let yolo = tmp.path().join("yolo");
@@ -368,7 +411,11 @@ fn a_plain_folder_of_mixed_size_images_imports_and_exports_with_each_images_size
         let ys: Vec<f64> = v.iter().skip(1).step_by(2).map(|y| y * h).collect();
         let (x0, x1) = (xs.iter().cloned().fold(f64::MAX, f64::min), xs.iter().cloned().fold(0.0, f64::max));
         let (y0, y1) = (ys.iter().cloned().fold(f64::MAX, f64::min), ys.iter().cloned().fold(0.0, f64::max));
-        assert!((x0 - 2.0).abs() < 1e-3 && (x1 - 20.0).abs() < 1e-3 && (y0 - 2.0).abs() < 1e-3 && (y1 - 20.0).abs() < 1e-3, "{}: {line}", p.display());
+        assert!(
+            (x0 - 2.0).abs() < 1e-3 && (x1 - 20.0).abs() < 1e-3 && (y0 - 2.0).abs() < 1e-3 && (y1 - 20.0).abs() < 1e-3,
+            "{}: {line}",
+            p.display()
+        );
     }
     assert!(validate_cmd("yolo", &yolo).is_ok());
 }
@@ -397,4 +444,67 @@ fn a_plain_image_folder_becomes_a_session_in_place() {
     std::fs::remove_file(dup.join("x/a.png")).expect("rm");
     std::fs::write(dup.join("a.json"), b"{}").expect("json");
     assert!(ksi_dataset::images::session_in_place(&dup).expect_err("labelme").to_string().contains("--format labelme"));
+}
+
+/// labelme's own loader (`LabelFile`) and rasteriser (`shapes_to_label`) on our export, when
+/// `KSI_LABELME_PYTHON` names a Python with `labelme` installed (tools/check_labelme.py).
+#[test]
+fn labelmes_own_loader_reads_the_export() {
+    let Ok(py) = std::env::var("KSI_LABELME_PYTHON") else {
+        eprintln!("skipped the labelme cross-check: set KSI_LABELME_PYTHON to a Python with `pip install labelme`");
+        return;
+    };
+    let tmp = tempfile::tempdir().expect("tmp");
+    let session = mixed_session(tmp.path());
+    let out = tmp.path().join("lm");
+    export_labelme(&[session.as_path()], &out, &ExportOptions::default()).expect("export");
+    let masks = tmp.path().join("masks");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/check_labelme.py");
+    let o = std::process::Command::new(py).arg(script).arg(&out).arg("--masks").arg(&masks).output().expect("run check_labelme.py");
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    eprintln!("{text}");
+    assert!(o.status.success() && text.contains("loaded 2/2 files"), "check_labelme.py failed:\n{text}");
+    // labelme's instance raster against ours (same instance order: first shape of each).
+    let orig = masks_of(&session);
+    for stem in ["a", "b"] {
+        let ins = image::open(masks.join(format!("hand_{stem}.png"))).expect("png").to_luma16();
+        let want = &orig[stem];
+        let mut ours = vec![0u16; ins.len()];
+        for (k, (_, _, m)) in want.iter().enumerate() {
+            for (i, v) in m.as_raw().iter().enumerate() {
+                if *v != 0 {
+                    ours[i] = k as u16 + 1;
+                }
+            }
+        }
+        for k in 1..=want.len() as u16 {
+            let (a, b): (Vec<bool>, Vec<bool>) = ours.iter().zip(ins.as_raw()).map(|(o, l)| (*o == k, *l == k)).unzip();
+            let inter = a.iter().zip(&b).filter(|(x, y)| **x && **y).count() as f64;
+            let union = a.iter().zip(&b).filter(|(x, y)| **x || **y).count() as f64;
+            let iou = inter / union.max(1.0);
+            let mask_shape = stem == "a" && matches!(k, 4 | 5); // the holed pipe and the two-part vehicle
+            eprintln!("{stem} instance {k}: IoU {iou:.3} with labelme's raster{}", if mask_shape { " (mask shape)" } else { "" });
+            if mask_shape {
+                assert!(a == b, "{stem} instance {k}: labelme's mask-shape pixels differ from ours");
+            } else {
+                // labelme's PIL fill samples pixel (c, r) at (c, r), not at its centre, and draws
+                // the outline too: its polygons are shifted by up to half a pixel and about a
+                // pixel larger. Nearly all of our pixels are this instance's (or a later one's), and
+                // nearly all of labelme's lie within 2 px of ours (a sharp tip may reach further).
+                let lost = ours.iter().zip(ins.as_raw()).filter(|(o, l)| **o == k && **l < k).count();
+                let area = a.iter().filter(|x| **x).count();
+                let own = &want[k as usize - 1].2;
+                let (w, h) = (own.width() as i64, own.height() as i64);
+                let far = (0..w * h)
+                    .filter(|&i| b[i as usize])
+                    .filter(|&i| !(-2..=2).any(|dy| (-2..=2).any(|dx| own.get(i % w + dx, i / w + dy))))
+                    .count();
+                eprintln!("  {lost} of our {area} pixels are not labelme's; {far} of labelme's are more than 2 px from ours");
+                assert!(
+                    lost * 20 <= area && far * 20 <= area,
+                    "{stem} instance {k}: {lost} of our {area} pixels not labelme's, {far} beyond 2 px"
+                );
+            }
+        }
+    }
 }

@@ -341,10 +341,10 @@ pub fn recover(session: &Session, frame: usize) -> Option<ImageAnnotations> {
 /// Like [`recover`], also telling which file was taken.
 pub fn recover_with_source(session: &Session, frame: usize) -> Option<(ImageAnnotations, RecoverySource)> {
     let paths = AutosavePaths::for_frame(session, frame);
-    let cam = session.camera();
+    let size = session.frame_size(frame);
     let load = |p: &Path| -> Option<(ImageAnnotations, SystemTime)> {
         let a = ImageAnnotations::read(p).ok()?;
-        if (a.width, a.height) != (cam.width, cam.height) {
+        if (a.width, a.height) != size {
             return None;
         }
         let t = std::fs::metadata(p).and_then(|m| m.modified()).unwrap_or(SystemTime::UNIX_EPOCH);

@@ -64,8 +64,8 @@ pub fn set_frame_status(session: &Session, i: usize, status: ImageStatus) -> Res
     let mut a = match session.read_annotations(i)? {
         Some(a) => a,
         None => {
-            let c = session.camera();
-            ImageAnnotations::new(session.meta.frames[i].image.clone(), c.width, c.height)
+            let (w, h) = session.frame_size(i);
+            ImageAnnotations::new(session.meta.frames[i].image.clone(), w, h)
         }
     };
     if a.status != status || !Path::new(&session.annotation_path(i)).exists() {

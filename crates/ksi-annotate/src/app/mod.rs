@@ -174,9 +174,15 @@ pub fn find_sessions(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut out: Vec<PathBuf> =
         rd.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.join(ksi_core::session::SESSION_FILE).is_file()).collect();
     out.sort();
+    if out.is_empty() && ksi_dataset::images::has_images(path) {
+        // A plain image folder: it becomes a session in place (session.json + annotations/).
+        let s = ksi_dataset::images::session_in_place(path)?;
+        eprintln!("{}: a plain image folder; wrote session.json for its {} images", path.display(), s.len());
+        return Ok(vec![path.to_path_buf()]);
+    }
     if out.is_empty() {
         bail!(
-            "{}: no session.json here or in its sub-folders (make one with `ksi sim --quick --out DIR` or `ksi data import`)",
+            "{}: no session.json or images here, nor sessions in its sub-folders (make one with `ksi sim --quick --out DIR` or `ksi data import`)",
             path.display()
         );
     }

@@ -369,12 +369,12 @@ impl AnnotatorApp {
 /// cannot be read (the edits then go to the journal only, and the journal's content, if any, is
 /// what is shown).
 pub(super) fn load_annotations(session: &Session, frame: usize) -> (ImageAnnotations, Option<String>, Option<String>) {
-    let cam = session.camera();
-    let empty = || ImageAnnotations::new(session.meta.frames[frame].image.clone(), cam.width, cam.height);
+    let size = session.frame_size(frame);
+    let empty = || ImageAnnotations::new(session.meta.frames[frame].image.clone(), size.0, size.1);
     let path = session.annotation_path(frame);
     let unreadable = path.exists().then(|| session.read_annotations(frame)).and_then(|r| match r {
         Err(e) => Some(e.to_string()),
-        Ok(Some(a)) if (a.width, a.height) != (cam.width, cam.height) => Some(format!("{}: size differs from the camera", path.display())),
+        Ok(Some(a)) if (a.width, a.height) != size => Some(format!("{}: size differs from the frame's image", path.display())),
         Ok(_) => None,
     });
     let unreadable = unreadable

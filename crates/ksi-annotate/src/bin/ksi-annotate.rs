@@ -10,7 +10,8 @@ use clap::Parser;
 #[derive(Parser)]
 #[command(name = "ksi-annotate", version)]
 struct Args {
-    /// Session folder (with session.json) or a folder of sessions.
+    /// Session folder (with session.json), a folder of sessions, or a plain folder of PNG/JPEG
+    /// images (of any sizes), which becomes a session in place (session.json + annotations/).
     path: Option<PathBuf>,
     /// YOLO-seg ONNX model for "Pre-label" (Ctrl+M); its `names` must be the suite's classes
     /// or be mapped with --class-map.

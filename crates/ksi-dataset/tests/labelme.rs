@@ -123,7 +123,7 @@ fn labelme_round_trip_is_pixel_exact_and_keeps_each_frames_size() {
     let tmp = tempfile::tempdir().expect("tmp");
     let session = mixed_session(tmp.path());
     let out = tmp.path().join("lm");
-    let summary = export_cmd("labelme", &[session.clone()], &out, &ExportOptions::default(), None).expect("export");
+    let summary = export_cmd("labelme", std::slice::from_ref(&session), &out, &ExportOptions::default(), None).expect("export");
     assert!(summary.contains("labelme export"), "{summary}");
 
     // Files as labelme writes them: JSON beside its image, relative imagePath, no imageData.
@@ -346,7 +346,8 @@ fn labelme_export_refuses_a_non_empty_out_and_overwrites_atomically() {
     let out = tmp.path().join("lm");
     std::fs::create_dir_all(&out).expect("mkdir");
     std::fs::write(out.join("old.txt"), b"x").expect("write");
-    let e = export_cmd("labelme", &[session.clone()], &out, &ExportOptions::default(), None).expect_err("non-empty").to_string();
+    let e =
+        export_cmd("labelme", std::slice::from_ref(&session), &out, &ExportOptions::default(), None).expect_err("non-empty").to_string();
     assert!(e.contains("--overwrite"), "{e}");
     let opts = ExportOptions { overwrite: true, link: LinkMode::Hard, ..ExportOptions::default() };
     export_cmd("labelme", &[session], &out, &opts, None).expect("overwrite");

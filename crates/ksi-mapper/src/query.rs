@@ -17,9 +17,11 @@
 //! [`QueryOptions::place_radius_m`] from it. When `second >= ambiguity_ratio * best` the query is
 //! `ambiguous`: no pose, both hypotheses in the log (a robot must not act on either). When the
 //! top-k images form one place, the best-ranked place beyond it further down the ranking (to
-//! 3 x top-k, at most as many images) is solved too, so a lone place always has a rival: on the
-//! periodic rows retrieval often returns only the wrong repeat, and its 12-20 inliers then went
-//! unchallenged.
+//! 3 x top-k, at most as many images) is solved too: on the periodic rows retrieval often
+//! returns only the wrong repeat, and its 12-20 inliers then went unchallenged. A rival whose
+//! PnP fell short of the inlier minimum still counts with its RANSAC support. (Also solving the
+//! place the map finds most like the lone one by layout changed nothing on seed 23, and was
+//! left out.)
 //!
 //! The pose prior `gps` is synthetic: the GT camera centre plus isotropic horizontal Gaussian
 //! noise of `sigma` metres (seeded), standing in for a GNSS fix.
@@ -689,10 +691,8 @@ impl<'a> Localiser<'a> {
         stages.retrieval = lap();
         // One PnP per place: correspondences of a place's images only; a lone place gets a rival.
         let mut places = self.places(retrieved);
-        if let [only] = places.as_slice()
-            && let Some(rival) = self.rival_place(only, &ranked[retrieved.len()..])
-        {
-            places.push(rival);
+        if let [only] = places.as_slice() {
+            places.extend(self.rival_place(only, &ranked[retrieved.len()..]));
         }
         let mut tried = Vec::with_capacity(places.len());
         for place in &places {
@@ -736,26 +736,37 @@ impl<'a> Localiser<'a> {
             .collect();
         let Some(&(_, corr, pixels, best)) = solved.first() else {
             // No place gave a pose: the reason of the place with the most correspondences.
-            r.reason = tried.iter().max_by_key(|t| t.1.len()).and_then(|t| t.3.as_ref().err().cloned());
+            r.reason = tried.iter().max_by_key(|t| t.1.len()).and_then(|t| t.3.as_ref().err().map(|e| e.0.clone()));
             return Ok(r);
         };
         let centre = |p: &Pose| Point3::from(p.translation.vector);
         let c0 = centre(&best.world_from_camera);
-        let second = solved.iter().skip(1).find(|s| (centre(&s.3.world_from_camera) - c0).norm() > self.opts.place_radius_m).map(|s| s.3);
+        let at = |p: &Pose| format!("({:.1}, {:.1})", p.translation.vector.x, p.translation.vector.y);
+        // The best distinct rival: a solved pose beyond the place radius, or a place whose PnP
+        // fell short of the inlier minimum (its RANSAC support still counts: 12 inliers against
+        // a rival's 10 is no certainty).
+        let solved_rival = solved
+            .iter()
+            .skip(1)
+            .find(|s| (centre(&s.3.world_from_camera) - c0).norm() > self.opts.place_radius_m)
+            .map(|s| (s.3.num_inliers, at(&s.3.world_from_camera)));
+        let failed_rival = tried
+            .iter()
+            .filter_map(|(place, _, _, p)| p.as_ref().err().map(|e| (e.1, place)))
+            .max_by_key(|(n, _)| *n)
+            .map(|(n, place)| (n, format!("the place of {}", place.first().map_or("?", |&k| self.map.images[k].name.as_str()))));
+        let second = match (solved_rival, failed_rival) {
+            (Some(a), Some(b)) => Some(if b.0 > a.0 { b } else { a }),
+            (a, b) => a.or(b),
+        };
         r.inliers = best.num_inliers;
-        r.confidence = Some(1.0 - second.map_or(0, |s| s.num_inliers) as f64 / best.num_inliers.max(1) as f64);
-        if let Some(s2) = second
-            && s2.num_inliers as f64 >= self.opts.ambiguity_ratio * best.num_inliers as f64
+        r.confidence = Some(1.0 - second.as_ref().map_or(0, |s| s.0) as f64 / best.num_inliers.max(1) as f64);
+        if let Some((n2, where2)) = &second
+            && *n2 as f64 >= self.opts.ambiguity_ratio * best.num_inliers as f64
         {
             r.status = QueryStatus::Ambiguous;
-            let at = |p: &Pose| format!("({:.1}, {:.1})", p.translation.vector.x, p.translation.vector.y);
-            r.reason = Some(format!(
-                "two places fit: {} inliers at {}, {} inliers at {}",
-                best.num_inliers,
-                at(&best.world_from_camera),
-                s2.num_inliers,
-                at(&s2.world_from_camera)
-            ));
+            r.reason =
+                Some(format!("two places fit: {} inliers at {}, {n2} inliers at {where2}", best.num_inliers, at(&best.world_from_camera)));
             return Ok(r);
         }
         r.status = QueryStatus::Localised;
@@ -853,12 +864,20 @@ impl<'a> Localiser<'a> {
 
     /// PnP RANSAC on the correspondences (`pixels` are their query pixels); the error says why
     /// there is no pose.
-    fn solve(&self, corr: &[Correspondence], pixels: &[Point2<f64>]) -> std::result::Result<ksi_geom::PnpResult, String> {
+    /// PnP on a place's correspondences; the error carries the reason and the best RANSAC
+    /// support found (0 unless PnP fell short of its inlier minimum).
+    fn solve(&self, corr: &[Correspondence], pixels: &[Point2<f64>]) -> std::result::Result<ksi_geom::PnpResult, (String, usize)> {
         if corr.len() < 4 {
-            return Err(format!("{} 2D-3D correspondences, PnP needs at least 4", corr.len()));
+            return Err((format!("{} 2D-3D correspondences, PnP needs at least 4", corr.len()), 0));
         }
         let world_pts: Vec<Point3<f64>> = corr.iter().map(|c| self.map.points[c.point]).collect();
-        pnp_ransac(&self.camera, &world_pts, pixels, &self.opts.pnp).map_err(|e| format!("PnP: {e}"))
+        pnp_ransac(&self.camera, &world_pts, pixels, &self.opts.pnp).map_err(|e| {
+            let support = match e {
+                ksi_geom::GeomError::TooFewInliers { got, .. } => got,
+                _ => 0,
+            };
+            (format!("PnP: {e}"), support)
+        })
     }
 }
 

@@ -60,7 +60,8 @@ fn map_points_match_the_world_geometry_and_their_trunks() {
     errors.sort_by(|a, b| a.total_cmp(b));
     relative.sort_by(|a, b| a.total_cmp(b));
     let median = errors[errors.len() / 2];
-    assert!(errors.len() >= 300, "{} points with depth", errors.len());
+    // (300 before the ground filter; it now drops the points triangulated under the ground.)
+    assert!(errors.len() >= 250, "{} points with depth", errors.len());
     // At 320x180 (fx = 176 px) and forward motion, depth from a 1.5 deg ray angle with 0.3 px
     // reprojection noise is uncertain by about 0.3 / 176 / 0.026 = 6.5 % of the depth, so the
     // 3 cm absolute median first asked for is out of reach for points a few metres away
@@ -380,7 +381,15 @@ fn a_query_on_a_periodic_row_is_ambiguous_not_a_confident_wrong_pose() {
     let single = ksi_mapper::localise_session(&sessions[0], &map, &AnnotationMasks, &opts).expect("single map");
     let localised: Vec<_> = single.iter().filter(|r| r.status == QueryStatus::Localised).collect();
     assert!(localised.len() >= 10, "{:?}", single.iter().map(|r| &r.reason).collect::<Vec<_>>());
-    assert!(localised.iter().all(|r| r.confidence == Some(1.0) && r.hypotheses.len() == 1), "one place, full confidence");
+    // One place: a lone retrieved place is tested against a rival further down the ranking,
+    // which finds no competing pose here.
+    assert!(single.iter().all(|r| r.status != QueryStatus::Ambiguous), "{:?}", single.iter().map(|r| &r.reason).collect::<Vec<_>>());
+    for r in &localised {
+        let c = gt[r.frame].world_from_camera.translation.vector;
+        let p = r.world_from_camera.expect("pose").translation.vector;
+        assert!((p - c).norm() < 0.5, "frame {}: {:?}", r.frame, r.hypotheses);
+        assert!(r.confidence.is_some_and(|c| c > 0.5), "frame {}: confidence {:?}, {:?}", r.frame, r.confidence, r.hypotheses);
+    }
     let periodic = ksi_mapper::localise_session(&sessions[0], &twin, &AnnotationMasks, &opts).expect("periodic map");
     let mut ambiguous = 0;
     for r in &periodic {

@@ -179,7 +179,7 @@ pub fn triangulate_track(views: &[View<'_>], opts: &TriangulationOptions) -> Res
     }
     let idx: Vec<usize> = (0..prep.len()).filter(|&k| mask[k]).collect();
     let depth_std = relative_depth_std(&prep, &idx, origin, &x);
-    if !(depth_std <= opts.max_depth_std) {
+    if depth_std.is_nan() || depth_std > opts.max_depth_std {
         return Err(GeomError::UncertainDepth { depth_std, max_depth_std: opts.max_depth_std });
     }
     let world = Point3::from(x + origin);

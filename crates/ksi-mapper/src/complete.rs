@@ -71,7 +71,7 @@ impl Grid {
 
     fn cell_of(p: &Point2<f64>, cell: f64, cols: usize, rows: usize) -> Option<(usize, usize)> {
         let (cx, cy) = ((p.x / cell).floor(), (p.y / cell).floor());
-        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < cols && (cy as usize) < rows).then(|| (cx as usize, cy as usize))
+        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < cols && (cy as usize) < rows).then_some((cx as usize, cy as usize))
     }
 
     /// Keypoints within `r` of `p` (`r` at most the cell size).
@@ -211,14 +211,14 @@ mod tests {
             .collect();
         let track = vec![Observation { image: ImageId(0), keypoint: 0 }, Observation { image: ImageId(1), keypoint: 0 }];
         let opts = CompletionOptions::default();
-        let done = complete_tracks(&[track.clone()], &[Some(truth)], &cam, &images, &neighbours, 0.5, &opts);
+        let done = complete_tracks(std::slice::from_ref(&track), &[Some(truth)], &cam, &images, &neighbours, 0.5, &opts);
         assert_eq!(done[0].len(), 3, "{:?}", done[0]);
         assert!(done[0].contains(&Observation { image: ImageId(2), keypoint: 0 }));
         // The same track at a wrong depth projects elsewhere in image 2: nothing is added.
-        let wrongly = complete_tracks(&[track.clone()], &[Some(wrong)], &cam, &images, &neighbours, 0.5, &opts);
+        let wrongly = complete_tracks(std::slice::from_ref(&track), &[Some(wrong)], &cam, &images, &neighbours, 0.5, &opts);
         assert_eq!(wrongly[0], track);
         // A dissimilar descriptor at the right place is not taken either.
-        let strict = complete_tracks(&[track.clone()], &[Some(truth)], &cam, &images, &neighbours, 0.05, &opts);
+        let strict = complete_tracks(std::slice::from_ref(&track), &[Some(truth)], &cam, &images, &neighbours, 0.05, &opts);
         assert_eq!(strict[0], track);
         // A keypoint already in another track is never taken.
         let other = vec![Observation { image: ImageId(2), keypoint: 0 }, Observation { image: ImageId(1), keypoint: 0 }];

@@ -19,7 +19,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Build a map from a session with known poses (poses.tum) and instance masks (annotations).
-    Build(ksi_cli::mapper_cmd::BuildArgs),
+    Build(Box<ksi_cli::mapper_cmd::BuildArgs>),
     /// Counts, metadata, build state and instances per class.
     Info {
         /// Map file.

@@ -363,14 +363,7 @@ pub fn triangulate(db: &mut MapDb, camera: &Camera, so: &TriangulateStageOptions
         .par_iter()
         .map(|track| {
             pb.inc(1);
-            let views: Option<Vec<View<'_>>> = track
-                .iter()
-                .map(|o| {
-                    let im = images.get(&o.image)?;
-                    Some(View { camera, world_from_camera: im.pose, pixel: *im.pixels.get(o.keypoint as usize)? })
-                })
-                .collect();
-            let tri = triangulate_track(&views.ok_or("other")?, opts).map_err(|e| rejection_reason(&e))?;
+            let tri = triangulate_track(&views_of(track, &images, camera).ok_or("other")?, opts).map_err(|e| rejection_reason(&e))?;
             if ground.is_some_and(|(g, tol)| g.is_below(&tri.point, tol)) {
                 return Err("below the ground");
             }
@@ -417,6 +410,17 @@ pub fn triangulate(db: &mut MapDb, camera: &Camera, so: &TriangulateStageOptions
     Ok(summary)
 }
 
+/// The views of a track (`None` if an observation names no image or keypoint of the map).
+fn views_of<'a>(track: &[Observation], images: &HashMap<ImageId, Posed>, camera: &'a Camera) -> Option<Vec<View<'a>>> {
+    track
+        .iter()
+        .map(|o| {
+            let im = images.get(&o.image)?;
+            Some(View { camera, world_from_camera: im.pose, pixel: *im.pixels.get(o.keypoint as usize)? })
+        })
+        .collect()
+}
+
 /// The tracks completed by projection search ([`crate::complete`]), from a first two-view
 /// triangulation of each.
 fn complete(
@@ -443,19 +447,8 @@ fn complete(
         neighbours.entry(b).or_default().push(a);
     }
     let first = TriangulationOptions { min_views: 2, max_depth_std: f64::INFINITY, ..*opts };
-    let points: Vec<Option<nalgebra::Point3<f64>>> = tracks
-        .par_iter()
-        .map(|track| {
-            let views: Option<Vec<View<'_>>> = track
-                .iter()
-                .map(|o| {
-                    let im = images.get(&o.image)?;
-                    Some(View { camera, world_from_camera: im.pose, pixel: *im.pixels.get(o.keypoint as usize)? })
-                })
-                .collect();
-            triangulate_track(&views?, &first).ok().map(|t| t.point)
-        })
-        .collect();
+    let points: Vec<Option<nalgebra::Point3<f64>>> =
+        tracks.par_iter().map(|track| triangulate_track(&views_of(track, images, camera)?, &first).ok().map(|t| t.point)).collect();
     let cimages: HashMap<ImageId, crate::complete::CompletionImage<'_>> = images
         .iter()
         .filter_map(|(id, im)| {

@@ -77,9 +77,23 @@ fn sim_mcap_ingests_back_to_an_equivalent_session() {
     let (pa, pb) = (a.read_poses().expect("a").expect("a"), b.read_poses().expect("b").expect("b"));
     for i in 0..a.len() {
         assert_eq!(a.read_image(i).expect("a").into_raw(), b.read_image(i).expect("b").into_raw(), "frame {i} pixels");
+        // The recording carries the robot's RTK-GNSS/INS pose (a few cm of noise), not GT.
         let d = (pa[i].world_from_camera.translation.vector - pb[i].world_from_camera.translation.vector).norm();
-        assert!(d < 1e-6, "frame {i} pose differs by {d}");
+        assert!(d > 1e-6 && d < 0.2, "frame {i}: the recording's pose is {d} m from GT");
         assert_eq!(a.read_depth(i).expect("a"), b.read_depth(i).expect("b"), "frame {i} depth");
+    }
+    // Wheel odometry and GNSS come back as odometry.tum and gnss.csv (via the recording's datum).
+    let (oa, ob) = (a.read_odometry().expect("a").expect("a odo"), b.read_odometry().expect("b").expect("b odo"));
+    for (x, y) in oa.iter().zip(&ob) {
+        let d = (x.world_from_camera.translation.vector - y.world_from_camera.translation.vector).norm();
+        assert!(d < 1e-6 && x.world_from_camera.rotation.angle_to(&y.world_from_camera.rotation) < 1e-6, "odometry off by {d}");
+    }
+    let (ga, gb) = (a.read_gnss().expect("a").expect("a gnss"), b.read_gnss().expect("b").expect("b gnss"));
+    assert_eq!(ga.len(), gb.len());
+    for (x, y) in ga.iter().zip(&gb) {
+        assert!((x.timestamp - y.timestamp).abs() < 1e-6);
+        let d = ((x.xyz[0] - y.xyz[0]).powi(2) + (x.xyz[1] - y.xyz[1]).powi(2) + (x.xyz[2] - y.xyz[2]).powi(2)).sqrt();
+        assert!(d < 1e-3 && (x.sigma_m - y.sigma_m).abs() < 1e-3, "fix at {} off by {d} m", x.timestamp);
     }
 }
 

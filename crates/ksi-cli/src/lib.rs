@@ -10,6 +10,7 @@ pub mod encoder_cmd;
 pub mod eval_pairing;
 pub mod ksi_bench;
 pub mod mapper_cmd;
+pub mod pipeline;
 pub mod pose_cmd;
 pub mod segment;
 pub mod sheet;

@@ -9,6 +9,7 @@
 //! - Relative pose ([`pose`]), embedding stability ([`embedding_stability`]).
 //! - Label propagation scored against GT ([`propagation`], `ksi data propagate`).
 //! - Map points scored against GT depth per class ([`map`], `ksi eval map`).
+//! - A segmentation model's mask AP per class against GT masks ([`masks`], `ksi eval masks`).
 //! - Localisation scored against GT ([`loc`]), the world description ([`world`]), the HTML
 //!   report ([`html`]) and the figures ([`plot`], plotters).
 //!
@@ -41,6 +42,7 @@ mod config;
 pub mod html;
 pub mod loc;
 pub mod map;
+pub mod masks;
 pub mod pairing;
 pub mod plot;
 pub mod pose;

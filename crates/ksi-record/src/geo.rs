@@ -41,6 +41,24 @@ fn ecef(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Vector3<f64> {
 }
 
 impl GeoOrigin {
+    /// Parses `lat,lon` or `lat,lon,alt` (degrees, degrees, metres; altitude 0 when left out).
+    pub fn parse(s: &str) -> crate::Result<Self> {
+        let err = |m: String| crate::RecordError::Options { path: "--datum".into(), option: "datum".into(), message: m };
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().map_err(|_| err(format!("`{x}` in `{s}` is not a number"))))
+            .collect::<crate::Result<_>>()?;
+        let (lat_deg, lon_deg, alt_m) = match v[..] {
+            [a, b] => (a, b, 0.0),
+            [a, b, c] => (a, b, c),
+            _ => return Err(err(format!("`{s}`: expected lat,lon or lat,lon,alt"))),
+        };
+        if !(lat_deg.abs() <= 90.0 && lon_deg.abs() <= 180.0 && alt_m.is_finite()) {
+            return Err(err(format!("`{s}` is not a WGS84 position")));
+        }
+        Ok(Self { lat_deg, lon_deg, alt_m })
+    }
+
     /// Rows are the east, north and up unit vectors in ECEF: maps ECEF offsets to ENU.
     fn enu_from_ecef(&self) -> Matrix3<f64> {
         let (lat, lon) = (self.lat_deg.to_radians(), self.lon_deg.to_radians());

@@ -93,6 +93,21 @@ impl McapFile {
         mcap::MessageStream::new(&self.bytes).map_err(|e| RecordError::mcap(&self.path, "reading the header (is this an MCAP file?)", e))
     }
 
+    /// The key/value pairs of the metadata record named `name`, if the summary indexes one.
+    pub fn metadata(&self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
+        let Some(summary) =
+            mcap::Summary::read(&self.bytes).map_err(|e| RecordError::mcap(&self.path, "reading the summary section", e))?
+        else {
+            return Ok(None);
+        };
+        let Some(index) = summary.metadata_indexes.iter().find(|m| m.name == name) else {
+            return Ok(None);
+        };
+        let m =
+            mcap::read::metadata(&self.bytes, index).map_err(|e| RecordError::mcap(&self.path, format!("reading metadata `{name}`"), e))?;
+        Ok(Some(m.metadata))
+    }
+
     /// Scans every message and tallies channels, counts and times.
     pub fn summarize(&self) -> Result<McapSummary> {
         // Keyed by channel id so that two channels with one topic stay distinct.

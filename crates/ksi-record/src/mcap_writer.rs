@@ -9,13 +9,22 @@
 //! | `/camera/color/image_raw` or `.../compressed` | `sensor_msgs/Image` rgb8 or `CompressedImage` jpeg | 1 |
 //! | `/camera/color/camera_info` | `sensor_msgs/CameraInfo` (plumb_bob, R = I) | 1 |
 //! | `/camera/depth/image_raw` | `sensor_msgs/Image` 16UC1, millimetres (only with depth) | 1 |
-//! | `/odometry/gt` | `nav_msgs/Odometry` map -> base_link | 1 |
-//! | `/gps/fix` | `sensor_msgs/NavSatFix` of base_link | 1 |
+//! | `/odometry/gt` ([`McapOptions::pose_topic`]) | `nav_msgs/Odometry` map -> base_link | 1 |
+//! | `/odom` (with [`McapOptions::wheel_odometry`]) | `nav_msgs/Odometry` odom -> base_link | 1 |
+//! | `/gps/fix` | `sensor_msgs/NavSatFix` of base_link (or the antenna) | 1, or 0 in a dropout |
 //! | `/tf` | `tf2_msgs/TFMessage` map -> base_link | 1 |
 //! | `/tf_static` | `tf2_msgs/TFMessage` base_link -> camera optical frame | once, at the first frame |
 //!
 //! The world frame is taken as the `map` frame and as local ENU (x east, y north, z up) around
-//! [`GeoOrigin`]. The file is written to a hidden temporary sibling and renamed into place by
+//! [`GeoOrigin`]; the origin is also written as an MCAP metadata record named [`DATUM_METADATA`]
+//! (`lat_deg`, `lon_deg`, `alt_m`), which the ingest uses to put the GNSS fixes into the map
+//! frame.
+//!
+//! [`SessionMcapWriter::write_frame`] writes the given pose on the pose topic and a fix at it
+//! (what a ground-truth recording has). A robot-like recording ([`SessionMcapWriter::write_robot_frame`])
+//! carries what a robot's sensors report instead: the pose topic named like the robot's fused
+//! RTK-GNSS/INS pose (`/odometry/gps`, as in the BLT recordings), drifting wheel odometry on
+//! `/odom`, and consumer-grade GNSS fixes with their own noise and dropouts ([`RobotReadings`]). The file is written to a hidden temporary sibling and renamed into place by
 //! [`SessionMcapWriter::finish`]; a writer dropped without `finish` deletes its temporary file,
 //! so `path` never holds a half-written recording.
 
@@ -44,6 +53,10 @@ pub mod topics {
     pub const DEPTH_RAW: &str = "/camera/depth/image_raw";
     /// Ground-truth odometry of base_link in map (`nav_msgs/Odometry`).
     pub const ODOMETRY_GT: &str = "/odometry/gt";
+    /// A robot's fused RTK-GNSS/INS pose of base_link in map (`nav_msgs/Odometry`; the BLT name).
+    pub const ODOMETRY_FUSED: &str = "/odometry/gps";
+    /// Wheel odometry of base_link in the odom frame (`nav_msgs/Odometry`; drifts).
+    pub const WHEEL_ODOMETRY: &str = "/odom";
     /// GNSS fix of base_link (`sensor_msgs/NavSatFix`).
     pub const GPS_FIX: &str = "/gps/fix";
     /// Dynamic transforms (`tf2_msgs/TFMessage`).
@@ -109,8 +122,35 @@ pub struct McapOptions {
     pub frame_ids: FrameIds,
     /// Chunk compression.
     pub compression: Compression,
-    /// Standard deviation (m) written in the NavSatFix covariance (diagonal, type KNOWN).
+    /// Standard deviation (m) written in the NavSatFix covariance (diagonal, type KNOWN) by
+    /// [`SessionMcapWriter::write_frame`] (robot frames carry their own).
     pub gps_sigma_m: f64,
+    /// Topic of the map -> base_link pose ([`topics::ODOMETRY_GT`] by default).
+    pub pose_topic: String,
+    /// Also write wheel odometry on [`topics::WHEEL_ODOMETRY`]; every frame must then be written
+    /// with [`SessionMcapWriter::write_robot_frame`].
+    pub wheel_odometry: bool,
+}
+
+/// Name of the MCAP metadata record that holds the geodetic origin of the map frame.
+pub const DATUM_METADATA: &str = "ksi.datum";
+
+/// One GNSS fix as a receiver reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssReading {
+    /// Antenna position in the world (map, local ENU) frame, metres.
+    pub world_xyz: [f64; 3],
+    /// Horizontal standard deviation the receiver claims, metres (vertical: twice that).
+    pub sigma_m: f64,
+}
+
+/// What a robot's own sensors report at one frame, beside the image and the fused pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotReadings {
+    /// Wheel odometry: the camera optical frame -> odom (drifts; only relative motion is right).
+    pub odom_from_camera: Pose,
+    /// The GNSS fix at this frame, `None` in a dropout (no message is written).
+    pub gnss: Option<GnssReading>,
 }
 
 impl Default for McapOptions {
@@ -125,6 +165,8 @@ impl Default for McapOptions {
             frame_ids: FrameIds::default(),
             compression: Compression::Zstd,
             gps_sigma_m: 0.02,
+            pose_topic: topics::ODOMETRY_GT.into(),
+            wheel_odometry: false,
         }
     }
 }
@@ -154,6 +196,7 @@ struct Channels {
     info: u16,
     depth: Option<u16>,
     odom: u16,
+    wheel: Option<u16>,
     gps: u16,
     tf: u16,
     tf_static: u16,
@@ -186,6 +229,9 @@ impl SessionMcapWriter {
             && !(1..=100).contains(&quality)
         {
             return Err(opt_err("image_format", format!("JPEG quality {quality} is not in 1..=100")));
+        }
+        if opts.pose_topic.is_empty() || opts.pose_topic == topics::WHEEL_ODOMETRY || opts.pose_topic == topics::GPS_FIX {
+            return Err(opt_err("pose_topic", format!("`{}` is empty or taken by another stream", opts.pose_topic)));
         }
         if !(opts.gps_sigma_m.is_finite() && opts.gps_sigma_m >= 0.0) {
             return Err(opt_err("gps_sigma_m", format!("{} is not a finite non-negative number", opts.gps_sigma_m)));
@@ -226,12 +272,22 @@ impl SessionMcapWriter {
             };
             let info = add(topics::COLOR_INFO, schema::<ros::CameraInfo>(), none())?;
             let depth = if opts.with_depth { Some(add(topics::DEPTH_RAW, schema::<ros::Image>(), none())?) } else { None };
-            let odom = add(topics::ODOMETRY_GT, schema::<ros::Odometry>(), none())?;
+            let odom = add(&opts.pose_topic, schema::<ros::Odometry>(), none())?;
+            let wheel = if opts.wheel_odometry { Some(add(topics::WHEEL_ODOMETRY, schema::<ros::Odometry>(), none())?) } else { None };
             let gps = add(topics::GPS_FIX, schema::<ros::NavSatFix>(), none())?;
             let tf = add(topics::TF, schema::<ros::TfMessage>(), none())?;
             let latched = BTreeMap::from([("offered_qos_profiles".to_string(), TF_STATIC_QOS.to_string())]);
             let tf_static = add(topics::TF_STATIC, schema::<ros::TfMessage>(), latched)?;
-            Ok((w, Channels { color, info, depth, odom, gps, tf, tf_static }))
+            let datum = mcap::records::Metadata {
+                name: DATUM_METADATA.into(),
+                metadata: BTreeMap::from([
+                    ("lat_deg".to_string(), format!("{:.10}", g.lat_deg)),
+                    ("lon_deg".to_string(), format!("{:.10}", g.lon_deg)),
+                    ("alt_m".to_string(), format!("{:.4}", g.alt_m)),
+                ]),
+            };
+            w.write_metadata(&datum).map_err(|e| ("writing the datum metadata".to_string(), e))?;
+            Ok((w, Channels { color, info, depth, odom, wheel, gps, tf, tf_static }))
         })();
         match setup {
             Ok((writer, channels)) => Ok(Self {
@@ -257,8 +313,18 @@ impl SessionMcapWriter {
         self.frames
     }
 
-    /// Appends one frame: colour, camera info, optional depth, odometry, GPS and tf.
+    /// Appends one frame: colour, camera info, optional depth, the pose, a GPS fix at it, and tf.
     pub fn write_frame(&mut self, f: &RecordedFrame) -> Result<()> {
+        self.write_any_frame(f, None)
+    }
+
+    /// Appends one frame of a robot-like recording: as [`Self::write_frame`], but the GNSS fix
+    /// (or its absence) and the wheel odometry come from `robot`, not from the pose.
+    pub fn write_robot_frame(&mut self, f: &RecordedFrame, robot: &RobotReadings) -> Result<()> {
+        self.write_any_frame(f, Some(robot))
+    }
+
+    fn write_any_frame(&mut self, f: &RecordedFrame, robot: Option<&RobotReadings>) -> Result<()> {
         let index = self.frames;
         let frame_err = |message: String| RecordError::Frame { path: self.path.clone(), index, message };
         if (f.width, f.height) != (self.camera.width, self.camera.height) {
@@ -281,6 +347,20 @@ impl SessionMcapWriter {
             (true, Some(d)) => Some(d),
             (false, _) => None,
         };
+        if self.channels.wheel.is_some() && robot.is_none() {
+            return Err(frame_err("wheel_odometry is set: frames must be written with write_robot_frame".into()));
+        }
+        if let Some(r) = robot {
+            let o = &r.odom_from_camera;
+            if !o.translation.vector.iter().chain(o.rotation.coords.iter()).all(|v| v.is_finite()) {
+                return Err(frame_err("odom_from_camera is not finite".into()));
+            }
+            if let Some(g) = &r.gnss
+                && !(g.world_xyz.iter().all(|v| v.is_finite()) && g.sigma_m.is_finite() && g.sigma_m > 0.0)
+            {
+                return Err(frame_err(format!("GNSS reading {g:?} is not finite or its sigma is not positive")));
+            }
+        }
         let stamp = ros::Time::from_nanos(f.stamp_ns)
             .ok_or_else(|| frame_err(format!("stamp_ns {} does not fit ROS Time (int32 seconds)", f.stamp_ns)))?;
         let world_from_base = f.world_from_camera * self.opts.base_from_camera.inverse();
@@ -360,18 +440,36 @@ impl SessionMcapWriter {
         };
         self.put(self.channels.odom, f.stamp_ns, &odom)?;
 
-        let (latitude, longitude, altitude) = self.opts.geo_origin.enu_to_geodetic(&t);
-        let var = self.opts.gps_sigma_m * self.opts.gps_sigma_m;
-        let fix = ros::NavSatFix {
-            header: header(&ids.base_link),
-            status: ros::NavSatStatus { status: ros::NavSatStatus::STATUS_FIX, service: ros::NavSatStatus::SERVICE_GPS },
-            latitude,
-            longitude,
-            altitude,
-            position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
-            position_covariance_type: ros::NavSatFix::COVARIANCE_TYPE_KNOWN,
+        if let (Some(channel), Some(r)) = (self.channels.wheel, robot) {
+            let odom_from_base = r.odom_from_camera * self.opts.base_from_camera.inverse();
+            let wheel = ros::Odometry {
+                header: header("odom"),
+                child_frame_id: ids.base_link.clone(),
+                pose: ros::PoseWithCovariance { pose: ros::Pose::from_isometry(&odom_from_base), covariance: [0.0; 36] },
+                twist: ros::TwistWithCovariance::default(),
+            };
+            self.put(channel, f.stamp_ns, &wheel)?;
+        }
+
+        // A ground-truth frame has its fix at the pose; a robot frame has its receiver's, or none.
+        let fix = match robot {
+            None => Some((t, self.opts.gps_sigma_m, ids.base_link.clone())),
+            Some(r) => r.gnss.map(|g| (NaVector3::from(g.world_xyz), g.sigma_m, "gps_antenna".to_string())),
         };
-        self.put(self.channels.gps, f.stamp_ns, &fix)?;
+        if let Some((xyz, sigma, frame)) = fix {
+            let (latitude, longitude, altitude) = self.opts.geo_origin.enu_to_geodetic(&xyz);
+            let (var, var_z) = (sigma * sigma, 4.0 * sigma * sigma);
+            let fix = ros::NavSatFix {
+                header: header(&frame),
+                status: ros::NavSatStatus { status: ros::NavSatStatus::STATUS_FIX, service: ros::NavSatStatus::SERVICE_GPS },
+                latitude,
+                longitude,
+                altitude,
+                position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, if robot.is_some() { var_z } else { var }],
+                position_covariance_type: ros::NavSatFix::COVARIANCE_TYPE_KNOWN,
+            };
+            self.put(self.channels.gps, f.stamp_ns, &fix)?;
+        }
 
         let tf = ros::TfMessage {
             transforms: vec![ros::TransformStamped {

@@ -280,3 +280,94 @@ fn truncated_and_corrupt_files_error_without_panic_or_session() {
         let _ = info(&p);
     }
 }
+
+/// A robot-like recording: the fused pose on /odometry/gps, drifting wheel odometry on /odom and
+/// GNSS fixes with their own noise and a dropout.
+fn write_robot(path: &Path, frames: u32) -> (Vec<Pose>, Vec<Option<[f64; 3]>>) {
+    use ksi_record::mcap_writer::{GnssReading, RobotReadings, topics};
+    let o = McapOptions {
+        base_from_camera: base_from_camera(),
+        pose_topic: topics::ODOMETRY_FUSED.into(),
+        wheel_odometry: true,
+        ..Default::default()
+    };
+    let mut w = SessionMcapWriter::create(path, &camera(), o).expect("create");
+    // Odometry starts at its own origin and drifts in heading.
+    let odom_from_world = Pose::from_parts(Translation3::new(-3.0, 1.0, 0.0), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4));
+    let (mut odo, mut fixes) = (Vec::new(), Vec::new());
+    for k in 0..frames {
+        let c = rgb(k);
+        let drift = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.01 * k as f64);
+        let odom_from_camera = Pose::from_parts(Translation3::identity(), drift) * odom_from_world * world_from_camera(k);
+        let centre = world_from_camera(k).translation.vector;
+        let gnss = (k != 2).then(|| [centre.x + 0.5, centre.y - 0.3, centre.z + 0.1]);
+        let robot = RobotReadings { odom_from_camera, gnss: gnss.map(|xyz| GnssReading { world_xyz: xyz, sigma_m: 1.5 }) };
+        let frame = RecordedFrame {
+            stamp_ns: T0 + u64::from(k) * 100_000_000,
+            width: W,
+            height: H,
+            rgb: &c,
+            depth_mm: None,
+            world_from_camera: world_from_camera(k),
+        };
+        // A writer with wheel odometry refuses a frame without the robot's readings.
+        if k == 0 {
+            assert!(w.write_frame(&frame).is_err());
+        }
+        w.write_robot_frame(&frame, &robot).expect("write_robot_frame");
+        odo.push(odom_from_camera);
+        fixes.push(gnss);
+    }
+    w.finish().expect("finish");
+    (odo, fixes)
+}
+
+#[test]
+fn robot_recording_gives_gnss_in_the_map_frame_and_wheel_odometry() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mcap = dir.path().join("robot.mcap");
+    let (odo, fixes) = write_robot(&mcap, 5);
+    let out = dir.path().join("session");
+    let s = ingest(&mcap, &out, &IngestOptions::default()).expect("ingest");
+    assert!(s.pose_topic.starts_with("/odometry/gps"), "{s}");
+    let g = s.gnss.as_ref().expect("gnss written");
+    assert_eq!((g.topic.as_str(), g.fixes), ("/gps/fix", 4), "{s}");
+    assert!(g.datum_source.contains("metadata"), "{s}");
+    assert_eq!(s.wheel_odometry_topic.as_deref(), Some("/odom"), "{s}");
+    let session = Session::open(&out).expect("open");
+    let poses = session.read_poses().expect("poses").expect("poses");
+    for (k, p) in poses.iter().enumerate() {
+        assert_pose_close(&p.world_from_camera, &world_from_camera(k as u32), 1e-6, &format!("pose {k}"));
+    }
+    // odometry.tum: the wheel odometry at each frame, in the odom frame (not the map frame).
+    let o = session.read_odometry().expect("odometry").expect("odometry.tum");
+    for (k, p) in o.iter().enumerate() {
+        assert_pose_close(&p.world_from_camera, &odo[k], 1e-6, &format!("odometry {k}"));
+    }
+    // gnss.csv: the fixes back in the map frame through the recording's datum; the dropout stays a gap.
+    let got = session.read_gnss().expect("gnss").expect("gnss.csv");
+    let want: Vec<(f64, [f64; 3])> =
+        fixes.iter().enumerate().filter_map(|(k, f)| f.map(|x| (session.meta.frames[k].timestamp, x))).collect();
+    assert_eq!(got.len(), want.len());
+    for (f, (t, x)) in got.iter().zip(&want) {
+        assert!((f.timestamp - t).abs() < 1e-6 && (f.sigma_m - 1.5).abs() < 1e-9);
+        for a in 0..3 {
+            assert!((f.xyz[a] - x[a]).abs() < 1e-4, "fix at {t}: {:?} vs {x:?}", f.xyz);
+        }
+    }
+    // Another datum moves every fix: 0.001 deg further north is about 111 m south in this frame.
+    let out2 = dir.path().join("session2");
+    let d = ksi_record::GeoOrigin { lat_deg: ksi_record::GeoOrigin::default().lat_deg + 0.001, ..Default::default() };
+    let s2 = ingest(&mcap, &out2, &IngestOptions { datum: Some(d), ..Default::default() }).expect("ingest with datum");
+    assert_eq!(s2.gnss.as_ref().expect("gnss").datum_source, "option");
+    let moved = Session::open(&out2).expect("open").read_gnss().expect("gnss").expect("gnss.csv");
+    let dy = got[0].xyz[1] - moved[0].xyz[1];
+    assert!((dy - 111.2).abs() < 1.0, "datum shift gave {dy} m");
+    // Without wheel odometry (disabled) there is no odometry.tum.
+    let out3 = dir.path().join("session3");
+    let topics = TopicOverrides { wheel_odometry: Some(String::new()), ..Default::default() };
+    let s3 = ingest(&mcap, &out3, &IngestOptions { topics, ..Default::default() }).expect("ingest");
+    assert!(s3.wheel_odometry_topic.is_none() && !out3.join("odometry.tum").exists());
+    assert!(ksi_record::GeoOrigin::parse("53.2,-0.5,30").is_ok() && ksi_record::GeoOrigin::parse("53.2").is_err());
+    assert!(ksi_record::GeoOrigin::parse("95,0").is_err() && ksi_record::GeoOrigin::parse("a,b").is_err());
+}

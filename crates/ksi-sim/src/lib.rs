@@ -278,8 +278,18 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     }
     let bar = ksi_core::progress::bar(progress, frames.len(), "frames", month.name());
     let ext = &config.image_format;
+    let poses = path::stamped(&frames);
+    // Wheel odometry with drift: what a robot's sequence localisation gets instead of GT.
+    let odometry = path::odometry(&poses, config.seed.wrapping_mul(31).wrapping_add(month.number() as u64));
+    // GNSS with a consumer receiver's noise and dropouts: the localiser's prior, as on a robot.
+    let fixes = path::gnss(&poses, config.seed.wrapping_mul(37).wrapping_add(month.number() as u64));
+    // The robot's own pose (RTK-GNSS/INS), which the recording carries instead of GT.
+    let fused = path::rtk(&poses, config.seed.wrapping_mul(41).wrapping_add(month.number() as u64));
+    let mut next_fix = fixes.iter().peekable();
     let mut mcap = if config.mcap {
         let opts = ksi_record::McapOptions {
+            pose_topic: ksi_record::mcap_writer::topics::ODOMETRY_FUSED.into(),
+            wheel_odometry: true,
             with_depth: config.depth,
             image_format: if config.image_format == "jpg" {
                 ksi_record::ImageFormat::Jpeg { quality: config.jpeg_quality }
@@ -328,14 +338,22 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
                 }
             }
             if let Some(w) = mcap.as_mut() {
-                w.write_frame(&ksi_record::RecordedFrame {
+                while next_fix.next_if(|x| x.timestamp < f.timestamp).is_some() {}
+                let gnss = next_fix
+                    .next_if(|x| x.timestamp == f.timestamp)
+                    .map(|x| ksi_record::mcap_writer::GnssReading { world_xyz: x.xyz, sigma_m: x.sigma_m });
+                let frame = ksi_record::RecordedFrame {
                     stamp_ns: (f.timestamp * 1e9).round() as u64,
                     width: out.width,
                     height: out.height,
                     rgb: &out.rgb,
                     depth_mm: config.depth.then_some(mm.as_slice()),
-                    world_from_camera: f.world_from_camera,
-                })?;
+                    world_from_camera: fused[i].world_from_camera,
+                };
+                w.write_robot_frame(
+                    &frame,
+                    &ksi_record::mcap_writer::RobotReadings { odom_from_camera: odometry[i].world_from_camera, gnss },
+                )?;
             }
             session_frames.push(Frame {
                 timestamp: f.timestamp,
@@ -367,13 +385,8 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     meta.base_from_camera = Some([b.translation.x, b.translation.y, b.translation.z, q.i, q.j, q.k, q.w]);
     meta.frames = session_frames;
     // Poses first, manifest last: a session.json only exists for a complete session.
-    let poses = path::stamped(&frames);
     ksi_core::pose::write_tum(&dir.join(ksi_core::session::POSES_FILE), &poses)?;
-    // Wheel odometry with drift: what a robot's sequence localisation gets instead of GT.
-    let odometry = path::odometry(&poses, config.seed.wrapping_mul(31).wrapping_add(month.number() as u64));
     ksi_core::pose::write_tum(&dir.join(ksi_core::session::ODOMETRY_FILE), &odometry)?;
-    // GNSS with a consumer receiver's noise and dropouts: the localiser's prior, as on a robot.
-    let fixes = path::gnss(&poses, config.seed.wrapping_mul(37).wrapping_add(month.number() as u64));
     ksi_core::gnss::write_gnss(&dir.join(ksi_core::session::GNSS_FILE), &fixes)?;
     Session::create(dir, meta)?;
     Ok(frames.len())

@@ -163,6 +163,37 @@ pub fn odometry(poses: &[StampedPose], seed: u64) -> Vec<StampedPose> {
     out
 }
 
+/// The robot's own pose as an RTK-GNSS/INS filter reports it (what a recording carries in
+/// place of ground truth): the GT camera pose with the errors of a fused RTK/INS solution, which
+/// are smooth in time (a filter output, not independent per frame): first-order Gauss-Markov
+/// errors with a 5 s time constant of 2 cm per horizontal axis and 3 cm vertically, 0.15 deg of
+/// heading and 0.05 deg of roll and pitch (datasheet figures of dual-antenna RTK/INS units), plus
+/// 3 mm of white position jitter. Seeded by `seed`.
+pub fn rtk(poses: &[StampedPose], seed: u64) -> Vec<StampedPose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0071_6b00);
+    let sigma = [0.02, 0.02, 0.03, 0.05f64.to_radians(), 0.05f64.to_radians(), 0.15f64.to_radians()];
+    let tau = 5.0;
+    let mut e: Vec<f64> = sigma.iter().map(|s| s * standard_normal(&mut rng)).collect();
+    let mut last_t = poses.first().map_or(0.0, |p| p.timestamp);
+    let mut out = Vec::with_capacity(poses.len());
+    for p in poses {
+        let a = (-(p.timestamp - last_t).max(0.0) / tau).exp();
+        last_t = p.timestamp;
+        for (x, s) in e.iter_mut().zip(&sigma) {
+            *x = a * *x + (1.0 - a * a).sqrt() * s * standard_normal(&mut rng);
+        }
+        let jitter = Vector3::new(standard_normal(&mut rng), standard_normal(&mut rng), standard_normal(&mut rng)) * 0.003;
+        let dt = Vector3::new(e[0], e[1], e[2]) + jitter;
+        let dr = UnitQuaternion::from_euler_angles(e[3], e[4], e[5]);
+        let w = &p.world_from_camera;
+        out.push(StampedPose {
+            timestamp: p.timestamp,
+            world_from_camera: Isometry3::from_parts(Translation3::from(w.translation.vector + dt), dr * w.rotation),
+        });
+    }
+    out
+}
+
 /// GNSS fixes of a month's drive, as a consumer receiver gives them: the camera's GT centre plus
 /// a slowly wandering bias (Gauss-Markov, 60 s time constant, 0.8 m per horizontal axis, twice
 /// that vertically) and 0.4 m white noise, with 5 % of the frames dropped at random and one
@@ -221,6 +252,25 @@ mod tests {
         errs.sort_by(f64::total_cmp);
         let med = errs[errs.len() / 2];
         assert!(med > 0.3 && med < 2.5, "median horizontal error {med:.2} m");
+    }
+
+    #[test]
+    fn rtk_pose_is_close_and_smooth() {
+        let config = SimConfig::quick();
+        let gt = stamped(&month_path(&config, Month::March));
+        let rtk = rtk(&gt, 5);
+        let err: Vec<Vector3<f64>> =
+            gt.iter().zip(&rtk).map(|(g, r)| r.world_from_camera.translation.vector - g.world_from_camera.translation.vector).collect();
+        let rms = (err.iter().map(|e| e.xy().norm_squared()).sum::<f64>() / err.len() as f64).sqrt();
+        assert!(rms > 0.005 && rms < 0.06, "horizontal RMS {rms}");
+        // Consecutive frames (about 2 s apart here) share much of their error: white noise would make
+        // the step error 1.4 times the error.
+        let step = (err.windows(2).map(|w| (w[1] - w[0]).xy().norm_squared()).sum::<f64>() / (err.len() - 1) as f64).sqrt();
+        assert!(step < 1.1 * rms, "step {step} vs rms {rms} (white noise would give 1.4x)");
+        let yaw =
+            gt.iter().zip(&rtk).map(|(g, r)| g.world_from_camera.rotation.angle_to(&r.world_from_camera.rotation)).fold(0.0, f64::max);
+        assert!(yaw > 0.0 && yaw < 1f64.to_radians(), "rotation error up to {yaw} rad");
+        assert_ne!(rtk[3].world_from_camera, super::rtk(&gt, 6)[3].world_from_camera, "seeded");
     }
 
     #[test]

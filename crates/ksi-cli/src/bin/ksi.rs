@@ -61,6 +61,10 @@ enum Cmd {
     },
     /// Pre-label sessions with a YOLO-seg ONNX model (predictions marked `source: model`).
     Segment(ksi_cli::segment::SegmentArgs),
+    /// A robot's recordings -> localised poses, without ground truth: ingest each month,
+    /// pre-label with the model, build the map month's map, localise the others with their GNSS
+    /// prior and wheel odometry, write report.md and pipeline.json.
+    Pipeline(ksi_cli::pipeline::RunArgs),
     /// Train the KSI mask autoencoder on sessions' instance masks; writes the encoder as ONNX.
     TrainEncoder(ksi_cli::encoder_cmd::TrainEncoderArgs),
     /// Benchmarks.
@@ -94,12 +98,22 @@ enum DataCmd {
         /// Depth topic (Image 16UC1/32FC1 or compressedDepth); "" disables depth.
         #[arg(long)]
         depth_topic: Option<String>,
-        /// Odometry topic (ground-truth poses).
+        /// Odometry topic of the robot's map-frame pose (default /odometry/gps, then /odometry/gt).
         #[arg(long)]
         odometry_topic: Option<String>,
-        /// NavSatFix topic (used when there is no odometry).
+        /// NavSatFix topic: gnss.csv, and the poses when there is no odometry (default /gps/fix, /fix).
         #[arg(long)]
         gps_topic: Option<String>,
+        /// Wheel odometry topic for odometry.tum (default /odom, /odometry/wheel); "" disables it.
+        #[arg(long)]
+        wheel_odometry_topic: Option<String>,
+        /// Geodetic origin of the map frame `lat,lon[,alt]` for gnss.csv (default: the recording's
+        /// `ksi.datum` metadata, else the first fix when the poses come from the fixes).
+        #[arg(long)]
+        datum: Option<String>,
+        /// Month name written into session.json (e.g. march).
+        #[arg(long)]
+        month: Option<String>,
         /// Keep every N-th image.
         #[arg(long, default_value_t = 1)]
         stride: usize,
@@ -326,6 +340,23 @@ enum EvalCmd {
         #[arg(long)]
         table: Option<PathBuf>,
     },
+    /// A finished `ksi pipeline` run scored against the kept-aside GT: the model's mask AP per
+    /// month, the map's points against GT depth, localisation per month (KSI and plain), and
+    /// with --exact the same stages on the GT sessions' exact masks for the KSI gain side by
+    /// side; writes eval.md and eval.json into the run folder.
+    Pipeline(ksi_cli::pipeline::EvalArgs),
+    /// Mask AP (COCO, IoU 0.50:0.95 and 0.50) per class of pre-labelled sessions against GT
+    /// sessions (frames paired by time stamp): how good the segmentation model is.
+    Masks {
+        /// The GT session (exact masks).
+        gt: PathBuf,
+        /// Predicted sessions (`ksi segment`), each scored against the GT session.
+        #[arg(required = true)]
+        predicted: Vec<PathBuf>,
+        /// Also write the table here (Markdown, and the reports as JSON beside it).
+        #[arg(long)]
+        table: Option<PathBuf>,
+    },
     /// Localisation scored against GT from the per-query logs of finished `ksi-loc query` runs
     /// (one row per log and lane, plus the sequence rows of a --sequence run): the paper's
     /// table of several configurations or months from one command.
@@ -549,6 +580,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Demo { out, seed } => demo::run(&out, seed),
         Cmd::Segment(a) => ksi_cli::segment::run(&a),
+        Cmd::Pipeline(a) => {
+            let text = ksi_cli::pipeline::run(&a)?;
+            println!("{text}");
+            Ok(())
+        }
         Cmd::Validate { sessions } => {
             for s in &sessions {
                 let r = ksi_cli::validate_session(s)?;
@@ -580,6 +616,9 @@ fn run(cli: Cli) -> Result<()> {
                     depth_topic,
                     odometry_topic,
                     gps_topic,
+                    wheel_odometry_topic,
+                    datum,
+                    month,
                     stride,
                     min_distance,
                     on_bad_frame,
@@ -591,10 +630,13 @@ fn run(cli: Cli) -> Result<()> {
                         depth: depth_topic,
                         odometry: odometry_topic,
                         gps: gps_topic,
+                        wheel_odometry: wheel_odometry_topic,
                         ..Default::default()
                     };
                     let opts = ksi_record::IngestOptions {
                         topics,
+                        datum: datum.as_deref().map(ksi_record::GeoOrigin::parse).transpose()?,
+                        month,
                         stride,
                         min_distance,
                         overwrite,
@@ -656,6 +698,20 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Eval { what: EvalCmd::Map { session, map, table } } => {
             println!("{}", ksi_eval::map::eval_map_cmd(&session, &map, table.as_deref())?);
+            Ok(())
+        }
+        Cmd::Eval { what: EvalCmd::Pipeline(a) } => {
+            println!("{}", ksi_cli::pipeline::evaluate(&a)?);
+            Ok(())
+        }
+        Cmd::Eval { what: EvalCmd::Masks { gt, predicted, table } } => {
+            let reports = predicted.iter().map(|p| ksi_eval::masks::mask_ap(&gt, p)).collect::<Result<Vec<_>>>()?;
+            let md = ksi_eval::masks::mask_ap_markdown(&reports);
+            if let Some(t) = &table {
+                ksi_core::io::write_atomic(t, md.as_bytes())?;
+                ksi_core::io::write_json_atomic(&t.with_extension("json"), &reports)?;
+            }
+            println!("{md}");
             Ok(())
         }
         Cmd::Eval { what: EvalCmd::Loc { sessions, logs, table } } => {

@@ -18,6 +18,14 @@
 //! [`IngestOptions::base_from_camera`] or the bare optical rotation at the base origin is used,
 //! and the summary says so. Depth is matched to each kept image by nearest header stamp.
 //!
+//! Beside the poses, a robot's other sensors ([`sensors`]): the NavSatFix fixes become
+//! `gnss.csv` (the localiser's `--prior gnss`) in the map frame, converted around the datum
+//! (the option [`IngestOptions::datum`], else the recording's `ksi.datum` MCAP metadata, else,
+//! when the poses themselves come from the fixes, their first fix; with odometry poses and no
+//! datum the fixes cannot be put in the map frame and are left out, with a note); wheel odometry
+//! (`/odom`, not the pose topic) becomes `odometry.tum` (the localiser's `--sequence`),
+//! interpolated to each frame's stamp like the poses.
+//!
 //! Two passes over the file: the first ([`scan`]) decodes everything but the pixels (camera
 //! info, poses, tf, image and depth stamps), the second ([`write`]) decodes, checks and writes the
 //! kept images. Every image is decoded completely (JPEG strictly, see [`convert`]); a frame
@@ -29,7 +37,7 @@
 //!
 //! Stages, one module each: [`recording`] (open MCAP / bag, walk messages), [`info`] (`ksi data
 //! info`), [`scan`] (pass 1), [`tf`] (mounting), [`select`] (trajectory, camera, frame selection,
-//! depth matching), [`convert`] (pixels; JPEG entropy data checked by [`jpeg_check`]), [`write`] (pass 2 and session files).
+//! depth matching), [`sensors`] (GNSS and wheel odometry files), [`convert`] (pixels; JPEG entropy data checked by [`jpeg_check`]), [`write`] (pass 2 and session files).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -45,6 +53,7 @@ pub mod jpeg_check;
 pub(crate) mod recording;
 pub(crate) mod scan;
 pub(crate) mod select;
+pub(crate) mod sensors;
 pub(crate) mod tf;
 pub(crate) mod write;
 
@@ -67,6 +76,7 @@ const INFO_CANDIDATES: &[&str] = &[BLT_CAMERA_INFO, topics::COLOR_INFO];
 const DEPTH_CANDIDATES: &[&str] = &[BLT_DEPTH, topics::DEPTH_RAW];
 const ODOM_CANDIDATES: &[&str] = &[BLT_ODOMETRY, topics::ODOMETRY_GT];
 const GPS_CANDIDATES: &[&str] = &[topics::GPS_FIX, "/fix", "/gps/fix"];
+const WHEEL_CANDIDATES: &[&str] = &[topics::WHEEL_ODOMETRY, "/odometry/wheel"];
 
 /// What [`ingest`] does with a frame whose image does not decode cleanly.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -102,8 +112,10 @@ pub struct TopicOverrides {
     pub depth: Option<String>,
     /// `nav_msgs/Odometry`.
     pub odometry: Option<String>,
-    /// `sensor_msgs/NavSatFix` (used when no odometry topic has messages).
+    /// `sensor_msgs/NavSatFix`: the poses when no odometry topic has messages, and `gnss.csv`.
     pub gps: Option<String>,
+    /// Wheel odometry (`nav_msgs/Odometry`) for `odometry.tum`; `Some("")` disables it.
+    pub wheel_odometry: Option<String>,
     /// Dynamic tf (`/tf`).
     pub tf: Option<String>,
     /// Static tf (`/tf_static`).
@@ -140,6 +152,9 @@ pub struct IngestOptions {
     pub on_bad_frame: BadFrame,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Geodetic origin of the map frame, for putting GNSS fixes into it (default: the
+    /// recording's `ksi.datum` metadata).
+    pub datum: Option<crate::geo::GeoOrigin>,
 }
 
 impl Default for IngestOptions {
@@ -158,6 +173,7 @@ impl Default for IngestOptions {
             overwrite: false,
             on_bad_frame: BadFrame::default(),
             progress: false,
+            datum: None,
         }
     }
 }
@@ -198,6 +214,10 @@ pub struct IngestSummary {
     /// Frames left out because their image did not decode cleanly, one line each (topic,
     /// message index, log time, reason).
     pub bad_frames: Vec<String>,
+    /// `gnss.csv`: the NavSatFix topic, the fixes written and where the datum came from.
+    pub gnss: Option<sensors::GnssWritten>,
+    /// `odometry.tum`: the wheel odometry topic used.
+    pub wheel_odometry_topic: Option<String>,
 }
 
 impl fmt::Display for IngestSummary {
@@ -208,6 +228,11 @@ impl fmt::Display for IngestSummary {
         writeln!(f, "  depth        {}", self.depth_topic.as_deref().unwrap_or("-"))?;
         writeln!(f, "  poses        {}", self.pose_topic)?;
         writeln!(f, "  extrinsic    {}", self.extrinsic_source)?;
+        match &self.gnss {
+            Some(g) => writeln!(f, "  gnss.csv     {} ({} fixes, datum: {})", g.topic, g.fixes, g.datum_source)?,
+            None => writeln!(f, "  gnss.csv     -")?,
+        }
+        writeln!(f, "  odometry.tum {}", self.wheel_odometry_topic.as_deref().unwrap_or("-"))?;
         writeln!(
             f,
             "  {} images: {} frames written ({} with depth), {} without pose, {} skipped by subsampling",
@@ -255,6 +280,9 @@ pub fn ingest(path: &Path, out_session: &Path, opts: &IngestOptions) -> Result<I
     let depth_for = select::match_depth(&p, &chosen, &selection, opts);
     let plan = write::Plan { rec: &rec, chosen: &chosen, selection: &selection, depth_for: &depth_for, camera: &camera, opts };
     let written = write::write_frames(&plan, staging.dir(), &mut bad, &mut notes)?;
+    let kept: Vec<u64> = written.kept.iter().map(|&f| selection.frames[f].stamp_ns).collect();
+    let gnss = sensors::write_gnss(path, &rec, &p, &cand, &traj, opts, staging.dir(), &mut notes)?;
+    let wheel_odometry_topic = sensors::write_wheel_odometry(&p, &cand, &traj, &base_from_camera, &kept, opts, staging.dir(), &mut notes)?;
     let images_seen = p.images[&chosen.image_topic].len() + bad.iter().filter(|b| b.in_scan).count();
     let summary = IngestSummary {
         recording: path.into(),
@@ -273,6 +301,8 @@ pub fn ingest(path: &Path, out_session: &Path, opts: &IngestOptions) -> Result<I
         extrinsic_source,
         notes,
         bad_frames: bad.iter().map(|b| b.line.clone()).collect(),
+        gnss,
+        wheel_odometry_topic,
     };
     write::write_session(&plan, &written, &summary, staging.dir())?;
     staging.commit()?;

@@ -61,6 +61,14 @@ pub(crate) fn norm_type(t: &str) -> String {
 }
 
 impl Recording {
+    /// The metadata record `name` of an MCAP file (a bag has none).
+    pub(crate) fn metadata(&self, name: &str) -> Result<Option<std::collections::BTreeMap<String, String>>> {
+        match self {
+            Self::Mcap(m) => m.metadata(name),
+            Self::Bag(_) => Ok(None),
+        }
+    }
+
     pub(crate) fn open(path: &Path) -> Result<Self> {
         let mut magic = [0u8; 8];
         {

@@ -12,7 +12,9 @@ use ksi_core::Pose;
 
 use super::recording::{RawMsg, Recording, decode};
 use super::tf::TfTree;
-use super::{BadFrame, DEPTH_CANDIDATES, GPS_CANDIDATES, IMAGE_CANDIDATES, INFO_CANDIDATES, ODOM_CANDIDATES, TopicOverrides};
+use super::{
+    BadFrame, DEPTH_CANDIDATES, GPS_CANDIDATES, IMAGE_CANDIDATES, INFO_CANDIDATES, ODOM_CANDIDATES, TopicOverrides, WHEEL_CANDIDATES,
+};
 use crate::error::{RecordError, Result};
 use crate::mcap_writer::topics;
 use crate::ros;
@@ -24,6 +26,7 @@ pub(crate) struct Candidates<'a> {
     pub depth: Vec<&'a str>,
     pub odom: Vec<&'a str>,
     pub gps: Vec<&'a str>,
+    pub wheel: Vec<&'a str>,
     pub tf: String,
     pub tf_static: String,
 }
@@ -47,6 +50,10 @@ impl<'a> Candidates<'a> {
             },
             odom: candidates(&t.odometry, ODOM_CANDIDATES),
             gps: candidates(&t.gps, GPS_CANDIDATES),
+            wheel: match &t.wheel_odometry {
+                Some(s) if s.is_empty() => vec![],
+                o => candidates(o, WHEEL_CANDIDATES),
+            },
             tf: t.tf.clone().unwrap_or_else(|| topics::TF.into()),
             tf_static: t.tf_static.clone().unwrap_or_else(|| topics::TF_STATIC.into()),
         }
@@ -76,12 +83,23 @@ pub(crate) struct Pass1 {
     pub depth: HashMap<String, Vec<u64>>,
     pub info: HashMap<String, ros::CameraInfo>,
     pub odom: HashMap<String, Vec<(u64, Pose, String)>>,
-    pub gps: HashMap<String, Vec<(u64, f64, f64, f64)>>,
+    pub gps: HashMap<String, Vec<GpsFix>>,
     pub tf: TfTree,
     pub tf_dynamic: TfTree,
     pub zero_stamps: usize,
     /// Every topic with messages and its type.
     pub seen_topics: BTreeMap<String, String>,
+}
+
+/// One NavSatFix with a fix: header stamp, WGS84 position and the horizontal standard
+/// deviation from its covariance (`None` when the covariance type is unknown).
+#[derive(Clone, Copy)]
+pub(crate) struct GpsFix {
+    pub stamp_ns: u64,
+    pub lat: f64,
+    pub lon: f64,
+    pub alt: f64,
+    pub sigma_m: Option<f64>,
 }
 
 /// The topics an ingest uses.
@@ -149,7 +167,17 @@ impl Pass1 {
         let g: ros::NavSatFix = decode(rec.path(), m)?;
         let stamp = stamp_or_log(&g.header, m.log_time, &mut self.zero_stamps);
         if g.status.status >= ros::NavSatStatus::STATUS_FIX && g.latitude.is_finite() && g.longitude.is_finite() && g.altitude.is_finite() {
-            self.gps.entry(m.topic.into()).or_default().push((stamp, g.latitude, g.longitude, g.altitude));
+            let c = &g.position_covariance;
+            let var = 0.5 * (c[0] + c[4]);
+            let sigma_m =
+                (g.position_covariance_type != ros::NavSatFix::COVARIANCE_TYPE_UNKNOWN && var.is_finite() && var > 0.0).then(|| var.sqrt());
+            self.gps.entry(m.topic.into()).or_default().push(GpsFix {
+                stamp_ns: stamp,
+                lat: g.latitude,
+                lon: g.longitude,
+                alt: g.altitude,
+                sigma_m,
+            });
         }
         Ok(())
     }
@@ -204,7 +232,7 @@ pub(crate) fn scan(rec: &Recording, c: &Candidates<'_>, on_bad: BadFrame, bad: &
             if !p.info.contains_key(topic) {
                 p.info.insert(topic.into(), decode(rec.path(), &m)?);
             }
-        } else if c.odom.contains(&topic) {
+        } else if c.odom.contains(&topic) || c.wheel.contains(&topic) {
             p.odometry(rec, &m)?;
         } else if c.gps.contains(&topic) {
             p.gps_fix(rec, &m)?;

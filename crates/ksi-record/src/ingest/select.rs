@@ -13,13 +13,18 @@ use ksi_core::{Camera, Pose, StampedPose};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::IngestOptions;
-use super::scan::{Candidates, Chosen, Pass1};
+use super::scan::{Candidates, Chosen, GpsFix, Pass1};
 use crate::error::{RecordError, Result};
 use crate::geo::GeoOrigin;
 
 /// The robot trajectory `world_from_base`, times relative to the first image stamp `t0_ns`.
 pub(crate) struct Trajectory {
+    /// Topic and type, for the summary.
     pub pose_topic: String,
+    /// The topic alone.
+    pub topic: String,
+    /// The ENU origin when the poses come from NavSatFix fixes.
+    pub gps_origin: Option<GeoOrigin>,
     pub base_frame: String,
     pub poses: Vec<StampedPose>,
     pub t0_ns: u64,
@@ -33,11 +38,11 @@ impl Trajectory {
 }
 
 /// GPS fixes -> local ENU poses around the first fix, heading from the direction of travel.
-fn gps_poses(fixes: &[(u64, f64, f64, f64)], rel: impl Fn(u64) -> f64) -> (Vec<StampedPose>, GeoOrigin) {
+fn gps_poses(fixes: &[GpsFix], rel: impl Fn(u64) -> f64) -> (Vec<StampedPose>, GeoOrigin) {
     let mut g = fixes.to_vec();
-    g.sort_by_key(|x| x.0);
-    let origin = GeoOrigin { lat_deg: g[0].1, lon_deg: g[0].2, alt_m: g[0].3 };
-    let enu: Vec<Vector3<f64>> = g.iter().map(|x| origin.geodetic_to_enu(x.1, x.2, x.3)).collect();
+    g.sort_by_key(|x| x.stamp_ns);
+    let origin = GeoOrigin { lat_deg: g[0].lat, lon_deg: g[0].lon, alt_m: g[0].alt };
+    let enu: Vec<Vector3<f64>> = g.iter().map(|x| origin.geodetic_to_enu(x.lat, x.lon, x.alt)).collect();
     let mut traj = Vec::new();
     for (k, e) in enu.iter().enumerate() {
         // Heading from the neighbouring fixes (central difference; one-sided at the ends).
@@ -45,7 +50,7 @@ fn gps_poses(fixes: &[(u64, f64, f64, f64)], rel: impl Fn(u64) -> f64) -> (Vec<S
         let d = b - a;
         let yaw = if d.xy().norm() > 1e-3 { d.y.atan2(d.x) } else { 0.0 };
         traj.push(StampedPose {
-            timestamp: rel(g[k].0),
+            timestamp: rel(g[k].stamp_ns),
             world_from_camera: Isometry3::from_parts(Translation3::from(*e), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)),
         });
     }
@@ -63,7 +68,14 @@ pub(crate) fn trajectory(
 ) -> Result<Trajectory> {
     let images = &p.images[&chosen.image_topic];
     let t0_ns = images.iter().map(|i| i.stamp_ns).min().unwrap_or(0);
-    let mut t = Trajectory { pose_topic: String::new(), base_frame: opts.base_frame.clone(), poses: Vec::new(), t0_ns };
+    let mut t = Trajectory {
+        pose_topic: String::new(),
+        topic: String::new(),
+        gps_origin: None,
+        base_frame: opts.base_frame.clone(),
+        poses: Vec::new(),
+        t0_ns,
+    };
     let pick = |c: &[&str], has: &dyn Fn(&str) -> bool| c.iter().find(|t| has(t)).map(|t| t.to_string());
     if let Some(ot) = pick(&c.odom, &|x| p.odom.contains_key(x)) {
         let o = &p.odom[&ot];
@@ -73,14 +85,17 @@ pub(crate) fn trajectory(
         let poses = o.iter().map(|(s, pose, _)| StampedPose { timestamp: t.rel(*s), world_from_camera: *pose }).collect();
         t.poses = poses;
         t.pose_topic = format!("{ot} (nav_msgs/Odometry)");
+        t.topic = ot;
     } else if let Some(gt) = pick(&c.gps, &|x| p.gps.contains_key(x)) {
         let (poses, origin) = gps_poses(&p.gps[&gt], |ns| t.rel(ns));
         t.poses = poses;
+        t.gps_origin = Some(origin);
         notes.push(format!(
             "poses from NavSatFix: local ENU of the first fix ({:.8}, {:.8}, {:.3} m), heading from the direction of travel, no roll/pitch",
             origin.lat_deg, origin.lon_deg, origin.alt_m
         ));
         t.pose_topic = format!("{gt} (sensor_msgs/NavSatFix)");
+        t.topic = gt;
     } else {
         return Err(RecordError::Ingest {
             path: path.into(),

@@ -42,7 +42,8 @@ and for the simplified export onnxslim + onnxruntime (without them the export is
     ksi sim --months march,june,september --frames 100 --seed 101 --out /tmp/yolo/train_world
     ksi data export --format yolo /tmp/yolo/train_world/{march,june,september} --out /tmp/yolo/ds
     /tmp/ksi-ci-venv-ultralytics/bin/python tools/train_yolo_seg.py --data /tmp/yolo/ds \\
-        --epochs 12 --imgsz 320 --out /tmp/yolo/e12
+        --epochs 12 --imgsz 320 --threads 2 --out /tmp/yolo/e12
+    # or: --hours 0.6 (as many epochs as fit in 36 minutes of training, ultralytics' `time` mode)
     ksi segment <session> --model /tmp/yolo/e12/model.onnx
 
 Exit status: 0 on success, 2 on bad input (missing data.yaml or split folders, a model that
@@ -387,9 +388,11 @@ def run(args: argparse.Namespace) -> int:
         common = dict(imgsz=args.imgsz, batch=args.batch, workers=args.workers, device="cpu", plots=not args.no_plots)
         model = YOLO(model_arg, task="segment")
         wall0, cpu0 = time.perf_counter(), cpu_seconds()
+        extra = {"time": args.hours} if args.hours else {}
         model.train(
             data=str(data_yaml),
             epochs=args.epochs,
+            **extra,
             seed=args.seed,
             deterministic=True,
             pretrained=False,
@@ -426,6 +429,7 @@ def run(args: argparse.Namespace) -> int:
             raise RuntimeError(f"{onnx_path}: metadata names {meta['names']} differ from data.yaml's {names}")
 
         per_epoch = epoch_times(train_dir / "results.csv")
+        epochs_run = len(per_epoch) or args.epochs
         doc = {
             "tool": "tools/train_yolo_seg.py",
             "versions": {
@@ -439,7 +443,9 @@ def run(args: argparse.Namespace) -> int:
             "settings": {
                 "data": str(Path(args.data).resolve()),
                 "model": args.model,
-                "epochs": args.epochs,
+                "epochs": epochs_run,
+                "epochs_requested": args.epochs,
+                "hours": args.hours or None,
                 "imgsz": args.imgsz,
                 "batch": args.batch,
                 "workers_requested": args.workers,
@@ -456,8 +462,8 @@ def run(args: argparse.Namespace) -> int:
                 "wall_s": round(train_wall, 1),
                 "cpu_s": round(train_cpu, 1),
                 "epoch_wall_s": per_epoch,
-                "wall_s_per_epoch": round(train_wall / args.epochs, 1),
-                "cpu_s_per_epoch": round(train_cpu / args.epochs, 1),
+                "wall_s_per_epoch": round(train_wall / epochs_run, 1),
+                "cpu_s_per_epoch": round(train_cpu / epochs_run, 1),
                 "checkpoint": str(best.relative_to(out)),
                 "note": "wall and CPU time of model.train(): every epoch's training and validation, plus the final validation of best.pt",
             },
@@ -474,7 +480,7 @@ def run(args: argparse.Namespace) -> int:
         write_json_atomic(out / "metrics.json", doc)
 
     v = doc["validation"]
-    print(f"\ntrain_yolo_seg: {args.epochs} epochs at imgsz {args.imgsz}: {train_wall:.0f} s wall, {train_cpu:.0f} s CPU")
+    print(f"\ntrain_yolo_seg: {epochs_run} epochs at imgsz {args.imgsz}: {train_wall:.0f} s wall, {train_cpu:.0f} s CPU")
     print(f"  val ({counts['val']} images): box mAP50-95 {v['box_map50_95']:.4f} mAP50 {v['box_map50']:.4f}, "
           f"mask mAP50-95 {v['mask_map50_95']:.4f} mAP50 {v['mask_map50']:.4f}")
     print(f"  {'class':<10} {'inst':>6} {'mask AP50-95':>12} {'mask AP50':>10}")
@@ -493,6 +499,12 @@ def main() -> int:
     ap.add_argument("--data", required=True, help="YOLO-seg dataset folder (ksi data export --format yolo)")
     ap.add_argument("--model", default="yolov8n-seg.yaml", help="model yaml (random init) or a local .pt")
     ap.add_argument("--epochs", type=int, default=10)
+    ap.add_argument(
+        "--hours",
+        type=float,
+        default=0.0,
+        help="training budget in hours (ultralytics' `time`: overrides --epochs, re-estimated after every epoch)",
+    )
     ap.add_argument("--imgsz", type=int, default=320, help="training, validation and export size (multiple of 32)")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--workers", type=int, default=2, help="data-loader workers (ultralytics uses 0 on the CPU)")
@@ -506,7 +518,7 @@ def main() -> int:
     ap.add_argument("--out", required=True, help="output folder: model.onnx, metrics.json, run/")
     ap.add_argument("--overwrite", action="store_true", help="replace a previous run in --out")
     args = ap.parse_args()
-    if args.epochs < 1 or args.batch < 1 or args.threads < 0 or args.imgsz < 32 or args.imgsz % 32:
+    if args.epochs < 1 or args.batch < 1 or args.threads < 0 or args.hours < 0 or args.imgsz < 32 or args.imgsz % 32:
         ap.error("--epochs and --batch must be >= 1, --threads >= 0 and --imgsz a multiple of 32")
     try:
         return run(args)

@@ -210,18 +210,14 @@ pub fn build_map(session: &Path, map: &Path, ksi: bool, quiet: bool) -> Result<S
 
 /// Stage 4: one later month localised against the map, with the session's GNSS as the prior and
 /// its wheel odometry for the sequence (where the session has them), with KSI or plain
-/// descriptors; outputs are named `name` in `loc_dir`.
-pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: bool, a: &RunArgs) -> Result<String> {
+/// descriptors; outputs are named `name` in `loc_dir`. `masks`: the sessions have instance masks
+/// (a model pre-labelled them); without, layout retrieval falls back to bag of words. KSI and
+/// plain runs use the same retrieval, so their difference is the descriptors'.
+pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: bool, masks: bool, a: &RunArgs) -> Result<String> {
     let s = ksi_core::Session::open(session)?;
     let has_gnss = s.gnss_path().exists();
     let has_odometry = s.odometry_path().exists();
-    let retrieval = if ksi {
-        a.retrieval.clone()
-    } else if a.retrieval == "layout" {
-        "bow".into()
-    } else {
-        a.retrieval.clone()
-    };
+    let retrieval = if a.retrieval == "layout" && !masks { "bow".to_string() } else { a.retrieval.clone() };
     let mut args = vec![
         os("ksi-loc"),
         os(session),
@@ -330,11 +326,12 @@ pub fn run(a: &RunArgs) -> Result<String> {
     for (name, _) in recordings.iter().filter(|(s, _)| *s != a.map_month) {
         let dir = sessions_dir.join(name);
         let frames = ksi_core::Session::open(&dir)?.len();
-        let text = timed("localise", name, &mut times, || Ok((localise(&dir, &map, &loc_dir, name, ksi, a)?, frames)))?;
+        let text = timed("localise", name, &mut times, || Ok((localise(&dir, &map, &loc_dir, name, ksi, ksi, a)?, frames)))?;
         summaries.push((format!("localise/{name}"), text));
         if ksi {
             let plain = format!("{name}-plain");
-            let text = timed("localise-plain", name, &mut times, || Ok((localise(&dir, &map_plain, &loc_dir, &plain, false, a)?, frames)))?;
+            let text =
+                timed("localise-plain", name, &mut times, || Ok((localise(&dir, &map_plain, &loc_dir, &plain, false, true, a)?, frames)))?;
             summaries.push((format!("localise-plain/{name}"), text));
         }
         query_months.push(name.clone());
@@ -541,8 +538,8 @@ pub fn evaluate(e: &EvalArgs) -> Result<String> {
                     let _ = std::fs::remove_file(loc_dir.join(n));
                 }
             }
-            localise(&gt_of(m), &map, &loc_dir, m, true, &a)?;
-            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, &a)?;
+            localise(&gt_of(m), &map, &loc_dir, m, true, true, &a)?;
+            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, true, &a)?;
             let k = all_rows(&loc_dir.join(format!("{m}.jsonl")), &gt_of(m), &format!("{m}, KSI, exact masks"))?;
             let p = all_rows(&loc_dir.join(format!("{m}-plain.jsonl")), &gt_of(m), &format!("{m}, plain, GT session"))?;
             gain.extend(gain_rows(m, "exact", &k, &p));

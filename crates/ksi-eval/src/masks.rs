@@ -80,7 +80,10 @@ fn per_class_ap(gt: &COCO, dt: &COCO, iou_thrs: Option<Vec<f64>>) -> Result<(f64
     if let Some(t) = iou_thrs {
         ev.params.iou_thrs = t;
     }
-    ev.run().map_err(|e| anyhow::anyhow!("COCOeval: {e}"))?;
+    // evaluate + accumulate + summarize_lines is `run()` without printing the summary.
+    ev.evaluate().map_err(|e| anyhow::anyhow!("COCOeval: {e}"))?;
+    ev.accumulate();
+    let _ = ev.summarize_lines();
     let r = ev.get_results(None, true);
     let overall = r.get("AP").copied().unwrap_or(f64::NAN);
     let by_class = r.into_iter().filter_map(|(k, v)| k.strip_prefix("AP/").map(|c| (c.to_string(), v))).collect();

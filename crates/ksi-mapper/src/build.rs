@@ -250,6 +250,8 @@ pub fn build_map(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, op
     let t_total = Instant::now();
     let mut stats = BuildStats::default();
     let session = Session::open(session_dir)?;
+    // Features, poses and PnP assume one camera: a folder of mixed image sizes is refused by name.
+    session.require_one_size()?;
     let poses = session.read_poses()?.ok_or_else(|| {
         input(format!("{}: no poses.tum: `ksi-map build` triangulates from known poses and needs one", session_dir.display()))
     })?;

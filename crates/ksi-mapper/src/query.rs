@@ -514,6 +514,8 @@ const RIVAL_DEPTH: usize = 3;
 /// is `ksi-eval`'s).
 pub fn localise_session(session_dir: &Path, map_path: &Path, masks: &dyn MaskSource, opts: &QueryOptions) -> Result<Vec<QueryResult>> {
     let session = Session::open(session_dir)?;
+    // Features, poses and PnP assume one camera: a folder of mixed image sizes is refused by name.
+    session.require_one_size()?;
     let db = MapDb::open_read_only(map_path)?;
     let map = LocalisedMap::load(&db, opts.ksi)?;
     drop(db);

@@ -253,3 +253,23 @@ fn build_from_a_stage_reruns_it_and_the_later_ones_only() {
     let e = ksi_mapper::build_map(&session, &tmp.path().join("none.sqlite"), &AnnotationMasks, &strict).expect_err("missing");
     assert!(e.to_string().contains("does not exist"), "{e}");
 }
+
+#[test]
+fn a_session_of_mixed_image_sizes_is_refused_by_the_map_build_and_the_localiser() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let dir = world(tmp.path(), 3);
+    let mut s = Session::open(&dir).expect("session");
+    s.meta.set_frame_size(1, 160, 90);
+    s.save().expect("save");
+    let err = ksi_mapper::build_map(
+        &dir,
+        &tmp.path().join("x.sqlite"),
+        &AnnotationMasks,
+        &BuildOptions { progress: false, ..Default::default() },
+    )
+    .expect_err("mixed sizes");
+    assert!(err.to_string().contains("frame 1") && err.to_string().contains("annotation and export only"), "{err}");
+    let err =
+        ksi_mapper::localise_session(&dir, &tmp.path().join("x.sqlite"), &AnnotationMasks, &Default::default()).expect_err("mixed sizes");
+    assert!(err.to_string().contains("annotation and export only"), "{err}");
+}

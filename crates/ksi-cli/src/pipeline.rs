@@ -210,13 +210,21 @@ pub fn build_map(session: &Path, map: &Path, ksi: bool, quiet: bool) -> Result<S
 
 /// Stage 4: one later month localised against the map, with the session's GNSS as the prior and
 /// its wheel odometry for the sequence (where the session has them), with KSI or plain
-/// descriptors; outputs are named `name` in `loc_dir`. `masks`: the sessions have instance masks
-/// (a model pre-labelled them); without, layout retrieval falls back to bag of words. KSI and
-/// plain runs use the same retrieval, so their difference is the descriptors'.
-pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: bool, masks: bool, a: &RunArgs) -> Result<String> {
+/// descriptors; outputs are named `name` in `loc_dir`. Where the GNSS prior drops out, layout
+/// retrieval needs instance masks: a session without any (no model, or a model that predicts
+/// nothing) falls back to bag of words. KSI and plain runs of one session use the same retrieval,
+/// so their difference is the descriptors'.
+pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: bool, a: &RunArgs) -> Result<String> {
     let s = ksi_core::Session::open(session)?;
     let has_gnss = s.gnss_path().exists();
     let has_odometry = s.odometry_path().exists();
+    let mut masks = false;
+    for i in 0..s.len() {
+        if s.read_annotations(i)?.is_some_and(|a| !a.instances.is_empty()) {
+            masks = true;
+            break;
+        }
+    }
     let retrieval = if a.retrieval == "layout" && !masks { "bow".to_string() } else { a.retrieval.clone() };
     let mut args = vec![
         os("ksi-loc"),
@@ -244,6 +252,9 @@ pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: boo
         args.push(os("--quiet"));
     }
     let mut notes = String::new();
+    if a.retrieval == "layout" && !masks {
+        notes.push_str("note: no instance masks in the session: bag-of-words retrieval where the GNSS prior drops out\n");
+    }
     if !has_gnss {
         notes.push_str("note: no gnss.csv (no NavSatFix in the recording, or no datum): retrieval without a prior\n");
     }
@@ -326,12 +337,11 @@ pub fn run(a: &RunArgs) -> Result<String> {
     for (name, _) in recordings.iter().filter(|(s, _)| *s != a.map_month) {
         let dir = sessions_dir.join(name);
         let frames = ksi_core::Session::open(&dir)?.len();
-        let text = timed("localise", name, &mut times, || Ok((localise(&dir, &map, &loc_dir, name, ksi, ksi, a)?, frames)))?;
+        let text = timed("localise", name, &mut times, || Ok((localise(&dir, &map, &loc_dir, name, ksi, a)?, frames)))?;
         summaries.push((format!("localise/{name}"), text));
         if ksi {
             let plain = format!("{name}-plain");
-            let text =
-                timed("localise-plain", name, &mut times, || Ok((localise(&dir, &map_plain, &loc_dir, &plain, false, true, a)?, frames)))?;
+            let text = timed("localise-plain", name, &mut times, || Ok((localise(&dir, &map_plain, &loc_dir, &plain, false, a)?, frames)))?;
             summaries.push((format!("localise-plain/{name}"), text));
         }
         query_months.push(name.clone());
@@ -538,8 +548,8 @@ pub fn evaluate(e: &EvalArgs) -> Result<String> {
                     let _ = std::fs::remove_file(loc_dir.join(n));
                 }
             }
-            localise(&gt_of(m), &map, &loc_dir, m, true, true, &a)?;
-            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, true, &a)?;
+            localise(&gt_of(m), &map, &loc_dir, m, true, &a)?;
+            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, &a)?;
             let k = all_rows(&loc_dir.join(format!("{m}.jsonl")), &gt_of(m), &format!("{m}, KSI, exact masks"))?;
             let p = all_rows(&loc_dir.join(format!("{m}-plain.jsonl")), &gt_of(m), &format!("{m}, plain, GT session"))?;
             gain.extend(gain_rows(m, "exact", &k, &p));

@@ -108,6 +108,17 @@ fn pipeline_runs_every_stage_without_ground_truth() {
     assert!(report["stages"].as_array().expect("stages").iter().all(|s| s["wall_s"].as_f64().is_some_and(|w| w > 0.0)));
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(md.contains("## Stages") && md.contains("localise/september"), "{md}");
+    // Without a model: plain descriptors only, no segmentation, no second map, bag of words.
+    let plain_out = tmp.path().join("run-plain");
+    let (ok, stdout, stderr) = ksi(&[os("pipeline"), os(&rec), os("--out"), os(&plain_out), os("--quiet")]);
+    assert!(ok, "{stdout}\n{stderr}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(plain_out.join("pipeline.json")).expect("json")).expect("parse");
+    let st: Vec<&str> = r["stages"].as_array().expect("stages").iter().map(|s| s["stage"].as_str().expect("stage")).collect();
+    assert_eq!(st, ["ingest", "ingest", "map", "localise"], "{r}");
+    assert_eq!(r["ksi"], serde_json::json!(false));
+    assert!(!plain_out.join("map-plain.sqlite").exists() && !plain_out.join("sessions/march/annotations").exists());
+    let md = std::fs::read_to_string(plain_out.join("report.md")).expect("report.md");
+    assert!(md.contains("bag-of-words retrieval"), "{md}");
     // A second run into the same folder is refused: it never mixes runs.
     let (ok, _, err) = ksi(&[os("pipeline"), os(&rec), os("--out"), os(&out), os("--quiet")]);
     assert!(!ok && err.contains("not empty"), "{err}");

@@ -208,13 +208,25 @@ pub fn build_map(session: &Path, map: &Path, ksi: bool, quiet: bool) -> Result<S
     BuildCli::try_parse_from(args)?.a.run()
 }
 
+/// The query settings a run passes to every localisation (`RunArgs`' own, and `ksi eval
+/// pipeline --exact` repeats them from `pipeline.json`).
+#[derive(Debug, Clone)]
+pub struct QuerySettings {
+    /// `--retrieval`.
+    pub retrieval: String,
+    /// `--top-k`.
+    pub top_k: usize,
+    /// No progress bars.
+    pub quiet: bool,
+}
+
 /// Stage 4: one later month localised against the map, with the session's GNSS as the prior and
 /// its wheel odometry for the sequence (where the session has them), with KSI or plain
 /// descriptors; outputs are named `name` in `loc_dir`. Where the GNSS prior drops out, layout
 /// retrieval needs instance masks: a session without any (no model, or a model that predicts
 /// nothing) falls back to bag of words. KSI and plain runs of one session use the same retrieval,
 /// so their difference is the descriptors'.
-pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: bool, a: &RunArgs) -> Result<String> {
+pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: bool, q: &QuerySettings) -> Result<String> {
     let s = ksi_core::Session::open(session)?;
     let has_gnss = s.gnss_path().exists();
     let has_odometry = s.odometry_path().exists();
@@ -225,7 +237,7 @@ pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: boo
             break;
         }
     }
-    let retrieval = if a.retrieval == "layout" && !masks { "bow".to_string() } else { a.retrieval.clone() };
+    let retrieval = if q.retrieval == "layout" && !masks { "bow".to_string() } else { q.retrieval.clone() };
     let mut args = vec![
         os("ksi-loc"),
         os(session),
@@ -240,7 +252,7 @@ pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: boo
         os("--retrieval"),
         os(retrieval),
         os("--top-k"),
-        os(a.top_k.to_string()),
+        os(q.top_k.to_string()),
     ];
     if has_odometry {
         args.push(os("--sequence"));
@@ -248,11 +260,11 @@ pub fn localise(session: &Path, map: &Path, loc_dir: &Path, name: &str, ksi: boo
     if !ksi {
         args.push(os("--no-ksi"));
     }
-    if a.quiet {
+    if q.quiet {
         args.push(os("--quiet"));
     }
     let mut notes = String::new();
-    if a.retrieval == "layout" && !masks {
+    if q.retrieval == "layout" && !masks {
         notes.push_str("note: no instance masks in the session: bag-of-words retrieval where the GNSS prior drops out\n");
     }
     if !has_gnss {
@@ -333,15 +345,17 @@ pub fn run(a: &RunArgs) -> Result<String> {
         let text = timed("map-plain", &a.map_month, &mut times, || Ok((build_map(&map_session, &map_plain, false, a.quiet)?, map_frames)))?;
         summaries.push((format!("map-plain/{}", a.map_month), text));
     }
+    let q = QuerySettings { retrieval: a.retrieval.clone(), top_k: a.top_k, quiet: a.quiet };
     let mut query_months = Vec::new();
     for (name, _) in recordings.iter().filter(|(s, _)| *s != a.map_month) {
         let dir = sessions_dir.join(name);
         let frames = ksi_core::Session::open(&dir)?.len();
-        let text = timed("localise", name, &mut times, || Ok((localise(&dir, &map, &loc_dir, name, ksi, a)?, frames)))?;
+        let text = timed("localise", name, &mut times, || Ok((localise(&dir, &map, &loc_dir, name, ksi, &q)?, frames)))?;
         summaries.push((format!("localise/{name}"), text));
         if ksi {
             let plain = format!("{name}-plain");
-            let text = timed("localise-plain", name, &mut times, || Ok((localise(&dir, &map_plain, &loc_dir, &plain, false, a)?, frames)))?;
+            let text =
+                timed("localise-plain", name, &mut times, || Ok((localise(&dir, &map_plain, &loc_dir, &plain, false, &q)?, frames)))?;
             summaries.push((format!("localise-plain/{name}"), text));
         }
         query_months.push(name.clone());
@@ -529,27 +543,15 @@ pub fn evaluate(e: &EvalArgs) -> Result<String> {
         }
         build_map(&gt_of(&report.map_month), &map, true, e.quiet)?;
         build_map(&gt_of(&report.map_month), &map_plain, false, e.quiet)?;
-        let a = RunArgs {
-            recordings: vec![],
-            map_month: report.map_month.clone(),
-            model: None,
-            class_map: String::new(),
-            conf: 0.25,
-            out: dir.clone(),
-            stride: 1,
-            datum: None,
-            retrieval: report.retrieval.clone(),
-            top_k: report.top_k,
-            quiet: e.quiet,
-        };
+        let q = QuerySettings { retrieval: report.retrieval.clone(), top_k: report.top_k, quiet: e.quiet };
         for m in &report.query_months {
             for f in ["tum", "jsonl", "md"] {
                 for n in [format!("{m}.{f}"), format!("{m}-plain.{f}")] {
                     let _ = std::fs::remove_file(loc_dir.join(n));
                 }
             }
-            localise(&gt_of(m), &map, &loc_dir, m, true, &a)?;
-            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, &a)?;
+            localise(&gt_of(m), &map, &loc_dir, m, true, &q)?;
+            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, &q)?;
             let k = all_rows(&loc_dir.join(format!("{m}.jsonl")), &gt_of(m), &format!("{m}, KSI, exact masks"))?;
             let p = all_rows(&loc_dir.join(format!("{m}-plain.jsonl")), &gt_of(m), &format!("{m}, plain, GT session"))?;
             gain.extend(gain_rows(m, "exact", &k, &p));

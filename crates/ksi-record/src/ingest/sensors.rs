@@ -20,6 +20,7 @@ use super::IngestOptions;
 use super::recording::Recording;
 use super::scan::{Candidates, Pass1};
 use super::select::Trajectory;
+use super::write::secs;
 use crate::error::{RecordError, Result};
 use crate::geo::GeoOrigin;
 use crate::mcap_writer::DATUM_METADATA;
@@ -39,10 +40,6 @@ pub struct GnssWritten {
     pub datum: GeoOrigin,
     /// Where it came from (`option`, `recording metadata`, `first fix (the poses' origin)`).
     pub datum_source: String,
-}
-
-fn secs(ns: u64) -> f64 {
-    (ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 * 1e-9
 }
 
 /// The datum from the recording's `ksi.datum` metadata record, if it has a valid one.

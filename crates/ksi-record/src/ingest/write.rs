@@ -227,10 +227,15 @@ pub(crate) fn write_frames(plan: &Plan<'_>, out: &Path, bad: &mut Vec<BadLine>, 
     Ok(Written { kept, has_depth })
 }
 
+/// A header stamp in seconds, split so that no nanosecond is lost to f64 rounding of the whole
+/// (the clock of every file the ingest writes).
+pub(crate) fn secs(ns: u64) -> f64 {
+    (ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 * 1e-9
+}
+
 /// Writes `poses.tum`, then `session.json` last.
 pub(crate) fn write_session(plan: &Plan<'_>, w: &Written, summary: &IngestSummary, out: &Path) -> Result<()> {
     let frames = &plan.selection.frames;
-    let secs = |ns: u64| (ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 * 1e-9;
     let poses: Vec<StampedPose> = w
         .kept
         .iter()

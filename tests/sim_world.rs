@@ -178,21 +178,21 @@ fn mcap_recording_matches_the_session() {
     let summary = ksi_record::summarize(&dir.path().join("april.mcap")).expect("mcap");
     let s = Session::open(dir.path().join("april")).expect("session");
     for topic in [
-        ksi_record::mcap_writer::topics::COLOR_RAW,
-        ksi_record::mcap_writer::topics::COLOR_INFO,
-        ksi_record::mcap_writer::topics::DEPTH_RAW,
-        ksi_record::mcap_writer::topics::ODOMETRY_FUSED,
-        ksi_record::mcap_writer::topics::WHEEL_ODOMETRY,
-        ksi_record::mcap_writer::topics::TF,
+        ksi_record::session_writer::topics::COLOR_RAW,
+        ksi_record::session_writer::topics::COLOR_INFO,
+        ksi_record::session_writer::topics::DEPTH_RAW,
+        ksi_record::session_writer::topics::ODOMETRY_FUSED,
+        ksi_record::session_writer::topics::WHEEL_ODOMETRY,
+        ksi_record::session_writer::topics::TF,
     ] {
         let ch = summary.channel(topic).unwrap_or_else(|| panic!("no channel {topic}"));
         assert_eq!(ch.message_count as usize, s.len(), "{topic}");
     }
     // A robot-like recording: no ground-truth pose topic, and one GNSS fix per line of gnss.csv
     // (dropouts have none).
-    assert!(summary.channel(ksi_record::mcap_writer::topics::ODOMETRY_GT).is_none(), "GT must stay out of the recording");
+    assert!(summary.channel(ksi_record::session_writer::topics::ODOMETRY_GT).is_none(), "GT must stay out of the recording");
     let fixes = s.read_gnss().expect("gnss").expect("gnss.csv");
-    let gps = summary.channel(ksi_record::mcap_writer::topics::GPS_FIX).expect("gps channel");
+    let gps = summary.channel(ksi_record::session_writer::topics::GPS_FIX).expect("gps channel");
     assert_eq!(gps.message_count as usize, fixes.len());
 }
 

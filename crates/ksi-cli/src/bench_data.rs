@@ -34,8 +34,8 @@ pub fn ingest(frames: usize, width: u32, height: u32, quality: u8) -> Result<()>
     println!("rendered one {width}x{height} frame in {:.0} ms", t.elapsed().as_secs_f64() * 1e3);
     let camera = scene.camera.clone();
     let mcap = tmp.path().join("bench.mcap");
-    let opts = ksi_record::McapOptions { image_format: ksi_record::ImageFormat::Jpeg { quality }, ..Default::default() };
-    let mut w = ksi_record::SessionMcapWriter::create(&mcap, &camera, opts)?;
+    let opts = ksi_record::RecordingOptions { image_format: ksi_record::ImageFormat::Jpeg { quality }, ..Default::default() };
+    let mut w = ksi_record::SessionWriter::create(&mcap, &camera, opts)?;
     let t = Instant::now();
     for k in 0..frames {
         let pose =

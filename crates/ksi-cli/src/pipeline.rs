@@ -57,6 +57,10 @@ pub struct RunArgs {
     /// Keep every N-th image of each recording.
     #[arg(long, default_value_t = 1)]
     pub stride: usize,
+    /// Keep an image only this many metres (by the recording's poses) after the last one kept:
+    /// keyframes from a camera recording at its frame rate (0 = every image).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_distance: f64,
     /// Geodetic origin of the map frame `lat,lon[,alt]` (default: the recording's metadata).
     #[arg(long)]
     pub datum: Option<String>,
@@ -165,6 +169,7 @@ pub fn ingest(recording: &Path, session: &Path, name: &str, a: &RunArgs) -> Resu
     let month = ksi_sim::Month::ALL.iter().find(|m| m.name() == name).map(|m| m.name().to_string());
     let opts = ksi_record::IngestOptions {
         stride: a.stride,
+        min_distance: a.min_distance,
         datum: a.datum.as_deref().map(ksi_record::GeoOrigin::parse).transpose()?,
         name: Some(name.into()),
         month,
@@ -424,6 +429,8 @@ fn all_rows(log: &Path, gt: &Path, label: &str) -> Result<Vec<ksi_eval::loc::Loc
     let poses = s.read_poses()?.with_context(|| format!("{}: no poses.tum", gt.display()))?;
     let world = ksi_eval::world::WorldInfo::find(gt)?;
     let (single, seq) = ksi_eval::loc::read_log(log)?;
+    let poses = ksi_eval::loc::gt_by_query_frame(&s, &poses, &single)
+        .with_context(|| format!("{}: a query's time stamp is not a frame of {}", log.display(), gt.display()))?;
     let mut rows: Vec<ksi_eval::loc::LocRow> = Vec::new();
     let pick = |rows: Vec<ksi_eval::loc::LocRow>| rows.into_iter().filter(|r| r.group == "all").collect::<Vec<_>>();
     rows.extend(pick(ksi_eval::loc::loc_rows(label, &single, &ksi_eval::loc::score_queries(&single, Some(&poses), world.as_ref()))));

@@ -33,15 +33,17 @@ fn pipeline_runs_every_stage_without_ground_truth() {
         frame_spacing: 0.5,
         max_frames: 10,
         mcap: true,
+        bag: true,
         ..SimConfig::default()
     };
     ksi_sim::write_world(&cfg, &gt, false).expect("world");
     // Only the recordings go into the input folder; the GT folder is moved away while the
-    // pipeline runs, so no path to it resolves.
+    // pipeline runs, so no path to it resolves. March comes as ROS 2 MCAP, September as a ROS 1
+    // bag: both containers go through every stage.
     let rec = tmp.path().join("recordings");
     std::fs::create_dir_all(&rec).expect("mkdir");
-    for m in ["march", "september"] {
-        std::fs::copy(gt.join(format!("{m}.mcap")), rec.join(format!("{m}.mcap"))).expect("copy");
+    for f in ["march.mcap", "september.bag"] {
+        std::fs::copy(gt.join(f), rec.join(f)).expect("copy");
     }
     let hidden = tmp.path().join("hidden");
     std::fs::rename(&gt, &hidden).expect("hide GT");
@@ -57,6 +59,7 @@ fn pipeline_runs_every_stage_without_ground_truth() {
         let g = ksi_core::Session::open(gt.join(m)).expect("gt session");
         assert_eq!(s.len(), g.len(), "{m}: every frame ingested");
         assert_eq!(s.meta.month.as_deref(), Some(m));
+        assert_eq!(s.meta.source.kind, if m == "march" { "mcap" } else { "rosbag" }, "{m}: the container it came from");
         assert!(s.read_gnss().expect("gnss").is_some_and(|f| !f.is_empty()), "{m}: gnss.csv");
         assert!(s.read_odometry().expect("odometry").is_some(), "{m}: odometry.tum");
         // Stage 2: every frame pre-labelled by the model (an annotation file per frame, model instances only).
@@ -108,10 +111,20 @@ fn pipeline_runs_every_stage_without_ground_truth() {
     assert!(report["stages"].as_array().expect("stages").iter().all(|s| s["wall_s"].as_f64().is_some_and(|w| w > 0.0)));
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(md.contains("## Stages") && md.contains("localise/september"), "{md}");
-    // Without a model: plain descriptors only, no segmentation, no second map, bag of words.
+    // Without a model: plain descriptors only, no segmentation, no second map, bag of words; and
+    // keyframes 0.9 m apart (about every other frame), so the sessions' frames are not the GT's.
     let plain_out = tmp.path().join("run-plain");
-    let (ok, stdout, stderr) = ksi(&[os("pipeline"), os(&rec), os("--out"), os(&plain_out), os("--quiet")]);
+    let (ok, stdout, stderr) =
+        ksi(&[os("pipeline"), os(&rec), os("--out"), os(&plain_out), os("--min-distance"), os("0.9"), os("--quiet")]);
     assert!(ok, "{stdout}\n{stderr}");
+    let thinned = ksi_core::Session::open(plain_out.join("sessions/september")).expect("session");
+    assert!(thinned.len() >= 4 && thinned.len() <= 7, "{} keyframes of 10", thinned.len());
+    // Scored against GT by time stamp, not by frame name or index.
+    let plain_log = plain_out.join("loc/september.jsonl");
+    let (ok, table, err) = ksi(&[os("eval"), os("loc"), os(&gt.join("september")), os("--log"), os(&plain_log)]);
+    assert!(ok && table.contains("september"), "{table}\n{err}");
+    let (ok, depth, err) = ksi(&[os("eval"), os("map"), os(&gt.join("march")), os("--map"), os(&plain_out.join("map.sqlite"))]);
+    assert!(ok && depth.contains("| all | "), "{depth}\n{err}");
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(plain_out.join("pipeline.json")).expect("json")).expect("parse");
     let st: Vec<&str> = r["stages"].as_array().expect("stages").iter().map(|s| s["stage"].as_str().expect("stage")).collect();
     assert_eq!(st, ["ingest", "ingest", "map", "localise"], "{r}");

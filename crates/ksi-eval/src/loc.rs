@@ -232,9 +232,29 @@ pub fn read_log(log: &std::path::Path) -> anyhow::Result<(Vec<QueryResult>, Opti
     Ok((single, any_seq.then_some(seq)))
 }
 
+/// The GT poses indexed by the queries' own frame numbers, for [`score_queries`]: each query is
+/// matched to the GT session's frame at its time stamp (months share image names, not stamps; a
+/// thinned ingest of a recording has other frame names and indices). `None` when a query has no
+/// GT frame at its stamp (a log of another session).
+pub fn gt_by_query_frame(session: &ksi_core::Session, gt: &[StampedPose], results: &[QueryResult]) -> Option<Vec<StampedPose>> {
+    let stamps: Vec<f64> = session.meta.frames.iter().map(|f| f.timestamp).collect();
+    let n = results.iter().map(|r| r.frame + 1).max().unwrap_or(0);
+    let mut out = vec![gt.first()?.clone(); n];
+    for r in results {
+        out[r.frame] = gt.get(frame_at_stamp(&stamps, r.stamp)?)?.clone();
+    }
+    Some(out)
+}
+
+/// The index of the frame of `stamps` (seconds) within 1 us of `stamp`.
+pub fn frame_at_stamp(stamps: &[f64], stamp: f64) -> Option<usize> {
+    stamps.iter().position(|&t| (t - stamp).abs() <= 1e-6)
+}
+
 /// `ksi eval loc SESSION... --log LOG...`: the localisation table of finished runs, scored
-/// against GT. Each log is scored against the session it belongs to (the one whose frame names
-/// and time stamps it matches: months share frame names, not stamps), with that session's
+/// against GT. Each log is scored against the session it belongs to (the one holding a frame at
+/// every query's time stamp: months share frame names, not stamps; a thinned ingest of a
+/// recording has other frame names), with that session's
 /// poses.tum and world.json (lanes, nearest trunk): per log (its file stem names the
 /// configuration) a row per lane, and the sequence rows of a `--sequence` run. So several
 /// months and configurations are one table from one command. The Markdown table; with
@@ -261,11 +281,7 @@ pub fn eval_loc_cmd(
     let mut rows = Vec::new();
     for log in logs {
         let (single, seq) = read_log(log)?;
-        // The frame's image name and time stamp must be the session's (months share image names).
-        let fits = |s: &ksi_core::Session| {
-            single.iter().all(|r| s.meta.frames.get(r.frame).is_some_and(|f| f.image == r.image && (f.timestamp - r.stamp).abs() <= 1e-6))
-        };
-        let Some((_, gt, world)) = opened.iter().find(|(s, _, _)| fits(s)) else {
+        let Some((gt, world)) = opened.iter().find_map(|(s, gt, w)| gt_by_query_frame(s, gt, &single).map(|a| (a, w))) else {
             let names: Vec<String> = sessions.iter().map(|p| p.display().to_string()).collect();
             anyhow::bail!(
                 "{}: its frames (names and time stamps) are not those of {} (a log of another session)",
@@ -274,9 +290,9 @@ pub fn eval_loc_cmd(
             );
         };
         let label = log.file_stem().map_or_else(|| log.display().to_string(), |n| n.to_string_lossy().into_owned());
-        rows.extend(loc_rows(&label, &single, &score_queries(&single, Some(gt), world.as_ref())));
+        rows.extend(loc_rows(&label, &single, &score_queries(&single, Some(&gt), world.as_ref())));
         if let Some(q) = seq {
-            rows.extend(loc_rows(&format!("{label}, sequence"), &q, &score_queries(&q, Some(gt), world.as_ref())));
+            rows.extend(loc_rows(&format!("{label}, sequence"), &q, &score_queries(&q, Some(&gt), world.as_ref())));
         }
     }
     let md = loc_markdown(&rows);

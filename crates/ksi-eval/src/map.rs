@@ -126,19 +126,22 @@ fn track_length_group(n: usize) -> &'static str {
 }
 
 /// Per-class and per-track-length depth errors of the points of `map` against the GT depth of
-/// `session` (the session the map was built from: images are matched by name).
+/// `session` (the GT session of the frames the map was built from). Map images are matched to
+/// its frames by time stamp (within 1 us), so a map built from a recording's thinned ingest
+/// (other frame names) is scored against the full GT session.
 pub fn map_depth_report(map: &Path, session: &Path) -> Result<MapDepthReport> {
     let db = MapDb::open_read_only(map).with_context(|| format!("opening {}", map.display()))?;
     let s = ksi_core::Session::open(session).with_context(|| format!("opening {}", session.display()))?;
-    let frame_of: HashMap<&str, usize> = s.meta.frames.iter().enumerate().map(|(i, f)| (f.image.as_str(), i)).collect();
+    let stamps: Vec<f64> = s.meta.frames.iter().map(|f| f.timestamp).collect();
     // Per map image: its camera_from_world, keypoints and GT depth.
     let mut views = HashMap::new();
     for im in db.images()? {
-        let Some(&i) = frame_of.get(im.record.name.as_str()) else {
+        let Some(i) = crate::loc::frame_at_stamp(&stamps, im.record.stamp) else {
             anyhow::bail!(
-                "{}: map image `{}` is not a frame of {} (give the session the map was built from)",
+                "{}: map image `{}` (stamp {:.6}) is not a frame of {} (give the GT session of the map's month)",
                 map.display(),
                 im.record.name,
+                im.record.stamp,
                 session.display()
             );
         };

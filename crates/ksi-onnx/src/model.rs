@@ -1,8 +1,14 @@
 //! [`OnnxModel`]: one loaded ONNX graph with validated `f32` in/out.
+//!
+//! Concurrent runs: onnxruntime parallelises inside one run, so its one session serves every
+//! caller in turn. tract runs a graph on one thread, so on tract a model keeps a small pool of
+//! sessions (up to [`OnnxModel::max_sessions`], one per core by default), built from the model's
+//! bytes the first time that many callers run it at once: two frames segmented on two threads
+//! then take the time of one.
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::{Condvar, Mutex};
 
 use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
@@ -28,11 +34,21 @@ impl TensorInfo {
     }
 }
 
-/// A loaded ONNX model. `Send + Sync`; runs are serialised internally (the backends already
-/// parallelise inside one run).
+/// Sessions of one model not in use, and how many exist.
+struct Pool {
+    idle: Vec<Session>,
+    built: usize,
+}
+
+/// A loaded ONNX model. `Send + Sync`; concurrent runs share a pool of sessions (see the module
+/// docs), and wait for one when all are busy.
 pub struct OnnxModel {
     label: String,
-    session: Mutex<Session>,
+    pool: Mutex<Pool>,
+    freed: Condvar,
+    /// The serialised model, to build more sessions (empty when the pool holds one at most).
+    bytes: Vec<u8>,
+    max_sessions: usize,
     inputs: Vec<TensorInfo>,
     outputs: Vec<TensorInfo>,
     metadata: BTreeMap<String, String>,
@@ -75,12 +91,7 @@ impl OnnxModel {
         let load_err = |msg: String| OnnxError::Load { path: label.to_string(), msg };
         let meta = <ModelMetadataOnly as prost::Message>::decode(bytes).map_err(|e| load_err(format!("not an ONNX protobuf: {e}")))?;
         let metadata = meta.metadata_props.into_iter().map(|e| (e.key, e.value)).collect();
-        let env = backend::environment()?;
-        let mut builder = Session::builder(env)
-            .map_err(|e| load_err(e.to_string()))?
-            .with_optimization_level(GraphOptimizationLevel::Level3)
-            .map_err(|e| load_err(e.to_string()))?;
-        let session = builder.commit_from_memory(bytes).map_err(|e| load_err(e.to_string()))?;
+        let session = build_session(bytes, label)?;
         let info = |o: &ort::value::Outlet| {
             let dtype = o.dtype();
             TensorInfo {
@@ -91,7 +102,53 @@ impl OnnxModel {
         };
         let inputs = session.inputs().iter().map(info).collect();
         let outputs = session.outputs().iter().map(info).collect();
-        Ok(Self { label: label.to_string(), session: Mutex::new(session), inputs, outputs, metadata })
+        let max_sessions = if backend::selected() == "tract" { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { 1 };
+        Ok(Self {
+            label: label.to_string(),
+            pool: Mutex::new(Pool { idle: vec![session], built: 1 }),
+            freed: Condvar::new(),
+            bytes: if max_sessions > 1 { bytes.to_vec() } else { Vec::new() },
+            max_sessions,
+            inputs,
+            outputs,
+            metadata,
+        })
+    }
+
+    /// Most sessions this model runs at once (1 on onnxruntime, the number of cores on tract).
+    pub fn max_sessions(&self) -> usize {
+        self.max_sessions
+    }
+
+    /// Caps the pool at `n` sessions (at least 1, at most [`Self::max_sessions`]), e.g. to keep
+    /// a model to one core.
+    pub fn limit_sessions(&mut self, n: usize) {
+        self.max_sessions = n.clamp(1, self.max_sessions);
+    }
+
+    /// An idle session, a new one if the pool may grow, or the next one freed.
+    fn acquire(&self) -> Result<Session, OnnxError> {
+        let mut pool = self.pool.lock().unwrap_or_else(|p| p.into_inner());
+        loop {
+            if let Some(s) = pool.idle.pop() {
+                return Ok(s);
+            }
+            if pool.built < self.max_sessions && !self.bytes.is_empty() {
+                pool.built += 1;
+                drop(pool);
+                let built = build_session(&self.bytes, &self.label);
+                if built.is_err() {
+                    self.pool.lock().unwrap_or_else(|p| p.into_inner()).built -= 1;
+                }
+                return built;
+            }
+            pool = self.freed.wait(pool).unwrap_or_else(|p| p.into_inner());
+        }
+    }
+
+    fn release(&self, session: Session) {
+        self.pool.lock().unwrap_or_else(|p| p.into_inner()).idle.push(session);
+        self.freed.notify_one();
     }
 
     /// Path or label the model was loaded from.
@@ -176,14 +233,18 @@ impl OnnxModel {
             })?;
             values.push((decl.name.clone(), tensor.into()));
         }
-        let mut session = self.session.lock().unwrap_or_else(|p| p.into_inner());
-        let outputs = session.run(values).map_err(|e| OnnxError::Run { model: model(), msg: e.to_string() })?;
-        let mut out = Vec::with_capacity(outputs.len());
-        for (name, value) in outputs.iter() {
-            let (shape, data) = to_f32(&value).map_err(|msg| OnnxError::Output { model: model(), output: name.to_string(), msg })?;
-            out.push((name.to_string(), shape, data));
-        }
-        Ok(out)
+        let mut session = self.acquire()?;
+        let out = (|| {
+            let outputs = session.run(values).map_err(|e| OnnxError::Run { model: model(), msg: e.to_string() })?;
+            let mut out = Vec::with_capacity(outputs.len());
+            for (name, value) in outputs.iter() {
+                let (shape, data) = to_f32(&value).map_err(|msg| OnnxError::Output { model: model(), output: name.to_string(), msg })?;
+                out.push((name.to_string(), shape, data));
+            }
+            Ok(out)
+        })();
+        self.release(session);
+        out
     }
 
     /// Like [`run_f32`](Self::run_f32) but returns the outputs by name.
@@ -191,6 +252,17 @@ impl OnnxModel {
     pub fn run_named(&self, inputs: &[(&str, &[usize], &[f32])]) -> Result<BTreeMap<String, (Vec<usize>, Vec<f32>)>, OnnxError> {
         Ok(self.run_f32(inputs)?.into_iter().map(|(n, s, d)| (n, (s, d))).collect())
     }
+}
+
+/// One session of the model in `bytes`, fully optimised.
+fn build_session(bytes: &[u8], label: &str) -> Result<Session, OnnxError> {
+    let load_err = |msg: String| OnnxError::Load { path: label.to_string(), msg };
+    let env = backend::environment()?;
+    let mut builder = Session::builder(env)
+        .map_err(|e| load_err(e.to_string()))?
+        .with_optimization_level(GraphOptimizationLevel::Level3)
+        .map_err(|e| load_err(e.to_string()))?;
+    builder.commit_from_memory(bytes).map_err(|e| load_err(e.to_string()))
 }
 
 /// Copies a tensor output as `f32`.

@@ -143,31 +143,37 @@ pub fn merge_predictions(
 }
 
 /// Runs `model` over every frame of the session at `dir` and writes the annotation files
-/// (atomically, one per image), with a progress bar when `progress` is set.
+/// (atomically, one per image), with a progress bar when `progress` is set. Frames are processed
+/// on rayon's threads (reading, letterbox, inference on the model's session pool, masks, merge
+/// and write per frame); each frame's file is written by one thread, so the result does not
+/// depend on the order. The first error stops the run; files already written stay.
 pub fn segment_session(dir: &Path, model: &YoloSeg, mode: MergeMode, progress: bool) -> Result<SegmentReport, OnnxError> {
+    use rayon::prelude::*;
     let session = Session::open(dir)?;
     let bar = if progress { indicatif::ProgressBar::new(session.len() as u64) } else { indicatif::ProgressBar::hidden() };
     bar.set_style(ksi_core::progress::style("images"));
-    let mut total = SegmentReport::default();
-    for i in 0..session.len() {
+    let one = |i: usize| -> Result<SegmentReport, OnnxError> {
         let rgb = session.read_image(i)?;
         let existing = session.read_annotations(i)?;
         let dets = model.predict(&rgb)?;
         let mut fresh = ImageAnnotations::new(session.meta.frames[i].image.clone(), rgb.width(), rgb.height());
         fresh.instances = instances(&dets, 1);
-        let (merged, r) = merge_predictions(existing, fresh, mode)?;
-        total.empty_masks += empty_masks(&dets);
+        let (merged, mut r) = merge_predictions(existing, fresh, mode)?;
+        r.empty_masks = empty_masks(&dets);
         session.write_annotations(i, &merged)?;
-        total.images += r.images;
-        total.predicted += r.predicted;
-        total.kept += r.kept;
-        total.replaced += r.replaced;
-        total.duplicates += r.duplicates;
-        bar.set_message(format!("{} instances", total.predicted));
         bar.inc(1);
-    }
+        Ok(r)
+    };
+    let reports: Vec<SegmentReport> = (0..session.len()).into_par_iter().map(one).collect::<Result<_, _>>()?;
     bar.finish_and_clear();
-    Ok(total)
+    Ok(reports.iter().fold(SegmentReport::default(), |t, r| SegmentReport {
+        images: t.images + r.images,
+        predicted: t.predicted + r.predicted,
+        kept: t.kept + r.kept,
+        replaced: t.replaced + r.replaced,
+        empty_masks: t.empty_masks + r.empty_masks,
+        duplicates: t.duplicates + r.duplicates,
+    }))
 }
 
 #[cfg(test)]

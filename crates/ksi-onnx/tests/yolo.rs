@@ -188,6 +188,30 @@ fn segment_session_rejects_annotations_of_the_wrong_size() {
     assert!(msg.contains("000000.json") && msg.contains("rle.size"), "{msg}");
 }
 
+/// Runs from several threads at once share the model's session pool (more than one session on
+/// tract) and give exactly the detections of one run after another.
+#[test]
+fn concurrent_predictions_equal_sequential_ones() {
+    let yolo = YoloSeg::load(&fixture("model.onnx")).unwrap();
+    let img = ksi_core::image_io::read_rgb(&fixture("image.png")).unwrap();
+    let flipped = image::imageops::flip_horizontal(&img);
+    let want = [yolo.predict(&img).unwrap(), yolo.predict(&flipped).unwrap()];
+    assert!(!want[0].is_empty() && want[0] != want[1]);
+    std::thread::scope(|s| {
+        let runs: Vec<_> = (0..4)
+            .map(|t| {
+                let (yolo, img, flipped) = (&yolo, &img, &flipped);
+                s.spawn(move || (0..2).map(|k| yolo.predict(if (t + k) % 2 == 0 { img } else { flipped }).unwrap()).collect::<Vec<_>>())
+            })
+            .collect();
+        for (t, r) in runs.into_iter().enumerate() {
+            for (k, got) in r.join().expect("thread").iter().enumerate() {
+                assert!(*got == want[(t + k) % 2], "thread {t} run {k} differs from the sequential run");
+            }
+        }
+    });
+}
+
 #[test]
 fn fixture_matches_ultralytics_predictions() {
     let yolo = YoloSeg::load(&fixture("model.onnx")).unwrap();

@@ -432,6 +432,17 @@ impl NavSatFix {
     pub const COVARIANCE_TYPE_KNOWN: u8 = 3;
 }
 
+/// `geometry_msgs/PoseStamped`: a pose with a header. The suite writes and reads it on
+/// `/local_xy_origin`, the origin convention of swri_transform_util and mapviz (position.x =
+/// longitude, position.y = latitude, position.z = altitude, degrees and metres).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PoseStamped {
+    /// Stamp and frame.
+    pub header: Header,
+    /// The pose.
+    pub pose: Pose,
+}
+
 /// `tf2_msgs/TFMessage`: a batch of tf edges (`/tf`, `/tf_static`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TfMessage {
@@ -458,6 +469,7 @@ ros_message!(Odometry, "nav_msgs/msg/Odometry");
 ros_message!(NavSatStatus, "sensor_msgs/msg/NavSatStatus");
 ros_message!(NavSatFix, "sensor_msgs/msg/NavSatFix");
 ros_message!(TfMessage, "tf2_msgs/msg/TFMessage");
+ros_message!(PoseStamped, "geometry_msgs/msg/PoseStamped");
 
 /// ROS 2 Humble `.msg` definitions (comments dropped, fields, constants and defaults kept), keyed
 /// by `pkg/Name`. Nested types are written package-qualified so that every parser resolves them
@@ -482,6 +494,7 @@ const DEFINITIONS: &[(&str, &str)] = &[
     ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
     ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
     ("geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose pose\nfloat64[36] covariance\n"),
+    ("geometry_msgs/PoseStamped", "std_msgs/Header header\ngeometry_msgs/Pose pose\n"),
     ("geometry_msgs/Twist", "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n"),
     ("geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist twist\nfloat64[36] covariance\n"),
     ("geometry_msgs/Transform", "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n"),
@@ -516,7 +529,7 @@ const PRIMITIVES: &[&str] = &[
 const SEPARATOR: &str = "================================================================================";
 
 /// `pkg/msg/Name` or `pkg/Name` -> `pkg/Name`.
-fn short_name(type_name: &str) -> String {
+pub(crate) fn short_name(type_name: &str) -> String {
     type_name.replacen("/msg/", "/", 1)
 }
 
@@ -713,6 +726,7 @@ mod tests {
         check::<TransformStamped>();
         check::<NavSatStatus>();
         check::<NavSatFix>();
+        check::<PoseStamped>();
         let odom = check::<Odometry>();
         for dep in [
             "std_msgs/Header",

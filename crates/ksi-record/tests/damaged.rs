@@ -9,7 +9,7 @@ use std::path::Path;
 
 use ksi_core::{Camera, Pose, Session};
 use ksi_record::ros;
-use ksi_record::{BadFrame, ImageFormat, IngestOptions, McapOptions, RecordedFrame, SessionMcapWriter, ingest};
+use ksi_record::{BadFrame, ImageFormat, IngestOptions, RecordedFrame, RecordingOptions, SessionWriter, ingest};
 use nalgebra::{Translation3, UnitQuaternion};
 
 const W: u32 = 160;
@@ -44,7 +44,7 @@ fn frame_rgb() -> Vec<u8> {
 
 fn write_mcap(path: &Path, format: ImageFormat, frames: u32) {
     let camera = Camera::pinhole(W, H, 100.0, 100.0, 80.0, 45.0);
-    let mut w = SessionMcapWriter::create(path, &camera, McapOptions { image_format: format, ..Default::default() }).expect("create");
+    let mut w = SessionWriter::create(path, &camera, RecordingOptions { image_format: format, ..Default::default() }).expect("create");
     let rgb = frame_rgb();
     for k in 0..frames {
         let pose = Pose::from_parts(Translation3::new(0.3 * k as f64, 0.0, 0.0), UnitQuaternion::identity());
@@ -102,7 +102,7 @@ fn a_truncated_jpeg_is_skipped_and_listed_or_stops_the_ingest() {
     let good = tmp.path().join("good.mcap");
     write_mcap(&good, ImageFormat::Jpeg { quality: 90 }, 6);
     let bad = tmp.path().join("bad.mcap");
-    rewrite(&good, &bad, ksi_record::mcap_writer::topics::COLOR_COMPRESSED, 2, truncate_jpeg);
+    rewrite(&good, &bad, ksi_record::session_writer::topics::COLOR_COMPRESSED, 2, truncate_jpeg);
     let out = tmp.path().join("s");
     let s = ingest(&bad, &out, &IngestOptions::default()).expect("ingest skips");
     assert_eq!(s.frames, 5, "{s}");
@@ -153,7 +153,7 @@ fn a_scrambled_jpeg_is_skipped_and_listed_or_stops_the_ingest() {
     let good = tmp.path().join("good.mcap");
     write_mcap(&good, ImageFormat::Jpeg { quality: 90 }, 6);
     let bad = tmp.path().join("bad.mcap");
-    rewrite(&good, &bad, ksi_record::mcap_writer::topics::COLOR_COMPRESSED, 3, scramble_jpeg);
+    rewrite(&good, &bad, ksi_record::session_writer::topics::COLOR_COMPRESSED, 3, scramble_jpeg);
     let out = tmp.path().join("s");
     let s = ingest(&bad, &out, &IngestOptions::default()).expect("ingest skips");
     assert_eq!((s.frames, s.bad_frames.len()), (5, 1), "{s}");
@@ -173,7 +173,7 @@ fn a_truncated_raw_image_is_skipped_and_listed() {
     let good = tmp.path().join("good.mcap");
     write_mcap(&good, ImageFormat::Raw, 5);
     let bad = tmp.path().join("bad.mcap");
-    rewrite(&good, &bad, ksi_record::mcap_writer::topics::COLOR_RAW, 1, |cdr| {
+    rewrite(&good, &bad, ksi_record::session_writer::topics::COLOR_RAW, 1, |cdr| {
         let mut img: ros::Image = ros::decode(cdr).expect("decode");
         img.data.truncate(img.data.len() / 3);
         ros::encode(&img).expect("encode")
@@ -183,7 +183,7 @@ fn a_truncated_raw_image_is_skipped_and_listed() {
     assert!(s.bad_frames[0].contains("message 1"), "{s}");
     // Cut the CDR message itself short: the message does not even decode.
     let cut = tmp.path().join("cut.mcap");
-    rewrite(&good, &cut, ksi_record::mcap_writer::topics::COLOR_RAW, 3, |cdr| cdr[..cdr.len() / 2].to_vec());
+    rewrite(&good, &cut, ksi_record::session_writer::topics::COLOR_RAW, 3, |cdr| cdr[..cdr.len() / 2].to_vec());
     let s = ingest(&cut, &tmp.path().join("s2"), &IngestOptions::default()).expect("ingest skips");
     assert_eq!((s.frames, s.bad_frames.len()), (4, 1), "{s}");
     assert!(s.bad_frames[0].contains("message 3"), "{s}");

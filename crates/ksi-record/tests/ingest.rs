@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use ksi_core::{Camera, Pose, Session};
-use ksi_record::{ImageFormat, IngestOptions, McapOptions, RecordedFrame, SessionMcapWriter, TopicOverrides, info, ingest};
+use ksi_record::{ImageFormat, IngestOptions, RecordedFrame, RecordingOptions, SessionWriter, TopicOverrides, info, ingest};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use sha2::{Digest, Sha256};
 
@@ -46,8 +46,8 @@ fn world_from_camera(k: u32) -> Pose {
 }
 
 fn write_sim(path: &Path, format: ImageFormat, frames: u32) {
-    let o = McapOptions { image_format: format, with_depth: true, base_from_camera: base_from_camera(), ..Default::default() };
-    let mut w = SessionMcapWriter::create(path, &camera(), o).expect("create");
+    let o = RecordingOptions { image_format: format, with_depth: true, base_from_camera: base_from_camera(), ..Default::default() };
+    let mut w = SessionWriter::create(path, &camera(), o).expect("create");
     for k in 0..frames {
         let (c, d) = (rgb(k), depth(k));
         w.write_frame(&RecordedFrame {
@@ -115,7 +115,7 @@ fn sim_mcap_jpeg_keeps_recorded_bytes_and_poses() {
     let out = dir.path().join("session");
     let s = ingest(&mcap, &out, &IngestOptions::default()).expect("ingest");
     assert_eq!(s.frames, 3);
-    assert_eq!(s.image_topic, ksi_record::mcap_writer::topics::COLOR_COMPRESSED);
+    assert_eq!(s.image_topic, ksi_record::session_writer::topics::COLOR_COMPRESSED);
     let session = Session::open(&out).expect("open");
     assert!(session.meta.frames[0].image.ends_with(".jpg"));
     let poses = session.read_poses().expect("poses").expect("some");
@@ -284,14 +284,14 @@ fn truncated_and_corrupt_files_error_without_panic_or_session() {
 /// A robot-like recording: the fused pose on /odometry/gps, drifting wheel odometry on /odom and
 /// GNSS fixes with their own noise and a dropout.
 fn write_robot(path: &Path, frames: u32) -> (Vec<Pose>, Vec<Option<[f64; 3]>>) {
-    use ksi_record::mcap_writer::{GnssReading, RobotReadings, topics};
-    let o = McapOptions {
+    use ksi_record::session_writer::{GnssReading, RobotReadings, topics};
+    let o = RecordingOptions {
         base_from_camera: base_from_camera(),
         pose_topic: topics::ODOMETRY_FUSED.into(),
         wheel_odometry: true,
         ..Default::default()
     };
-    let mut w = SessionMcapWriter::create(path, &camera(), o).expect("create");
+    let mut w = SessionWriter::create(path, &camera(), o).expect("create");
     // Odometry starts at its own origin and drifts in heading.
     let odom_from_world = Pose::from_parts(Translation3::new(-3.0, 1.0, 0.0), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4));
     let (mut odo, mut fixes) = (Vec::new(), Vec::new());
@@ -370,4 +370,62 @@ fn robot_recording_gives_gnss_in_the_map_frame_and_wheel_odometry() {
     assert!(s3.wheel_odometry_topic.is_none() && !out3.join("odometry.tum").exists());
     assert!(ksi_record::GeoOrigin::parse("53.2,-0.5,30").is_ok() && ksi_record::GeoOrigin::parse("53.2").is_err());
     assert!(ksi_record::GeoOrigin::parse("95,0").is_err() && ksi_record::GeoOrigin::parse("a,b").is_err());
+}
+
+/// The same robot recording as a ROS 1 bag: it ingests to the same session as the MCAP (poses,
+/// wheel odometry, GNSS in the map frame through the `/local_xy_origin` datum, the same pixels),
+/// and the PyPI `rosbags` reader, when `KSI_BAG_PYTHON` names a Python that has it, opens it
+/// through its index, finds every MD5 sum right and decodes every message (tools/check_bag.py).
+#[test]
+fn robot_bag_ingests_like_the_robot_mcap() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (mcap, bag) = (dir.path().join("robot.mcap"), dir.path().join("robot.bag"));
+    let (odo, _) = write_robot(&mcap, 5);
+    write_robot(&bag, 5);
+    assert_eq!(ksi_record::info(&bag).expect("info").format, ksi_record::RecordingFormat::Bag);
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let sa = ingest(&mcap, &a, &IngestOptions::default()).expect("ingest mcap");
+    let sb = ingest(&bag, &b, &IngestOptions::default()).expect("ingest bag");
+    assert_eq!(Session::open(&b).expect("open").meta.source.kind, "rosbag");
+    assert!(sb.pose_topic.starts_with("/odometry/gps"), "{sb}");
+    let g = sb.gnss.as_ref().expect("gnss from the bag");
+    assert!(g.datum_source.contains("/local_xy_origin"), "{sb}");
+    assert_eq!(g.datum, ksi_record::GeoOrigin::default());
+    assert_eq!((g.fixes, sb.wheel_odometry_topic.as_deref()), (4, Some("/odom")), "{sb}");
+    let (pa, pb) = (Session::open(&a).expect("a"), Session::open(&b).expect("b"));
+    let poses = pb.read_poses().expect("poses").expect("poses");
+    for (k, p) in poses.iter().enumerate() {
+        assert_pose_close(&p.world_from_camera, &world_from_camera(k as u32), 1e-6, &format!("bag pose {k}"));
+    }
+    for (k, p) in pb.read_odometry().expect("odometry").expect("odometry.tum").iter().enumerate() {
+        assert_pose_close(&p.world_from_camera, &odo[k], 1e-6, &format!("bag odometry {k}"));
+    }
+    let (ga, gb) = (pa.read_gnss().expect("gnss").expect("a"), pb.read_gnss().expect("gnss").expect("b"));
+    assert_eq!(ga.len(), gb.len());
+    for (x, y) in ga.iter().zip(&gb) {
+        assert!((x.timestamp - y.timestamp).abs() < 1e-9 && (0..3).all(|i| (x.xyz[i] - y.xyz[i]).abs() < 1e-9));
+    }
+    assert_eq!(pa.meta.frames.len(), pb.meta.frames.len());
+    for (fa, fb) in pa.meta.frames.iter().zip(&pb.meta.frames) {
+        let (ia, ib) = (std::fs::read(a.join(&fa.image)).expect("a"), std::fs::read(b.join(&fb.image)).expect("b"));
+        assert_eq!(sha(&ia), sha(&ib), "{}", fa.image);
+    }
+    // The two containers carry the same topics and message counts (the bag has no metadata record).
+    let (ia, ib) = (ksi_record::info(&mcap).expect("info"), ksi_record::info(&bag).expect("info"));
+    for t in &ia.topics {
+        assert_eq!(ib.topic(&t.topic).map(|x| x.count), Some(t.count), "{}", t.topic);
+    }
+    assert_eq!(sa.frames, sb.frames);
+
+    let Some(python) = std::env::var_os("KSI_BAG_PYTHON") else {
+        eprintln!("KSI_BAG_PYTHON not set: skipping the tools/check_bag.py (rosbags) cross-check");
+        return;
+    };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/check_bag.py");
+    let out = std::process::Command::new(python).arg(script).arg(&bag).output().expect("run python");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "check_bag.py failed:\n{stdout}");
+    assert!(stdout.contains("/odometry/gps: 5 x nav_msgs/msg/Odometry (cd5e73d190d741a2f92e81eda573aca7)"), "{stdout}");
+    assert!(stdout.contains("/gps/fix: 4 x sensor_msgs/msg/NavSatFix"), "{stdout}");
 }

@@ -1,13 +1,13 @@
-//! End-to-end: write small sessions with `SessionMcapWriter`, read them back with the `mcap`
+//! End-to-end: write small sessions with `SessionWriter`, read them back with the `mcap`
 //! crate directly and through `mcap_reader`.
 
 use std::path::Path;
 
 use ksi_core::{Camera, Pose};
 use ksi_record::mcap_reader::{McapFile, read_topic, summarize};
-use ksi_record::mcap_writer::topics;
 use ksi_record::ros;
-use ksi_record::{GeoOrigin, ImageFormat, McapOptions, RecordedFrame, SessionMcapWriter};
+use ksi_record::session_writer::topics;
+use ksi_record::{GeoOrigin, ImageFormat, RecordedFrame, RecordingOptions, SessionWriter};
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
 const W: u32 = 8;
@@ -46,12 +46,12 @@ fn stamp(k: u32) -> u64 {
     T0 + u64::from(k) * 100_000_000
 }
 
-fn opts(image_format: ImageFormat, with_depth: bool) -> McapOptions {
-    McapOptions { image_format, with_depth, base_from_camera: base_from_camera(), ..Default::default() }
+fn opts(image_format: ImageFormat, with_depth: bool) -> RecordingOptions {
+    RecordingOptions { image_format, with_depth, base_from_camera: base_from_camera(), ..Default::default() }
 }
 
-fn write_session(path: &Path, o: McapOptions, frames: u32) {
-    let mut w = SessionMcapWriter::create(path, &camera(), o).expect("create");
+fn write_session(path: &Path, o: RecordingOptions, frames: u32) {
+    let mut w = SessionWriter::create(path, &camera(), o).expect("create");
     for k in 0..frames {
         let (c, d) = (rgb(k), depth(k));
         w.write_frame(&RecordedFrame {
@@ -92,6 +92,7 @@ fn raw_session_has_all_topics_with_ros2_schemas_and_counts() {
         (topics::GPS_FIX, "sensor_msgs/msg/NavSatFix", 3),
         (topics::TF, "tf2_msgs/msg/TFMessage", 3),
         (topics::TF_STATIC, "tf2_msgs/msg/TFMessage", 1),
+        (topics::LOCAL_XY_ORIGIN, "geometry_msgs/msg/PoseStamped", 1),
     ];
     let stats = summary.stats.as_ref().expect("statistics");
     assert_eq!(summary.channels.len(), want.len());
@@ -104,7 +105,7 @@ fn raw_session_has_all_topics_with_ros2_schemas_and_counts() {
         assert_eq!(schema.data.as_ref(), ros::schema_text(schema_name).expect("known").as_bytes());
         assert_eq!(stats.channel_message_counts.get(&ch.id), Some(&count), "{topic}");
     }
-    assert_eq!(stats.message_count, 19);
+    assert_eq!(stats.message_count, 20);
     assert_eq!((stats.message_start_time, stats.message_end_time), (stamp(0), stamp(2)));
     let mut n = 0;
     for m in mcap::MessageStream::new(&bytes).expect("stream") {
@@ -112,11 +113,11 @@ fn raw_session_has_all_topics_with_ros2_schemas_and_counts() {
         assert_eq!(m.log_time, m.publish_time);
         n += 1;
     }
-    assert_eq!(n, 19);
+    assert_eq!(n, 20);
 
     // And through our summary.
     let s = summarize(&path).expect("summarize");
-    assert_eq!(s.message_count, 19);
+    assert_eq!(s.message_count, 20);
     assert_eq!((s.first_log_time, s.last_log_time), (Some(stamp(0)), Some(stamp(2))));
     let odom = s.channel(topics::ODOMETRY_GT).expect("odom");
     assert_eq!(odom.schema_name.as_deref(), Some("nav_msgs/msg/Odometry"));
@@ -243,7 +244,7 @@ fn unfinished_writer_leaves_nothing_and_bad_frames_are_rejected() {
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("u.mcap");
     {
-        let mut w = SessionMcapWriter::create(&path, &camera(), opts(ImageFormat::Raw, true)).expect("create");
+        let mut w = SessionWriter::create(&path, &camera(), opts(ImageFormat::Raw, true)).expect("create");
         let (c, d) = (rgb(0), depth(0));
         let frame =
             RecordedFrame { stamp_ns: stamp(0), width: W, height: H, rgb: &c, depth_mm: Some(&d), world_from_camera: world_from_camera(0) };
@@ -261,16 +262,16 @@ fn unfinished_writer_leaves_nothing_and_bad_frames_are_rejected() {
     }
     assert!(dir_entries(dir.path()).is_empty(), "{:?}", dir_entries(dir.path()));
 
-    let err = SessionMcapWriter::create(&path, &camera(), opts(ImageFormat::Jpeg { quality: 0 }, false)).err().expect("quality 0 rejected");
+    let err = SessionWriter::create(&path, &camera(), opts(ImageFormat::Jpeg { quality: 0 }, false)).err().expect("quality 0 rejected");
     assert!(err.to_string().contains("quality"), "{err}");
     assert!(dir_entries(dir.path()).is_empty());
 
     // An empty session is still a valid file with all channels declared.
-    let w = SessionMcapWriter::create(&path, &camera(), McapOptions::default()).expect("create");
+    let w = SessionWriter::create(&path, &camera(), RecordingOptions::default()).expect("create");
     w.finish().expect("finish");
     let s = summarize(&path).expect("summarize");
     assert_eq!(s.message_count, 0);
-    assert_eq!(s.channels.len(), 6, "{:?}", s.channels);
+    assert_eq!(s.channels.len(), 7, "{:?}", s.channels);
 }
 
 /// Cross-check with the reference Python readers when `KSI_MCAP_PYTHON` names a Python that has

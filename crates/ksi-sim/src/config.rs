@@ -37,6 +37,10 @@ pub struct SimConfig {
     pub camera_height: f64,
     /// Distance between frames along the path, metres.
     pub frame_spacing: f64,
+    /// A camera at this frame rate (Hz): a frame every `1 / rate` s of the robot's drive, as a
+    /// robot's camera records (`frame_spacing` is then unused; the ingest's `--min-distance`
+    /// thins the recording back to keyframes). 0 = a frame every `frame_spacing` metres.
+    pub camera_rate_hz: f64,
     /// Length of the robot's loop, metres (alley 1 forward, turn, alley 2 back, turn, alley 1).
     pub loop_length: f64,
     /// Stop after this many frames per month (0 = the whole loop).
@@ -49,6 +53,8 @@ pub struct SimConfig {
     pub depth: bool,
     /// Also write `<month>.mcap` (ROS2 CDR) next to each session.
     pub mcap: bool,
+    /// Also write `<month>.bag` (ROS 1 bag, the same streams as the MCAP) next to each session.
+    pub bag: bool,
     /// Months in which a tractor stands in the headland.
     pub tractor_months: Vec<Month>,
     /// Months in which another robot is in the headland.
@@ -79,12 +85,14 @@ impl Default for SimConfig {
             post_every: 5,
             camera_height: 0.76,
             frame_spacing: 0.5,
+            camera_rate_hz: 0.0,
             loop_length: 150.0,
             max_frames: 0,
             image_format: "png".into(),
             jpeg_quality: 92,
             depth: true,
             mcap: false,
+            bag: false,
             tractor_months: vec![Month::April, Month::September],
             robot_months: vec![Month::June],
             sensor_noise: 1.5,
@@ -131,6 +139,9 @@ impl SimConfig {
         }
         if !(0.05..=10.0).contains(&self.frame_spacing) {
             return err("frame_spacing", "must be within 0.05..=10 m");
+        }
+        if !(self.camera_rate_hz == 0.0 || (0.5..=60.0).contains(&self.camera_rate_hz)) {
+            return err("camera_rate_hz", "must be 0 (frames by distance) or within 0.5..=60 Hz");
         }
         if !(1.0..=5000.0).contains(&self.loop_length) {
             return err("loop_length", "must be within 1..=5000 m");

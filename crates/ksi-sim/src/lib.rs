@@ -286,9 +286,14 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
     // The robot's own pose (RTK-GNSS/INS), which the recording carries instead of GT.
     let fused = path::rtk(&poses, config.seed.wrapping_mul(41).wrapping_add(month.number() as u64));
     let mut next_fix = fixes.iter().peekable();
-    let mut mcap = if config.mcap {
-        let opts = ksi_record::McapOptions {
-            pose_topic: ksi_record::mcap_writer::topics::ODOMETRY_FUSED.into(),
+    // One robot-like recording per container asked for: `<month>.mcap` (ROS 2) and/or `<month>.bag` (ROS 1).
+    let mut recorders = Vec::new();
+    for (on, ext) in [(config.mcap, "mcap"), (config.bag, "bag")] {
+        if !on {
+            continue;
+        }
+        let opts = ksi_record::RecordingOptions {
+            pose_topic: ksi_record::session_writer::topics::ODOMETRY_FUSED.into(),
             wheel_odometry: true,
             with_depth: config.depth,
             image_format: if config.image_format == "jpg" {
@@ -299,10 +304,8 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
             base_from_camera: path::base_from_camera(config),
             ..Default::default()
         };
-        Some(ksi_record::SessionMcapWriter::create(&dir.with_extension("mcap"), &scene.camera, opts)?)
-    } else {
-        None
-    };
+        recorders.push(ksi_record::SessionWriter::create(&dir.with_extension(ext), &scene.camera, opts)?);
+    }
     let mut session_frames = Vec::with_capacity(frames.len());
     let chunk = rayon::current_num_threads().max(1) * 2;
     for (ci, group) in frames.chunks(chunk).enumerate() {
@@ -337,11 +340,10 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
                     e.1 += 1;
                 }
             }
-            if let Some(w) = mcap.as_mut() {
-                while next_fix.next_if(|x| x.timestamp < f.timestamp).is_some() {}
-                let gnss = next_fix
-                    .next_if(|x| x.timestamp == f.timestamp)
-                    .map(|x| ksi_record::mcap_writer::GnssReading { world_xyz: x.xyz, sigma_m: x.sigma_m });
+            while next_fix.next_if(|x| x.timestamp < f.timestamp).is_some() {}
+            let fix = next_fix.next_if(|x| x.timestamp == f.timestamp);
+            for w in recorders.iter_mut() {
+                let gnss = fix.map(|x| ksi_record::session_writer::GnssReading { world_xyz: x.xyz, sigma_m: x.sigma_m });
                 let frame = ksi_record::RecordedFrame {
                     stamp_ns: (f.timestamp * 1e9).round() as u64,
                     width: out.width,
@@ -352,7 +354,7 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
                 };
                 w.write_robot_frame(
                     &frame,
-                    &ksi_record::mcap_writer::RobotReadings { odom_from_camera: odometry[i].world_from_camera, gnss },
+                    &ksi_record::session_writer::RobotReadings { odom_from_camera: odometry[i].world_from_camera, gnss },
                 )?;
             }
             session_frames.push(Frame {
@@ -363,7 +365,7 @@ fn write_month(world: &World, month: Month, dir: &Path, progress: bool, summary:
         }
     }
     bar.finish_and_clear();
-    if let Some(w) = mcap {
+    for w in recorders {
         w.finish()?;
     }
     let (y, m, d) = month.date();

@@ -115,10 +115,17 @@ pub fn month_path(config: &SimConfig, month: Month) -> Vec<PathFrame> {
         let rot = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
         let world_from_base = Isometry3::from_parts(Translation3::from(p), rot);
         frames.push(PathFrame { timestamp: t, world_from_base, world_from_camera: world_from_base * b_from_c, arc, alley });
-        let step = config.frame_spacing * rng.random_range(0.95..1.05);
-        s += step;
         let v = speed * (1.0 + 0.1 * (arc / 13.0 + ph2).sin());
-        t += step / v;
+        if config.camera_rate_hz > 0.0 {
+            // A camera at its frame rate: equal time steps, the distance follows the speed.
+            let dt = 1.0 / config.camera_rate_hz;
+            s += v * dt;
+            t += dt;
+        } else {
+            let step = config.frame_spacing * rng.random_range(0.95..1.05);
+            s += step;
+            t += step / v;
+        }
     }
     frames
 }
@@ -252,6 +259,21 @@ mod tests {
         errs.sort_by(f64::total_cmp);
         let med = errs[errs.len() / 2];
         assert!(med > 0.3 && med < 2.5, "median horizontal error {med:.2} m");
+    }
+
+    #[test]
+    fn a_camera_at_its_frame_rate_gives_equal_time_steps() {
+        let cfg = SimConfig { camera_rate_hz: 15.0, max_frames: 150, ..SimConfig::default() };
+        let f = month_path(&cfg, Month::March);
+        assert_eq!(f.len(), 150);
+        for w in f.windows(2) {
+            let dt = w[1].timestamp - w[0].timestamp;
+            assert!((dt - 1.0 / 15.0).abs() < 1e-6, "dt {dt}");
+            // 0.8-1.2 m/s give 5-9 cm between frames.
+            let d = (w[1].world_from_base.translation.vector - w[0].world_from_base.translation.vector).norm();
+            assert!(d > 0.04 && d < 0.1, "step {d} m");
+        }
+        assert!(SimConfig { camera_rate_hz: 100.0, ..SimConfig::default() }.validate().is_err());
     }
 
     #[test]

@@ -331,7 +331,8 @@ enum EvalCmd {
     /// class the median relative depth error, the share within 10 % and beyond 50 %, and the
     /// points below the ground.
     Map {
-        /// The session the map was built from (its depth images are the GT).
+        /// The GT session of the map's month (its depth images are the GT; map images are
+        /// matched to its frames by time stamp).
         session: PathBuf,
         /// The map.
         #[arg(long)]
@@ -485,15 +486,23 @@ struct SimArgs {
     /// Distance between frames in metres.
     #[arg(long)]
     spacing: Option<f64>,
+    /// A camera at this frame rate (Hz) instead of a frame every `--spacing` metres: a robot's
+    /// recording (thin it to keyframes at ingest with `--min-distance`).
+    #[arg(long)]
+    rate: Option<f64>,
     /// At most this many frames per month.
     #[arg(long)]
     frames: Option<usize>,
     /// Image size WIDTHxHEIGHT.
     #[arg(long)]
     size: Option<String>,
-    /// Also write an MCAP recording (ROS2 CDR) per month.
+    /// Also write an MCAP recording (ROS2 CDR) per month: `<month>.mcap`, what a robot records
+    /// (RTK pose on /odometry/gps, wheel odometry on /odom, GNSS fixes on /gps/fix, tf; no GT).
     #[arg(long)]
     mcap: bool,
+    /// Also write a ROS 1 bag per month (`<month>.bag`), the same streams as `--mcap`.
+    #[arg(long)]
+    bag: bool,
     /// Image format: png or jpg.
     #[arg(long)]
     format: Option<String>,
@@ -540,6 +549,9 @@ fn sim_config(a: &SimArgs) -> Result<SimConfig> {
     if let Some(s) = a.spacing {
         c.frame_spacing = s;
     }
+    if let Some(r) = a.rate {
+        c.camera_rate_hz = r;
+    }
     if let Some(n) = a.frames {
         c.max_frames = n;
     }
@@ -550,6 +562,9 @@ fn sim_config(a: &SimArgs) -> Result<SimConfig> {
     }
     if a.mcap {
         c.mcap = true;
+    }
+    if a.bag {
+        c.bag = true;
     }
     if let Some(f) = &a.format {
         c.image_format = f.clone();

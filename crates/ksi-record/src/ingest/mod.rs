@@ -2,7 +2,7 @@
 //! [`RecordingInfo`] (topics, types, counts, time span, rates) and -> a `ksi_core` session folder.
 //!
 //! In: a recording, topic names (defaults: the BLT dataset's, then the topics our simulator
-//! writes, see [`crate::mcap_writer::topics`]), subsampling and tolerance options. Out: a session
+//! writes, see [`crate::session_writer::topics`]), subsampling and tolerance options. Out: a session
 //! folder (`images/`, `depth/`, `poses.tum`, then `session.json` last) and an [`IngestSummary`].
 //!
 //! How a frame is made: every colour message on the image topic is a candidate, stamped with its
@@ -20,8 +20,10 @@
 //!
 //! Beside the poses, a robot's other sensors ([`sensors`]): the NavSatFix fixes become
 //! `gnss.csv` (the localiser's `--prior gnss`) in the map frame, converted around the datum
-//! (the option [`IngestOptions::datum`], else the recording's `ksi.datum` MCAP metadata, else,
-//! when the poses themselves come from the fixes, their first fix; with odometry poses and no
+//! (the option [`IngestOptions::datum`], else the recording's `ksi.datum` MCAP metadata, else a
+//! `geometry_msgs/PoseStamped` on `/local_xy_origin` (the swri_transform_util / mapviz origin:
+//! x = longitude, y = latitude, z = altitude; what a ROS 1 bag carries), else, when the poses
+//! themselves come from the fixes, their first fix; with odometry poses and no
 //! datum the fixes cannot be put in the map frame and are left out, with a note); wheel odometry
 //! (`/odom`, not the pose topic) becomes `odometry.tum` (the localiser's `--sequence`),
 //! interpolated to each frame's stamp like the poses.
@@ -45,7 +47,7 @@ use std::path::{Path, PathBuf};
 use ksi_core::Pose;
 
 use crate::error::{RecordError, Result};
-use crate::mcap_writer::topics;
+use crate::session_writer::topics;
 
 pub mod convert;
 pub mod info;
@@ -153,7 +155,7 @@ pub struct IngestOptions {
     /// Show a progress bar on stderr.
     pub progress: bool,
     /// Geodetic origin of the map frame, for putting GNSS fixes into it (default: the
-    /// recording's `ksi.datum` metadata).
+    /// recording's `ksi.datum` metadata, or its `/local_xy_origin` message).
     pub datum: Option<crate::geo::GeoOrigin>,
 }
 

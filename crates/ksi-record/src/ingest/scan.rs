@@ -16,8 +16,8 @@ use super::{
     BadFrame, DEPTH_CANDIDATES, GPS_CANDIDATES, IMAGE_CANDIDATES, INFO_CANDIDATES, ODOM_CANDIDATES, TopicOverrides, WHEEL_CANDIDATES,
 };
 use crate::error::{RecordError, Result};
-use crate::mcap_writer::topics;
 use crate::ros;
+use crate::session_writer::topics;
 
 /// Candidate topic names per role.
 pub(crate) struct Candidates<'a> {
@@ -87,6 +87,8 @@ pub(crate) struct Pass1 {
     pub tf: TfTree,
     pub tf_dynamic: TfTree,
     pub zero_stamps: usize,
+    /// The datum on `/local_xy_origin` (swri_transform_util convention), the first valid one.
+    pub local_xy_origin: Option<crate::geo::GeoOrigin>,
     /// Every topic with messages and its type.
     pub seen_topics: BTreeMap<String, String>,
 }
@@ -236,6 +238,14 @@ pub(crate) fn scan(rec: &Recording, c: &Candidates<'_>, on_bad: BadFrame, bad: &
             p.odometry(rec, &m)?;
         } else if c.gps.contains(&topic) {
             p.gps_fix(rec, &m)?;
+        } else if topic == topics::LOCAL_XY_ORIGIN && m.type_name == "geometry_msgs/PoseStamped" {
+            if p.local_xy_origin.is_none() {
+                let o: ros::PoseStamped = decode(rec.path(), &m)?;
+                let (lon, lat, alt) = (o.pose.position.x, o.pose.position.y, o.pose.position.z);
+                if lat.abs() <= 90.0 && lon.abs() <= 180.0 && alt.is_finite() {
+                    p.local_xy_origin = Some(crate::geo::GeoOrigin { lat_deg: lat, lon_deg: lon, alt_m: alt });
+                }
+            }
         } else if topic == c.tf_static {
             p.tf.add(&decode(rec.path(), &m)?, true);
         } else if topic == c.tf {

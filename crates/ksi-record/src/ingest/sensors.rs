@@ -23,7 +23,7 @@ use super::select::Trajectory;
 use super::write::secs;
 use crate::error::{RecordError, Result};
 use crate::geo::GeoOrigin;
-use crate::mcap_writer::DATUM_METADATA;
+use crate::session_writer::DATUM_METADATA;
 
 /// Horizontal standard deviation (m) written for a fix whose covariance is unknown: what a
 /// consumer receiver achieves in the open.
@@ -38,7 +38,8 @@ pub struct GnssWritten {
     pub fixes: usize,
     /// The datum used.
     pub datum: GeoOrigin,
-    /// Where it came from (`option`, `recording metadata`, `first fix (the poses' origin)`).
+    /// Where it came from (`option`, `recording metadata`, the `/local_xy_origin` message,
+    /// `first fix (the poses' origin)`).
     pub datum_source: String,
 }
 
@@ -83,6 +84,8 @@ pub(crate) fn write_gnss(
         (d, "option".to_string())
     } else if let Some(d) = datum_from_metadata(path, rec)? {
         (d, format!("recording metadata `{DATUM_METADATA}`"))
+    } else if let Some(d) = p.local_xy_origin {
+        (d, format!("`{}` message", crate::session_writer::topics::LOCAL_XY_ORIGIN))
     } else if let Some(d) = traj.gps_origin {
         (d, "first fix (the poses' origin)".to_string())
     } else {

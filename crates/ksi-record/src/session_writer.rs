@@ -1,31 +1,38 @@
-//! Writes a simulated or recorded session as a ROS 2 MCAP file (CDR messages, `ros2msg` schemas).
+//! Writes a simulated or recorded session as a robot recording: a ROS 2 MCAP file (CDR
+//! messages, `ros2msg` schemas) or, for a path ending in `.bag`, a ROS 1 bag (ROS 1 messages,
+//! definitions and MD5 sums as `rosbag record` stores them; [`crate::bag_writer`]).
 //!
 //! In: the camera intrinsics, the camera's mounting on the robot (`base_from_camera`) and one
 //! [`RecordedFrame`] per time step (RGB, optional depth, `world_from_camera`). Out: one `.mcap`
-//! file that Foxglove, `ros2 bag play` (rosbag2 MCAP storage) and the ingest stage read, with:
+//! file that Foxglove, `ros2 bag play` (rosbag2 MCAP storage) and the ingest stage read, or one
+//! `.bag` that `rosbag`, the PyPI `rosbags` reader and the ingest read, with:
 //!
 //! | topic | type | per frame |
 //! | --- | --- | --- |
 //! | `/camera/color/image_raw` or `.../compressed` | `sensor_msgs/Image` rgb8 or `CompressedImage` jpeg | 1 |
 //! | `/camera/color/camera_info` | `sensor_msgs/CameraInfo` (plumb_bob, R = I) | 1 |
 //! | `/camera/depth/image_raw` | `sensor_msgs/Image` 16UC1, millimetres (only with depth) | 1 |
-//! | `/odometry/gt` ([`McapOptions::pose_topic`]) | `nav_msgs/Odometry` map -> base_link | 1 |
-//! | `/odom` (with [`McapOptions::wheel_odometry`]) | `nav_msgs/Odometry` odom -> base_link | 1 |
+//! | `/odometry/gt` ([`RecordingOptions::pose_topic`]) | `nav_msgs/Odometry` map -> base_link | 1 |
+//! | `/odom` (with [`RecordingOptions::wheel_odometry`]) | `nav_msgs/Odometry` odom -> base_link | 1 |
 //! | `/gps/fix` | `sensor_msgs/NavSatFix` of base_link (or the antenna) | 1, or 0 in a dropout |
 //! | `/tf` | `tf2_msgs/TFMessage` map -> base_link | 1 |
 //! | `/tf_static` | `tf2_msgs/TFMessage` base_link -> camera optical frame | once, at the first frame |
+//! | `/local_xy_origin` | `geometry_msgs/PoseStamped` the map frame's datum | once, at the first frame |
 //!
 //! The world frame is taken as the `map` frame and as local ENU (x east, y north, z up) around
-//! [`GeoOrigin`]; the origin is also written as an MCAP metadata record named [`DATUM_METADATA`]
-//! (`lat_deg`, `lon_deg`, `alt_m`), which the ingest uses to put the GNSS fixes into the map
-//! frame.
+//! [`GeoOrigin`]. The ingest needs that datum to put the GNSS fixes into the map frame; it is
+//! written twice: on `/local_xy_origin` in the convention of swri_transform_util and mapviz
+//! (position.x = longitude, y = latitude, z = altitude), which both containers can carry, and in
+//! an MCAP file also as a metadata record named [`DATUM_METADATA`] (`lat_deg`, `lon_deg`,
+//! `alt_m`). A ROS 1 bag has no zstd: its chunks are lz4 unless [`Compression::None`].
 //!
-//! [`SessionMcapWriter::write_frame`] writes the given pose on the pose topic and a fix at it
-//! (what a ground-truth recording has). A robot-like recording ([`SessionMcapWriter::write_robot_frame`])
+//! [`SessionWriter::write_frame`] writes the given pose on the pose topic and a fix at it
+//! (what a ground-truth recording has). A robot-like recording ([`SessionWriter::write_robot_frame`])
 //! carries what a robot's sensors report instead: the pose topic named like the robot's fused
 //! RTK-GNSS/INS pose (`/odometry/gps`, as in the BLT recordings), drifting wheel odometry on
-//! `/odom`, and consumer-grade GNSS fixes with their own noise and dropouts ([`RobotReadings`]). The file is written to a hidden temporary sibling and renamed into place by
-//! [`SessionMcapWriter::finish`]; a writer dropped without `finish` deletes its temporary file,
+//! `/odom`, and consumer-grade GNSS fixes with their own noise and dropouts ([`RobotReadings`]).
+//! The file is written to a hidden temporary sibling and renamed into place by
+//! [`SessionWriter::finish`]; a writer dropped without `finish` deletes its temporary file,
 //! so `path` never holds a half-written recording.
 
 use std::collections::BTreeMap;
@@ -37,11 +44,13 @@ use ksi_core::camera::DistortionModel;
 use ksi_core::{Camera, Pose};
 use nalgebra::Vector3 as NaVector3;
 
+use crate::bag_writer::{BagCompression, BagTopic, BagWriter};
 use crate::error::{RecordError, Result};
 pub use crate::geo::GeoOrigin;
 use crate::ros::{self, RosMessage};
+use crate::ros1::{self, AnyRosMessage};
 
-/// Topic names written by [`SessionMcapWriter`] (ROS 2 / realsense-ros style).
+/// Topic names written by [`SessionWriter`] (ROS 2 / realsense-ros style).
 pub mod topics {
     /// Uncompressed colour image (`sensor_msgs/Image`, rgb8).
     pub const COLOR_RAW: &str = "/camera/color/image_raw";
@@ -63,6 +72,9 @@ pub mod topics {
     pub const TF: &str = "/tf";
     /// Static transforms (`tf2_msgs/TFMessage`).
     pub const TF_STATIC: &str = "/tf_static";
+    /// The map frame's datum (`geometry_msgs/PoseStamped`, swri_transform_util convention:
+    /// position.x = longitude, y = latitude, z = altitude).
+    pub const LOCAL_XY_ORIGIN: &str = "/local_xy_origin";
 }
 
 /// How colour frames are stored.
@@ -78,7 +90,7 @@ pub enum ImageFormat {
     },
 }
 
-/// Chunk compression of the MCAP file.
+/// Chunk compression of the recording (a ROS 1 bag writes lz4 for either compressing choice).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
     /// Uncompressed chunks.
@@ -107,9 +119,9 @@ impl Default for FrameIds {
     }
 }
 
-/// Options of [`SessionMcapWriter`].
+/// Options of [`SessionWriter`], for either container.
 #[derive(Debug, Clone, PartialEq)]
-pub struct McapOptions {
+pub struct RecordingOptions {
     /// Raw rgb8 or JPEG colour frames.
     pub image_format: ImageFormat,
     /// Write `/camera/depth/image_raw`; every frame must then carry depth.
@@ -123,12 +135,12 @@ pub struct McapOptions {
     /// Chunk compression.
     pub compression: Compression,
     /// Standard deviation (m) written in the NavSatFix covariance (diagonal, type KNOWN) by
-    /// [`SessionMcapWriter::write_frame`] (robot frames carry their own).
+    /// [`SessionWriter::write_frame`] (robot frames carry their own).
     pub gps_sigma_m: f64,
     /// Topic of the map -> base_link pose ([`topics::ODOMETRY_GT`] by default).
     pub pose_topic: String,
     /// Also write wheel odometry on [`topics::WHEEL_ODOMETRY`]; every frame must then be written
-    /// with [`SessionMcapWriter::write_robot_frame`].
+    /// with [`SessionWriter::write_robot_frame`].
     pub wheel_odometry: bool,
 }
 
@@ -153,7 +165,7 @@ pub struct RobotReadings {
     pub gnss: Option<GnssReading>,
 }
 
-impl Default for McapOptions {
+impl Default for RecordingOptions {
     /// Raw images, no depth, Bacchus origin, camera at base_link looking forward (x forward),
     /// zstd, 2 cm GPS sigma (an RTK-grade fix).
     fn default() -> Self {
@@ -191,6 +203,15 @@ pub struct RecordedFrame<'a> {
 /// Writer and channel ids, or what was being set up when the mcap crate failed.
 type SetupResult = std::result::Result<(mcap::Writer<BufWriter<File>>, Channels), (String, mcap::McapError)>;
 
+/// The container being written.
+enum Sink {
+    /// An MCAP file, written to `tmp` until finished.
+    Mcap { writer: mcap::Writer<BufWriter<File>>, tmp: PathBuf },
+    /// A ROS 1 bag (the bag writer owns its temporary file).
+    Bag(BagWriter),
+}
+
+/// Channel (MCAP) or connection (bag) ids per stream.
 struct Channels {
     color: u16,
     info: u16,
@@ -200,15 +221,15 @@ struct Channels {
     gps: u16,
     tf: u16,
     tf_static: u16,
+    origin: u16,
 }
 
-/// Streams a session into an MCAP file; see the module docs for topics and atomicity.
-pub struct SessionMcapWriter {
+/// Streams a session into an MCAP file or a ROS 1 bag; see the module docs for topics and atomicity.
+pub struct SessionWriter {
     /// `None` once finished or failed beyond repair.
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    sink: Option<Sink>,
     path: PathBuf,
-    tmp: PathBuf,
-    opts: McapOptions,
+    opts: RecordingOptions,
     channels: Channels,
     camera_info: ros::CameraInfo,
     camera: Camera,
@@ -221,9 +242,9 @@ pub struct SessionMcapWriter {
 /// transient-local like `static_transform_publisher` does.
 const TF_STATIC_QOS: &str = "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
 
-impl SessionMcapWriter {
+impl SessionWriter {
     /// Starts a recording at `path` (written to a temporary sibling until [`Self::finish`]).
-    pub fn create(path: &Path, camera: &Camera, opts: McapOptions) -> Result<Self> {
+    pub fn create(path: &Path, camera: &Camera, opts: RecordingOptions) -> Result<Self> {
         let opt_err = |option: &str, message: String| RecordError::Options { path: path.to_path_buf(), option: option.into(), message };
         if let ImageFormat::Jpeg { quality } = opts.image_format
             && !(1..=100).contains(&quality)
@@ -241,6 +262,44 @@ impl SessionMcapWriter {
             return Err(opt_err("geo_origin", format!("{g:?} is not a valid WGS84 position")));
         }
         let camera_info = camera_info(camera, &opts.frame_ids.camera_optical).map_err(|message| opt_err("camera", message))?;
+
+        let writer = |sink: Sink, channels: Channels| Self {
+            sink: Some(sink),
+            path: path.to_path_buf(),
+            opts: opts.clone(),
+            channels,
+            camera_info: camera_info.clone(),
+            camera: camera.clone(),
+            frames: 0,
+            previous: None,
+        };
+        if path.extension().is_some_and(|e| e == "bag") {
+            let compression = if opts.compression == Compression::None { BagCompression::None } else { BagCompression::Lz4 };
+            let mut bag = BagWriter::create(path, compression)?;
+            let mut add = |topic: &str, type_name: &str, latching: bool| -> Result<u16> {
+                let short = ros::short_name(type_name);
+                let (Some(md5sum), Some(message_definition)) = (ros1::md5sum(&short), ros1::definition_text(&short)) else {
+                    return Err(opt_err("topics", format!("no ROS 1 definition of {short}")));
+                };
+                let id = bag.add_topic(BagTopic { topic: topic.into(), msg_type: short, md5sum, message_definition, latching });
+                Ok(id as u16)
+            };
+            let channels = Channels {
+                color: match opts.image_format {
+                    ImageFormat::Raw => add(topics::COLOR_RAW, ros::Image::TYPE_NAME, false)?,
+                    ImageFormat::Jpeg { .. } => add(topics::COLOR_COMPRESSED, ros::CompressedImage::TYPE_NAME, false)?,
+                },
+                info: add(topics::COLOR_INFO, ros::CameraInfo::TYPE_NAME, false)?,
+                depth: if opts.with_depth { Some(add(topics::DEPTH_RAW, ros::Image::TYPE_NAME, false)?) } else { None },
+                odom: add(&opts.pose_topic, ros::Odometry::TYPE_NAME, false)?,
+                wheel: if opts.wheel_odometry { Some(add(topics::WHEEL_ODOMETRY, ros::Odometry::TYPE_NAME, false)?) } else { None },
+                gps: add(topics::GPS_FIX, ros::NavSatFix::TYPE_NAME, false)?,
+                tf: add(topics::TF, ros::TfMessage::TYPE_NAME, false)?,
+                tf_static: add(topics::TF_STATIC, ros::TfMessage::TYPE_NAME, true)?,
+                origin: add(topics::LOCAL_XY_ORIGIN, ros::PoseStamped::TYPE_NAME, true)?,
+            };
+            return Ok(writer(Sink::Bag(bag), channels));
+        }
 
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
@@ -276,8 +335,9 @@ impl SessionMcapWriter {
             let wheel = if opts.wheel_odometry { Some(add(topics::WHEEL_ODOMETRY, schema::<ros::Odometry>(), none())?) } else { None };
             let gps = add(topics::GPS_FIX, schema::<ros::NavSatFix>(), none())?;
             let tf = add(topics::TF, schema::<ros::TfMessage>(), none())?;
-            let latched = BTreeMap::from([("offered_qos_profiles".to_string(), TF_STATIC_QOS.to_string())]);
-            let tf_static = add(topics::TF_STATIC, schema::<ros::TfMessage>(), latched)?;
+            let latched = || BTreeMap::from([("offered_qos_profiles".to_string(), TF_STATIC_QOS.to_string())]);
+            let tf_static = add(topics::TF_STATIC, schema::<ros::TfMessage>(), latched())?;
+            let origin = add(topics::LOCAL_XY_ORIGIN, schema::<ros::PoseStamped>(), latched())?;
             let datum = mcap::records::Metadata {
                 name: DATUM_METADATA.into(),
                 metadata: BTreeMap::from([
@@ -287,20 +347,10 @@ impl SessionMcapWriter {
                 ]),
             };
             w.write_metadata(&datum).map_err(|e| ("writing the datum metadata".to_string(), e))?;
-            Ok((w, Channels { color, info, depth, odom, wheel, gps, tf, tf_static }))
+            Ok((w, Channels { color, info, depth, odom, wheel, gps, tf, tf_static, origin }))
         })();
         match setup {
-            Ok((writer, channels)) => Ok(Self {
-                writer: Some(writer),
-                path: path.to_path_buf(),
-                tmp,
-                opts,
-                channels,
-                camera_info,
-                camera: camera.clone(),
-                frames: 0,
-                previous: None,
-            }),
+            Ok((w, channels)) => Ok(writer(Sink::Mcap { writer: w, tmp }, channels)),
             Err((context, e)) => {
                 let _ = fs::remove_file(&tmp);
                 Err(RecordError::mcap(path, context, e))
@@ -393,6 +443,15 @@ impl SessionMcapWriter {
                 }],
             };
             self.put(self.channels.tf_static, f.stamp_ns, &tf_static)?;
+            let g = self.opts.geo_origin;
+            let origin = ros::PoseStamped {
+                header: header(&ids.map),
+                pose: ros::Pose {
+                    position: ros::Point { x: g.lon_deg, y: g.lat_deg, z: g.alt_m },
+                    orientation: ros::Quaternion::default(),
+                },
+            };
+            self.put(self.channels.origin, f.stamp_ns, &origin)?;
         }
 
         match self.opts.image_format {
@@ -498,33 +557,44 @@ impl SessionMcapWriter {
         ros::Twist { linear: ros::Vector3 { x: v.x, y: v.y, z: v.z }, angular: ros::Vector3 { x: w.x, y: w.y, z: w.z } }
     }
 
-    fn put<T: RosMessage>(&mut self, channel: u16, stamp_ns: u64, msg: &T) -> Result<()> {
-        let data = ros::encode(msg)?;
-        let Some(w) = self.writer.as_mut() else {
-            return Err(RecordError::mcap(&self.path, "writing after finish", mcap::McapError::AttemptedWriteAfterFailure));
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            // Per-channel sequence numbers are optional in MCAP; the frame index is just as useful.
-            sequence: self.frames as u32,
-            log_time: stamp_ns,
-            publish_time: stamp_ns,
-        };
-        w.write_to_known_channel(&header, &data)
-            .map_err(|e| RecordError::mcap(&self.path, format!("frame {}: writing a {} message", self.frames, T::TYPE_NAME), e))
+    fn put<T: AnyRosMessage>(&mut self, channel: u16, stamp_ns: u64, msg: &T) -> Result<()> {
+        let context = || format!("frame {}: writing a {} message", self.frames, T::TYPE_NAME);
+        match self.sink.as_mut() {
+            Some(Sink::Mcap { writer, .. }) => {
+                let data = ros::encode(msg)?;
+                let header = mcap::records::MessageHeader {
+                    channel_id: channel,
+                    // Per-channel sequence numbers are optional in MCAP; the frame index is just as useful.
+                    sequence: self.frames as u32,
+                    log_time: stamp_ns,
+                    publish_time: stamp_ns,
+                };
+                writer.write_to_known_channel(&header, &data).map_err(|e| RecordError::mcap(&self.path, context(), e))
+            }
+            Some(Sink::Bag(bag)) => bag.write(u32::from(channel), stamp_ns, &ros1::encode(msg, self.frames as u32)),
+            None => Err(RecordError::mcap(&self.path, "writing after finish", mcap::McapError::AttemptedWriteAfterFailure)),
+        }
     }
 
     /// Writes the summary and index, fsyncs and renames the file into place.
     pub fn finish(mut self) -> Result<()> {
-        let Some(mut w) = self.writer.take() else {
-            return Err(RecordError::mcap(&self.path, "finish", mcap::McapError::AttemptedWriteAfterFailure));
+        let (mut w, tmp) = match self.sink.take() {
+            Some(Sink::Mcap { writer, tmp }) => (writer, tmp),
+            Some(Sink::Bag(bag)) => return bag.finish(),
+            None => return Err(RecordError::mcap(&self.path, "finish", mcap::McapError::AttemptedWriteAfterFailure)),
         };
-        // On any error below, `self` is dropped and its Drop removes the temp file.
-        w.finish().map_err(|e| RecordError::mcap(&self.path, "writing the summary section", e))?;
-        let file = w.into_inner().into_inner().map_err(|e| RecordError::io(&self.tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| RecordError::io(&self.tmp, e))?;
-        drop(file);
-        fs::rename(&self.tmp, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
+        // Any error below removes the temporary file before returning.
+        let done = (|| {
+            w.finish().map_err(|e| RecordError::mcap(&self.path, "writing the summary section", e))?;
+            let file = w.into_inner().into_inner().map_err(|e| RecordError::io(&tmp, e.into_error()))?;
+            file.sync_all().map_err(|e| RecordError::io(&tmp, e))?;
+            drop(file);
+            fs::rename(&tmp, &self.path).map_err(|e| RecordError::io(&self.path, e))
+        })();
+        if let Err(e) = done {
+            let _ = fs::remove_file(&tmp);
+            return Err(e);
+        }
         // Make the rename itself durable; not all filesystems allow syncing a directory, and the
         // file is complete either way, so a failure here is ignored.
         if let Some(dir) = self.path.parent().filter(|p| !p.as_os_str().is_empty())
@@ -536,15 +606,13 @@ impl SessionMcapWriter {
     }
 }
 
-impl Drop for SessionMcapWriter {
+impl Drop for SessionWriter {
     fn drop(&mut self) {
-        if let Some(w) = self.writer.take() {
-            // Not finished: discard without writing a summary, and delete the partial file.
-            drop(w.into_inner());
-            let _ = fs::remove_file(&self.tmp);
-        } else if self.tmp.exists() {
-            // finish() failed after taking the writer.
-            let _ = fs::remove_file(&self.tmp);
+        // Not finished: discard without writing a summary, and delete the partial file (a bag
+        // writer deletes its own when dropped).
+        if let Some(Sink::Mcap { writer, tmp }) = self.sink.take() {
+            drop(writer.into_inner());
+            let _ = fs::remove_file(&tmp);
         }
     }
 }

@@ -206,9 +206,9 @@ type SetupResult = std::result::Result<(mcap::Writer<BufWriter<File>>, Channels)
 /// The container being written.
 enum Sink {
     /// An MCAP file, written to `tmp` until finished.
-    Mcap { writer: mcap::Writer<BufWriter<File>>, tmp: PathBuf },
+    Mcap { writer: Box<mcap::Writer<BufWriter<File>>>, tmp: PathBuf },
     /// A ROS 1 bag (the bag writer owns its temporary file).
-    Bag(BagWriter),
+    Bag(Box<BagWriter>),
 }
 
 /// Channel (MCAP) or connection (bag) ids per stream.
@@ -298,7 +298,7 @@ impl SessionWriter {
                 tf_static: add(topics::TF_STATIC, ros::TfMessage::TYPE_NAME, true)?,
                 origin: add(topics::LOCAL_XY_ORIGIN, ros::PoseStamped::TYPE_NAME, true)?,
             };
-            return Ok(writer(Sink::Bag(bag), channels));
+            return Ok(writer(Sink::Bag(Box::new(bag)), channels));
         }
 
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
@@ -350,7 +350,7 @@ impl SessionWriter {
             Ok((w, Channels { color, info, depth, odom, wheel, gps, tf, tf_static, origin }))
         })();
         match setup {
-            Ok((w, channels)) => Ok(writer(Sink::Mcap { writer: w, tmp }, channels)),
+            Ok((w, channels)) => Ok(writer(Sink::Mcap { writer: Box::new(w), tmp }, channels)),
             Err((context, e)) => {
                 let _ = fs::remove_file(&tmp);
                 Err(RecordError::mcap(path, context, e))
@@ -579,8 +579,8 @@ impl SessionWriter {
     /// Writes the summary and index, fsyncs and renames the file into place.
     pub fn finish(mut self) -> Result<()> {
         let (mut w, tmp) = match self.sink.take() {
-            Some(Sink::Mcap { writer, tmp }) => (writer, tmp),
-            Some(Sink::Bag(bag)) => return bag.finish(),
+            Some(Sink::Mcap { writer, tmp }) => (*writer, tmp),
+            Some(Sink::Bag(bag)) => return (*bag).finish(),
             None => return Err(RecordError::mcap(&self.path, "finish", mcap::McapError::AttemptedWriteAfterFailure)),
         };
         // Any error below removes the temporary file before returning.
@@ -611,7 +611,7 @@ impl Drop for SessionWriter {
         // Not finished: discard without writing a summary, and delete the partial file (a bag
         // writer deletes its own when dropped).
         if let Some(Sink::Mcap { writer, tmp }) = self.sink.take() {
-            drop(writer.into_inner());
+            drop((*writer).into_inner());
             let _ = fs::remove_file(&tmp);
         }
     }

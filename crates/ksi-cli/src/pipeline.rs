@@ -483,6 +483,72 @@ fn gain_rows(month: &str, masks: &str, ksi: &[ksi_eval::loc::LocRow], plain: &[k
         .collect()
 }
 
+/// The GT session `gt` restricted to the frames of the run's session `run` (matched by time
+/// stamp): `gt` itself when the run kept every frame, else a session at `out` holding just those
+/// frames (images, depth and annotations hard-linked, or copied where links fail; poses.tum and
+/// odometry.tum cut to them; gnss.csv and world.json as they are).
+fn gt_keyframes(gt: &Path, run: &Path, out: &Path) -> Result<PathBuf> {
+    let (g, r) = (ksi_core::Session::open(gt)?, ksi_core::Session::open(run)?);
+    let stamps: Vec<f64> = g.meta.frames.iter().map(|f| f.timestamp).collect();
+    let mut keep = Vec::with_capacity(r.len());
+    for f in &r.meta.frames {
+        let i = ksi_eval::loc::frame_at_stamp(&stamps, f.timestamp).with_context(|| {
+            format!("{}: frame {} (stamp {:.6}) is not a frame of the GT session {}", run.display(), f.image, f.timestamp, gt.display())
+        })?;
+        keep.push(i);
+    }
+    if keep.len() == g.len() && keep.iter().enumerate().all(|(k, &i)| k == i) {
+        return Ok(gt.to_path_buf());
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    }
+    let link = |rel: &str| -> Result<()> {
+        let (src, dst) = (gt.join(rel), out.join(rel));
+        if !src.exists() {
+            return Ok(());
+        }
+        if let Some(d) = dst.parent() {
+            std::fs::create_dir_all(d).with_context(|| format!("{}", d.display()))?;
+        }
+        if std::fs::hard_link(&src, &dst).is_err() {
+            std::fs::copy(&src, &dst).with_context(|| format!("copying {} to {}", src.display(), dst.display()))?;
+        }
+        Ok(())
+    };
+    let mut meta = g.meta.clone();
+    meta.frames.clear();
+    for &i in &keep {
+        let f = g.meta.frames[i].clone();
+        link(&f.image)?;
+        if let Some(d) = &f.depth {
+            link(d)?;
+        }
+        let ann = g.annotation_path(i);
+        if let Ok(rel) = ann.strip_prefix(gt) {
+            link(&rel.to_string_lossy())?;
+        }
+        let (w, h) = g.meta.frame_size(i);
+        meta.push_frame_sized(f, w, h);
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    let sub = ksi_core::Session::create(out, meta)?;
+    if let Some(p) = g.read_poses()? {
+        sub.write_poses(&keep.iter().filter_map(|&i| p.get(i).cloned()).collect::<Vec<_>>())?;
+    }
+    if let Some(o) = g.read_odometry()?
+        && o.len() == g.len()
+    {
+        let cut: Vec<_> = keep.iter().map(|&i| o[i].clone()).collect();
+        ksi_core::pose::write_tum(&sub.odometry_path(), &cut)?;
+    }
+    link(ksi_core::session::GNSS_FILE)?;
+    if let Some(w) = [gt.join("world.json"), gt.parent().map(|p| p.join("world.json")).unwrap_or_default()].iter().find(|p| p.exists()) {
+        std::fs::copy(w, out.join("world.json")).with_context(|| format!("{}", w.display()))?;
+    }
+    Ok(out.to_path_buf())
+}
+
 /// `ksi eval pipeline`: a finished run scored against the kept-aside GT; writes `eval.md` and
 /// `eval.json` into the run folder and returns the Markdown.
 pub fn evaluate(e: &EvalArgs) -> Result<String> {
@@ -548,8 +614,12 @@ pub fn evaluate(e: &EvalArgs) -> Result<String> {
                 }
             }
         }
-        build_map(&gt_of(&report.map_month), &map, true, e.quiet)?;
-        build_map(&gt_of(&report.map_month), &map_plain, false, e.quiet)?;
+        // The reference runs on the GT frames the run itself used (its keyframes, when the
+        // recordings were thinned at ingest), so predicted and exact rows cover the same frames.
+        let key_of = |m: &str| gt_keyframes(&gt_of(m), &e.run.join("sessions").join(m), &dir.join("sessions").join(m));
+        let map_session = key_of(&report.map_month)?;
+        build_map(&map_session, &map, true, e.quiet)?;
+        build_map(&map_session, &map_plain, false, e.quiet)?;
         let q = QuerySettings { retrieval: report.retrieval.clone(), top_k: report.top_k, quiet: e.quiet };
         for m in &report.query_months {
             for f in ["tum", "jsonl", "md"] {
@@ -557,8 +627,9 @@ pub fn evaluate(e: &EvalArgs) -> Result<String> {
                     let _ = std::fs::remove_file(loc_dir.join(n));
                 }
             }
-            localise(&gt_of(m), &map, &loc_dir, m, true, &q)?;
-            localise(&gt_of(m), &map_plain, &loc_dir, &format!("{m}-plain"), false, &q)?;
+            let query = key_of(m)?;
+            localise(&query, &map, &loc_dir, m, true, &q)?;
+            localise(&query, &map_plain, &loc_dir, &format!("{m}-plain"), false, &q)?;
             let k = all_rows(&loc_dir.join(format!("{m}.jsonl")), &gt_of(m), &format!("{m}, KSI, exact masks"))?;
             let p = all_rows(&loc_dir.join(format!("{m}-plain.jsonl")), &gt_of(m), &format!("{m}, plain, GT session"))?;
             gain.extend(gain_rows(m, "exact", &k, &p));

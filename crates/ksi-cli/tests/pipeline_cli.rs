@@ -125,6 +125,15 @@ fn pipeline_runs_every_stage_without_ground_truth() {
     assert!(ok && table.contains("september"), "{table}\n{err}");
     let (ok, depth, err) = ksi(&[os("eval"), os("map"), os(&gt.join("march")), os("--map"), os(&plain_out.join("map.sqlite"))]);
     assert!(ok && depth.contains("| all | "), "{depth}\n{err}");
+    // The exact-mask reference runs on the same keyframes, cut from the GT sessions.
+    let (ok, eval, err) = ksi(&[os("eval"), os("pipeline"), os(&plain_out), os("--gt"), os(&gt), os("--exact"), os("--quiet")]);
+    assert!(ok && eval.contains("| september | exact | single frame |"), "{eval}\n{err}");
+    let cut = ksi_core::Session::open(plain_out.join("eval-exact/sessions/september")).expect("GT keyframes");
+    let stamps = |s: &ksi_core::Session| s.meta.frames.iter().map(|f| f.timestamp).collect::<Vec<_>>();
+    assert_eq!(stamps(&cut), stamps(&thinned), "the run's keyframes");
+    assert!(cut.read_annotations(0).expect("read").is_some_and(|a| !a.instances.is_empty()), "with the exact masks");
+    let exact_log = std::fs::read_to_string(plain_out.join("eval-exact/loc/september.jsonl")).expect("log");
+    assert_eq!(exact_log.lines().count(), thinned.len());
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(plain_out.join("pipeline.json")).expect("json")).expect("parse");
     let st: Vec<&str> = r["stages"].as_array().expect("stages").iter().map(|s| s["stage"].as_str().expect("stage")).collect();
     assert_eq!(st, ["ingest", "ingest", "map", "localise"], "{r}");

@@ -39,6 +39,14 @@ pub struct PaintStats {
     pub drawn: usize,
     /// Instances skipped because they are off screen.
     pub culled: usize,
+    /// The model's empty-mask detections drawn (dashed boxes with class and score).
+    pub empty_boxes: usize,
+}
+
+/// A dashed rectangle outline.
+fn dashed_rect(painter: &egui::Painter, r: Rect, stroke: Stroke) {
+    let pts = [r.left_top(), r.right_top(), r.right_bottom(), r.left_bottom(), r.left_top()];
+    painter.extend(Shape::dashed_line(&pts, stroke, 6.0, 4.0));
 }
 
 /// Converts an image point to a screen position.
@@ -132,6 +140,10 @@ impl OverlayCache {
                 painter.image(t.id(), rect, full_uv, tint);
             }
             let stroke = Stroke::new(if sel { 2.5 } else { 1.2 }, if sel { Color32::WHITE } else { colour });
+            // The selected prediction also shows the box the model predicted.
+            if sel && let Some(mb) = inst.model_box {
+                dashed_rect(painter, box_to_screen(screen_from_image, mb), Stroke::new(1.0, Color32::WHITE));
+            }
             if inst.polygons.is_empty() {
                 if sel {
                     painter.rect_stroke(rect, 0.0, stroke, egui::StrokeKind::Outside);
@@ -156,6 +168,24 @@ impl OverlayCache {
                     }
                 }
             }
+        }
+        // Detections whose mask vanished at the image's size: their box and score, dashed.
+        for d in &ann.empty_detections {
+            let rect = box_to_screen(screen_from_image, d.model_box);
+            if !clip.intersects(rect.expand(12.0)) {
+                continue;
+            }
+            let [r, g, b] = d.class.colour();
+            let colour = Color32::from_rgb(r, g, b);
+            dashed_rect(painter, rect, Stroke::new(1.2, colour));
+            painter.text(
+                rect.left_top(),
+                egui::Align2::LEFT_BOTTOM,
+                format!("{} {:.2} (no mask)", d.class.name(), d.score),
+                egui::FontId::proportional(11.0),
+                colour,
+            );
+            stats.empty_boxes += 1;
         }
         stats
     }

@@ -16,8 +16,11 @@ pub struct Prediction {
     pub class: Class,
     /// Confidence in `[0, 1]`.
     pub score: f32,
-    /// Mask, the size of the image.
+    /// Mask, the size of the image (empty when the model's mask vanished at that size: such a
+    /// prediction is kept as an empty detection with its box, not added as an instance).
     pub mask: Mask,
+    /// The model's box, `[x, y, w, h]` in image pixels (`None` for a labeler without boxes).
+    pub model_box: Option<[f64; 4]>,
 }
 
 impl Prediction {
@@ -25,6 +28,7 @@ impl Prediction {
     pub fn into_instance(self, id: u32) -> ksi_core::Instance {
         let mut inst = ksi_core::Instance::from_mask(id, self.class, None, ksi_core::annotation::Source::Model, &self.mask);
         inst.score = Some(self.score);
+        inst.model_box = self.model_box;
         inst
     }
 }
@@ -78,6 +82,12 @@ impl PreLabeler for YoloPreLabeler {
 
     fn predict(&mut self, image: &RgbImage) -> Result<Vec<Prediction>, String> {
         let dets = self.model.predict(image).map_err(|e| format!("{}: {e}", self.name))?;
-        Ok(dets.into_iter().filter(|d| d.mask.area() > 0).map(|d| Prediction { class: d.class, score: d.score, mask: d.mask }).collect())
+        Ok(dets
+            .into_iter()
+            .map(|d| {
+                let b = d.bbox.map(f64::from);
+                Prediction { class: d.class, score: d.score, mask: d.mask, model_box: Some([b[0], b[1], b[2] - b[0], b[3] - b[1]]) }
+            })
+            .collect())
     }
 }

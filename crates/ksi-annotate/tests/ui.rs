@@ -662,3 +662,23 @@ fn a_model_with_foreign_classes_opens_the_class_map_dialog() {
     let ann = h.state().doc().annotations();
     assert!(!ann.instances.is_empty() && ann.instances.iter().all(|i| i.class == Class::Trunk), "{:?}", ann.instances);
 }
+
+/// A model detection whose mask vanished at the image's size is kept in the file with its box
+/// and score, drawn as a dashed box with its class and score, and counted in the status bar; it
+/// survives a save untouched and is not an instance.
+#[test]
+fn empty_mask_detections_are_shown_as_dashed_boxes_and_kept() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let s = synthetic_session(dir.path(), 1, 320, 240, 2, true).expect("session");
+    let mut a = s.read_annotations(0).expect("read").expect("annotations");
+    a.empty_detections.push(ksi_core::annotation::EmptyDetection { class: Class::Pipe, score: 0.41, model_box: [40.0, 50.0, 30.0, 3.0] });
+    s.write_annotations(0, &a).expect("write");
+    let mut h = harness(dir.path());
+    assert_eq!(h.state().last_paint().empty_boxes, 1, "{:?}", h.state().last_paint());
+    let _ = h.get_by_label("1 model detection(s) without a mask (dashed boxes)");
+    assert_eq!(h.state().doc().annotations().instances.len(), 2, "not an instance");
+    key(&mut h, Modifiers::COMMAND, Key::S);
+    let disk = on_disk(dir.path(), 0);
+    assert_eq!(disk["empty_detections"][0]["class"], "pipe", "{disk}");
+    assert_eq!(disk["empty_detections"][0]["model_box"], serde_json::json!([40.0, 50.0, 30.0, 3.0]));
+}

@@ -82,6 +82,10 @@ pub struct Instance {
     /// Model confidence, for `source: model`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub score: Option<f32>,
+    /// The box the model predicted, `[x, y, w, h]` in image pixels (`source: model`; the
+    /// mask's own box is `bbox`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_box: Option<[f64; 4]>,
     /// Draw order: higher is in front.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub z_order: i32,
@@ -118,6 +122,7 @@ impl Instance {
             source,
             review: Review::Pending,
             score: None,
+            model_box: None,
             z_order: 0,
             locked: false,
             hidden: false,
@@ -158,6 +163,20 @@ impl Instance {
     }
 }
 
+/// A model detection whose mask is empty at the image's size (a tiny mask lost when scaled
+/// back from the letterbox; ultralytics keeps such detections with their box). Kept with its
+/// box and score so a person sees it, but it is not an instance: it has no pixels, so no export
+/// writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmptyDetection {
+    /// Predicted class.
+    pub class: Class,
+    /// Model confidence.
+    pub score: f32,
+    /// The model's box, `[x, y, w, h]` in image pixels.
+    pub model_box: [f64; 4],
+}
+
 /// All annotations of one image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImageAnnotations {
@@ -175,6 +194,9 @@ pub struct ImageAnnotations {
     pub status: ImageStatus,
     /// Instances, in no particular order (see `z_order`).
     pub instances: Vec<Instance>,
+    /// The model's detections with an empty mask, from the last pre-labelling (not instances).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub empty_detections: Vec<EmptyDetection>,
 }
 
 impl ImageAnnotations {
@@ -188,6 +210,7 @@ impl ImageAnnotations {
             height,
             status: ImageStatus::Todo,
             instances: Vec::new(),
+            empty_detections: Vec::new(),
         }
     }
 
@@ -287,6 +310,9 @@ mod tests {
             ..Instance::from_mask(2, Class::Pole, None, Source::Manual, &Mask::new(10, 8))
         });
         a.instances[1].area = None;
+        a.instances[0].score = Some(0.5);
+        a.instances[0].model_box = Some([2.5, 1.5, 2.0, 4.5]);
+        a.empty_detections.push(EmptyDetection { class: Class::Pipe, score: 0.3, model_box: [1.0, 1.0, 0.5, 0.25] });
         a.status = ImageStatus::Annotated;
         a
     }

@@ -14,7 +14,7 @@
 use std::path::Path;
 
 use image::RgbImage;
-use ksi_core::annotation::{Review, Source};
+use ksi_core::annotation::{EmptyDetection, Review, Source};
 use ksi_core::{ImageAnnotations, Instance, Session};
 
 use crate::OnnxError;
@@ -41,7 +41,8 @@ pub struct SegmentReport {
     pub kept: usize,
     /// Earlier untouched model predictions replaced, or (overwrite) all instances dropped.
     pub replaced: usize,
-    /// Detections with an empty mask at the image's size (box and score only), not written.
+    /// Detections with an empty mask at the image's size: kept with their box and score as the
+    /// file's `empty_detections`, not as instances.
     pub empty_masks: usize,
     /// New predictions not added because a kept instance covers the same object (mask IoU >=
     /// [`SAME_OBJECT_IOU`], whatever its class): a person's version of it wins (merge mode).
@@ -67,10 +68,15 @@ fn keep_on_merge(inst: &Instance) -> bool {
     inst.source != Source::Model || inst.review != Review::Pending || inst.locked || inst.hidden
 }
 
-/// Turns detections into instances with ids `first_id..`. A detection whose mask is empty at
-/// the image's size (a tiny mask that vanishes when scaled back from the letterbox; ultralytics
-/// keeps it with its box) is not written: an instance without pixels has no box in the file
-/// format. [`empty_masks`] counts them for the report.
+/// The model's `[x1, y1, x2, y2]` box as `[x, y, w, h]`.
+fn xywh(b: [f32; 4]) -> [f64; 4] {
+    [f64::from(b[0]), f64::from(b[1]), f64::from(b[2] - b[0]), f64::from(b[3] - b[1])]
+}
+
+/// Turns detections into instances with ids `first_id..`, each with its score and the model's
+/// own box. A detection whose mask is empty at the image's size (a tiny mask that vanishes when
+/// scaled back from the letterbox; ultralytics keeps it with its box) is no instance: an
+/// instance without pixels has no mask box. [`empty_detections`] keeps those.
 fn instances(dets: &[Detection], first_id: u32) -> Vec<Instance> {
     dets.iter()
         .filter(|d| d.mask.area() > 0)
@@ -78,12 +84,21 @@ fn instances(dets: &[Detection], first_id: u32) -> Vec<Instance> {
         .map(|(k, d)| {
             let mut inst = Instance::from_mask(first_id + k as u32, d.class, None, Source::Model, &d.mask);
             inst.score = Some(d.score);
+            inst.model_box = Some(xywh(d.bbox));
             inst
         })
         .collect()
 }
 
-/// Detections whose mask is empty at the image's size (not written, see [`instances`]).
+/// The detections whose mask is empty at the image's size, with their box and score.
+pub fn empty_detections(dets: &[Detection]) -> Vec<EmptyDetection> {
+    dets.iter()
+        .filter(|d| d.mask.area() == 0)
+        .map(|d| EmptyDetection { class: d.class, score: d.score, model_box: xywh(d.bbox) })
+        .collect()
+}
+
+/// Detections whose mask is empty at the image's size (see [`empty_detections`]).
 pub fn empty_masks(dets: &[Detection]) -> usize {
     dets.iter().filter(|d| d.mask.area() == 0).count()
 }
@@ -94,10 +109,12 @@ pub fn segment_image(model: &YoloSeg, rgb: &RgbImage) -> Result<ImageAnnotations
     let dets = model.predict(rgb)?;
     let mut a = ImageAnnotations::new(String::new(), rgb.width(), rgb.height());
     a.instances = instances(&dets, 1);
+    a.empty_detections = empty_detections(&dets);
     Ok(a)
 }
 
-/// Merges predictions into an image's existing annotations (see [`MergeMode`]).
+/// Merges predictions into an image's existing annotations (see [`MergeMode`]). The fresh
+/// run's empty-mask detections replace the earlier run's in either mode.
 pub fn merge_predictions(
     existing: Option<ImageAnnotations>,
     fresh: ImageAnnotations,
@@ -107,6 +124,7 @@ pub fn merge_predictions(
     let Some(mut old) = existing else {
         return Ok((fresh, report));
     };
+    old.empty_detections = fresh.empty_detections.clone();
     if (old.width, old.height) != (fresh.width, fresh.height) {
         return Err(OnnxError::Invalid {
             what: format!("annotations for {}", old.image),
@@ -158,6 +176,7 @@ pub fn segment_session(dir: &Path, model: &YoloSeg, mode: MergeMode, progress: b
         let dets = model.predict(&rgb)?;
         let mut fresh = ImageAnnotations::new(session.meta.frames[i].image.clone(), rgb.width(), rgb.height());
         fresh.instances = instances(&dets, 1);
+        fresh.empty_detections = empty_detections(&dets);
         let (merged, mut r) = merge_predictions(existing, fresh, mode)?;
         r.empty_masks = empty_masks(&dets);
         session.write_annotations(i, &merged)?;
@@ -190,6 +209,19 @@ mod tests {
         let inst = instances(&dets, 1);
         assert_eq!(inst.len(), 1, "no box-less zero-area instance");
         assert_eq!((inst[0].area, inst[0].score), (Some(1), Some(0.7)));
+        assert_eq!(inst[0].model_box, Some([2.0, 2.0, 3.0, 3.0]), "the model's own box, as x, y, w, h");
         assert_eq!(empty_masks(&dets), 1);
+        // The empty one keeps its box and score, outside the instances.
+        let empty = empty_detections(&dets);
+        assert_eq!(empty, vec![EmptyDetection { class: Class::Trunk, score: 0.7, model_box: [2.0, 2.0, 3.0, 3.0] }]);
+        let mut a = ImageAnnotations::new("images/x.png", 16, 8);
+        a.instances = inst;
+        a.empty_detections = empty;
+        let text = serde_json::to_string(&a).expect("json");
+        let back: ImageAnnotations = serde_json::from_str(&text).expect("back");
+        assert_eq!(back, a);
+        // A re-run replaces the earlier empty detections, it does not add to them.
+        let (m, _) = merge_predictions(Some(a.clone()), a.clone(), MergeMode::Merge).expect("merge");
+        assert_eq!(m.empty_detections.len(), 1);
     }
 }

@@ -215,6 +215,7 @@ pub fn instances_from_raster(
             source: Source::Synthetic,
             review: Review::Accepted,
             score: None,
+            model_box: None,
             z_order: 0,
             locked: false,
             hidden: false,

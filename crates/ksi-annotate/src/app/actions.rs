@@ -375,8 +375,17 @@ impl AnnotatorApp {
         let cur = doc.annotations().clone();
         let mut fresh = ImageAnnotations::new(cur.image.clone(), cur.width, cur.height);
         let below = preds.iter().filter(|p| p.score < min).count();
-        for (k, pr) in preds.into_iter().filter(|p| p.score >= min).enumerate() {
-            fresh.instances.push(pr.into_instance(k as u32 + 1));
+        for pr in preds.into_iter().filter(|p| p.score >= min) {
+            match (pr.mask.area(), pr.model_box) {
+                (0, Some(model_box)) => {
+                    fresh.empty_detections.push(ksi_core::annotation::EmptyDetection { class: pr.class, score: pr.score, model_box })
+                }
+                (0, None) => {}
+                _ => {
+                    let id = fresh.instances.len() as u32 + 1;
+                    fresh.instances.push(pr.into_instance(id));
+                }
+            }
         }
         let (merged, rep) =
             ksi_onnx::segment::merge_predictions(Some(cur), fresh, ksi_onnx::segment::MergeMode::Merge).map_err(|e| e.to_string())?;

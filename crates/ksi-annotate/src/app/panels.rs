@@ -357,6 +357,11 @@ impl AnnotatorApp {
                 ui.label(format!("px ({c}, {r})"));
             }
             ui.label(format!("drawn {} culled {}", self.last_paint.drawn, self.last_paint.culled));
+            let empty = self.doc.annotations().empty_detections.len();
+            if empty > 0 {
+                ui.label(format!("{empty} model detection(s) without a mask (dashed boxes)"))
+                    .on_hover_text("Their masks vanished at the image's size; draw the object to label it.");
+            }
             ui.label(format!("undo {} redo {}", self.doc.undo_len(), self.doc.redo_len()));
             for j in &self.jobs {
                 let (d, t) = (j.progress.0.load(Ordering::Relaxed), j.progress.1.load(Ordering::Relaxed));

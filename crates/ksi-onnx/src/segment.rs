@@ -92,10 +92,7 @@ fn instances(dets: &[Detection], first_id: u32) -> Vec<Instance> {
 
 /// The detections whose mask is empty at the image's size, with their box and score.
 pub fn empty_detections(dets: &[Detection]) -> Vec<EmptyDetection> {
-    dets.iter()
-        .filter(|d| d.mask.area() == 0)
-        .map(|d| EmptyDetection { class: d.class, score: d.score, model_box: xywh(d.bbox) })
-        .collect()
+    dets.iter().filter(|d| d.mask.area() == 0).map(|d| EmptyDetection { class: d.class, score: d.score, model_box: xywh(d.bbox) }).collect()
 }
 
 /// Detections whose mask is empty at the image's size (see [`empty_detections`]).

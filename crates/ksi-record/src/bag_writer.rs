@@ -266,15 +266,7 @@ impl BagWriter {
         f.seek(SeekFrom::Start(MAGIC.len() as u64)).map_err(io)?;
         f.write_all(&header).map_err(io)?;
         let file = f.into_inner().map_err(|e| io(e.into_error()))?;
-        file.sync_all().map_err(io)?;
-        drop(file);
-        fs::rename(&self.tmp, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
-        if let Some(dir) = self.path.parent().filter(|p| !p.as_os_str().is_empty())
-            && let Ok(d) = File::open(dir)
-        {
-            let _ = d.sync_all();
-        }
-        Ok(())
+        crate::session_writer::persist(file, &self.tmp, &self.path)
     }
 }
 

@@ -533,7 +533,7 @@ pub(crate) fn short_name(type_name: &str) -> String {
     type_name.replacen("/msg/", "/", 1)
 }
 
-fn definition(short: &str) -> Option<&'static str> {
+pub(crate) fn definition(short: &str) -> Option<&'static str> {
     DEFINITIONS.iter().find(|(n, _)| *n == short).map(|(_, d)| *d)
 }
 

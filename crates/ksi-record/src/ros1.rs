@@ -365,52 +365,42 @@ impl Ros1Encode for PoseStamped {
     }
 }
 
-/// ROS 1 (Noetic) `.msg` definitions of the types above and their dependencies, comments
-/// dropped, nested types package-qualified (`Header` is `std_msgs/Header`). The field names
-/// differ from ROS 2 where ROS 1 spells them differently (`CameraInfo.D`, `K`, `R`, `P`).
-const DEFINITIONS: &[(&str, &str)] = &[
+/// The ROS 1 (Noetic) `.msg` definitions that differ from the ROS 2 ones in [`crate::ros`]
+/// (comments dropped, nested types package-qualified): the header has `seq` and a `time`,
+/// `CameraInfo` spells its matrices `D`, `K`, `R`, `P`, and ROS 1 has no field defaults. Every
+/// other type reads the same in both.
+const ROS1_DEFINITIONS: &[(&str, &str)] = &[
     ("std_msgs/Header", "uint32 seq\ntime stamp\nstring frame_id\n"),
-    (
-        "sensor_msgs/Image",
-        "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n",
-    ),
-    ("sensor_msgs/CompressedImage", "std_msgs/Header header\nstring format\nuint8[] data\n"),
-    ("sensor_msgs/RegionOfInterest", "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"),
     (
         "sensor_msgs/CameraInfo",
         "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] D\n\
          float64[9] K\nfloat64[9] R\nfloat64[12] P\nuint32 binning_x\nuint32 binning_y\n\
          sensor_msgs/RegionOfInterest roi\n",
     ),
-    ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
-    ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
     ("geometry_msgs/Quaternion", "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n"),
-    ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
-    ("geometry_msgs/PoseStamped", "std_msgs/Header header\ngeometry_msgs/Pose pose\n"),
-    ("geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose pose\nfloat64[36] covariance\n"),
-    ("geometry_msgs/Twist", "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n"),
-    ("geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist twist\nfloat64[36] covariance\n"),
-    ("geometry_msgs/Transform", "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n"),
-    ("geometry_msgs/TransformStamped", "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"),
-    (
-        "nav_msgs/Odometry",
-        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n\
-         geometry_msgs/TwistWithCovariance twist\n",
-    ),
-    (
-        "sensor_msgs/NavSatStatus",
-        "int8 STATUS_NO_FIX=-1\nint8 STATUS_FIX=0\nint8 STATUS_SBAS_FIX=1\nint8 STATUS_GBAS_FIX=2\n\
-         int8 status\nuint16 SERVICE_GPS=1\nuint16 SERVICE_GLONASS=2\nuint16 SERVICE_COMPASS=4\n\
-         uint16 SERVICE_GALILEO=8\nuint16 service\n",
-    ),
-    (
-        "sensor_msgs/NavSatFix",
-        "std_msgs/Header header\nsensor_msgs/NavSatStatus status\nfloat64 latitude\nfloat64 longitude\n\
-         float64 altitude\nfloat64[9] position_covariance\nuint8 COVARIANCE_TYPE_UNKNOWN=0\n\
-         uint8 COVARIANCE_TYPE_APPROXIMATED=1\nuint8 COVARIANCE_TYPE_DIAGONAL_KNOWN=2\n\
-         uint8 COVARIANCE_TYPE_KNOWN=3\nuint8 position_covariance_type\n",
-    ),
-    ("tf2_msgs/TFMessage", "geometry_msgs/TransformStamped[] transforms\n"),
+];
+
+/// The types this module encodes and decodes, with their dependencies.
+const TYPES: &[&str] = &[
+    "std_msgs/Header",
+    "sensor_msgs/Image",
+    "sensor_msgs/CompressedImage",
+    "sensor_msgs/RegionOfInterest",
+    "sensor_msgs/CameraInfo",
+    "geometry_msgs/Point",
+    "geometry_msgs/Vector3",
+    "geometry_msgs/Quaternion",
+    "geometry_msgs/Pose",
+    "geometry_msgs/PoseStamped",
+    "geometry_msgs/PoseWithCovariance",
+    "geometry_msgs/Twist",
+    "geometry_msgs/TwistWithCovariance",
+    "geometry_msgs/Transform",
+    "geometry_msgs/TransformStamped",
+    "nav_msgs/Odometry",
+    "sensor_msgs/NavSatStatus",
+    "sensor_msgs/NavSatFix",
+    "tf2_msgs/TFMessage",
 ];
 
 const BUILTINS: &[&str] = &[
@@ -421,7 +411,10 @@ const BUILTINS: &[&str] = &[
 const SEPARATOR: &str = "================================================================================";
 
 fn definition(short: &str) -> Option<&'static str> {
-    DEFINITIONS.iter().find(|(n, _)| *n == short).map(|(_, d)| *d)
+    match ROS1_DEFINITIONS.iter().find(|(n, _)| *n == short) {
+        Some((_, d)) => Some(d),
+        None => TYPES.contains(&short).then(|| crate::ros::definition(short)).flatten(),
+    }
 }
 
 /// One line of a definition: `(type, name, Some(value))` for a constant, `(type, name, None)` for a field.
@@ -566,8 +559,9 @@ mod tests {
         ] {
             assert_eq!(md5sum(t).as_deref(), Some(want), "{t}");
         }
-        for (name, _) in DEFINITIONS {
+        for name in TYPES {
             assert!(md5sum(name).is_some() && definition_text(name).is_some(), "{name}");
+            assert!(!definition(name).is_some_and(|d| d.contains("builtin_interfaces")), "{name}: a ROS 2 type in ROS 1");
         }
         let odom = definition_text(&short_name(Odometry::TYPE_NAME)).expect("odometry");
         assert!(odom.starts_with("std_msgs/Header header\n") && odom.contains("\nMSG: geometry_msgs/Quaternion\n"), "{odom}");

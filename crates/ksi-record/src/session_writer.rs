@@ -587,23 +587,28 @@ impl SessionWriter {
         let done = (|| {
             w.finish().map_err(|e| RecordError::mcap(&self.path, "writing the summary section", e))?;
             let file = w.into_inner().into_inner().map_err(|e| RecordError::io(&tmp, e.into_error()))?;
-            file.sync_all().map_err(|e| RecordError::io(&tmp, e))?;
-            drop(file);
-            fs::rename(&tmp, &self.path).map_err(|e| RecordError::io(&self.path, e))
+            persist(file, &tmp, &self.path)
         })();
-        if let Err(e) = done {
+        if done.is_err() {
             let _ = fs::remove_file(&tmp);
-            return Err(e);
         }
-        // Make the rename itself durable; not all filesystems allow syncing a directory, and the
-        // file is complete either way, so a failure here is ignored.
-        if let Some(dir) = self.path.parent().filter(|p| !p.as_os_str().is_empty())
-            && let Ok(d) = File::open(dir)
-        {
-            let _ = d.sync_all();
-        }
-        Ok(())
+        done
     }
+}
+
+/// Makes a finished temporary file the recording at `path`: fsync, rename, and fsync of the
+/// folder so the rename itself is durable (not all filesystems allow syncing a folder, and the
+/// file is complete either way, so that failure is ignored).
+pub(crate) fn persist(file: File, tmp: &Path, path: &Path) -> Result<()> {
+    file.sync_all().map_err(|e| RecordError::io(tmp, e))?;
+    drop(file);
+    fs::rename(tmp, path).map_err(|e| RecordError::io(path, e))?;
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty())
+        && let Ok(d) = File::open(dir)
+    {
+        let _ = d.sync_all();
+    }
+    Ok(())
 }
 
 impl Drop for SessionWriter {

@@ -456,15 +456,7 @@ impl SessionWriter {
 
         match self.opts.image_format {
             ImageFormat::Raw => {
-                let img = ros::Image {
-                    header: header(&ids.camera_optical),
-                    height: f.height,
-                    width: f.width,
-                    encoding: "rgb8".into(),
-                    is_bigendian: 0,
-                    step: f.width * 3,
-                    data: f.rgb.to_vec(),
-                };
+                let img = raw_image(header(&ids.camera_optical), f, "rgb8", 3, f.rgb.to_vec());
                 self.put(self.channels.color, f.stamp_ns, &img)?;
             }
             ImageFormat::Jpeg { .. } => {
@@ -479,15 +471,7 @@ impl SessionWriter {
         self.put(self.channels.info, f.stamp_ns, &info)?;
 
         if let (Some(channel), Some(d)) = (self.channels.depth, depth) {
-            let img = ros::Image {
-                header: header(&ids.camera_optical),
-                height: f.height,
-                width: f.width,
-                encoding: "16UC1".into(),
-                is_bigendian: 0,
-                step: f.width * 2,
-                data: d.iter().flat_map(|v| v.to_le_bytes()).collect(),
-            };
+            let img = raw_image(header(&ids.camera_optical), f, "16UC1", 2, d.iter().flat_map(|v| v.to_le_bytes()).collect());
             self.put(channel, f.stamp_ns, &img)?;
         }
 
@@ -619,6 +603,19 @@ impl Drop for SessionWriter {
             drop((*writer).into_inner());
             let _ = fs::remove_file(&tmp);
         }
+    }
+}
+
+/// An uncompressed `sensor_msgs/Image` of frame `f`'s size (little-endian rows, no padding).
+fn raw_image(header: ros::Header, f: &RecordedFrame, encoding: &str, bytes_per_pixel: u32, data: Vec<u8>) -> ros::Image {
+    ros::Image {
+        header,
+        height: f.height,
+        width: f.width,
+        encoding: encoding.into(),
+        is_bigendian: 0,
+        step: f.width * bytes_per_pixel,
+        data,
     }
 }
 
